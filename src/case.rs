@@ -1,0 +1,656 @@
+//! Case files: TOML, read with serde, every key documented in `docs/cases.md`.
+//!
+//! Unknown keys are errors. `--set key=value` overrides (see [`apply_override`]) are applied
+//! to the parsed TOML tree before it is turned into a [`Case`], so they are checked exactly
+//! like keys in the file.
+
+use crate::error::{Error, Result};
+use crate::exec::Schedule;
+use crate::geometry::{Lattice, Shape};
+use crate::neighbour::SearchMethod;
+use serde::Deserialize;
+
+/// The case-file format version this build reads.
+pub const VERSION: u32 = 1;
+
+/// A whole case.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Case {
+    /// Format version (must be 1).
+    pub version: u32,
+    /// Human-readable name.
+    #[serde(default)]
+    pub name: Option<String>,
+    /// Spatial dimension: 1, 2 (plane strain for soil) or 3.
+    pub dimension: usize,
+    /// `"f64"` (default) or `"f32"`.
+    #[serde(default = "default_precision")]
+    pub precision: String,
+    /// Time control.
+    pub time: TimeControl,
+    /// Output control.
+    #[serde(default)]
+    pub output: OutputControl,
+    /// SPH discretisation.
+    #[serde(default)]
+    pub sph: SphControl,
+    /// Neighbour search.
+    #[serde(default)]
+    pub neighbour: NeighbourControl,
+    /// Parallel execution.
+    #[serde(default)]
+    pub parallel: ParallelControl,
+    /// Materials, referred to by name from regions.
+    #[serde(rename = "material", default)]
+    pub materials: Vec<MaterialSpec>,
+    /// Regions filled with particles, in order.
+    #[serde(rename = "region", default)]
+    pub regions: Vec<RegionSpec>,
+}
+
+fn default_precision() -> String {
+    "f64".into()
+}
+
+/// `[time]`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TimeControl {
+    /// Time step (s).
+    pub dt: f64,
+    /// End time (s).
+    pub end: f64,
+    /// CFL number C in dt ≤ C h / (c + |v|).
+    #[serde(default = "default_cfl")]
+    pub cfl: f64,
+    /// Adapt dt to the CFL limit instead of stopping when it is exceeded.
+    #[serde(default)]
+    pub adapt_dt: bool,
+}
+
+fn default_cfl() -> f64 {
+    0.3
+}
+
+/// `[output]`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutputControl {
+    /// Time between frames (s); 0 writes only the first and the last frame.
+    #[serde(default)]
+    pub interval: f64,
+    /// Write VTK frames and the `.pvd` series.
+    #[serde(default = "yes")]
+    pub vtk: bool,
+}
+
+impl Default for OutputControl {
+    fn default() -> Self {
+        Self {
+            interval: 0.0,
+            vtk: true,
+        }
+    }
+}
+
+fn yes() -> bool {
+    true
+}
+
+/// `[sph]`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SphControl {
+    /// h = η (m/ρ)^{1/D}.
+    #[serde(default = "default_eta")]
+    pub eta: f64,
+    /// Keep h = η (m/ρ)^{1/D} up to date (variable smoothing length).
+    #[serde(default = "yes")]
+    pub variable_h: bool,
+    /// Monaghan viscosity α.
+    #[serde(default = "default_alpha")]
+    pub alpha: f64,
+    /// Monaghan viscosity β.
+    #[serde(default = "default_beta")]
+    pub beta: f64,
+    /// ε of the viscosity.
+    #[serde(default = "default_eps")]
+    pub epsilon: f64,
+    /// Corrected gradient (16)–(17).
+    #[serde(default = "yes")]
+    pub corrected_gradient: bool,
+    /// σ_min(M) below which the plain gradient is used.
+    #[serde(default = "default_guard")]
+    pub guard: f64,
+}
+
+fn default_eta() -> f64 {
+    1.3
+}
+fn default_alpha() -> f64 {
+    1.0
+}
+fn default_beta() -> f64 {
+    2.0
+}
+fn default_eps() -> f64 {
+    0.01
+}
+fn default_guard() -> f64 {
+    0.3
+}
+
+impl Default for SphControl {
+    fn default() -> Self {
+        Self {
+            eta: default_eta(),
+            variable_h: true,
+            alpha: default_alpha(),
+            beta: default_beta(),
+            epsilon: default_eps(),
+            corrected_gradient: true,
+            guard: default_guard(),
+        }
+    }
+}
+
+/// `[neighbour]`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NeighbourControl {
+    /// `"grid"` (default) or `"rtree"`.
+    #[serde(default = "default_method")]
+    pub method: SearchMethod,
+    /// Verlet skin as a fraction of each particle's initial h (0: rebuild every step).
+    #[serde(default)]
+    pub skin: f64,
+}
+
+fn default_method() -> SearchMethod {
+    SearchMethod::Grid
+}
+
+impl Default for NeighbourControl {
+    fn default() -> Self {
+        Self {
+            method: SearchMethod::Grid,
+            skin: 0.0,
+        }
+    }
+}
+
+/// `[parallel]`.
+#[derive(Clone, Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct ParallelControl {
+    /// `"static"` or `"dynamic"` (default).
+    #[serde(default)]
+    pub schedule: Option<Schedule>,
+}
+
+/// `[[material]]`: one flat table; `model` says which keys apply.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MaterialSpec {
+    /// Name regions refer to.
+    pub name: String,
+    /// `"ideal_gas"` (SPH), `"elastic"` or `"drucker_prager"` (PD soil).
+    pub model: String,
+    /// Reference density ρ⁰ (kg/m³).
+    pub density: f64,
+    /// Ideal gas: adiabatic index γ.
+    #[serde(default)]
+    pub gamma: Option<f64>,
+    /// Ideal gas: specific internal energy e₀ (J/kg).
+    #[serde(default)]
+    pub energy: Option<f64>,
+    /// Ideal gas: initial pressure (Pa), alternative to `energy`.
+    #[serde(default)]
+    pub pressure: Option<f64>,
+    /// Soil: Young's modulus E (Pa).
+    #[serde(default)]
+    pub youngs_modulus: Option<f64>,
+    /// Soil: Poisson's ratio ν.
+    #[serde(default)]
+    pub poisson_ratio: Option<f64>,
+    /// Soil: effective cohesion c′ (Pa).
+    #[serde(default)]
+    pub cohesion: Option<f64>,
+    /// Soil: friction angle φ′ (degrees).
+    #[serde(default)]
+    pub friction_angle: Option<f64>,
+    /// Soil: dilation angle ψ′ (degrees).
+    #[serde(default)]
+    pub dilation_angle: Option<f64>,
+    /// Soil: β of Eq. (26), in [−1, 1].
+    #[serde(default)]
+    pub beta: Option<f64>,
+    /// Soil: linear hardening modulus of c′ (Pa).
+    #[serde(default)]
+    pub hardening_cohesion: Option<f64>,
+    /// Soil: linear hardening modulus of φ′ (rad per unit plastic multiplier).
+    #[serde(default)]
+    pub hardening_friction: Option<f64>,
+    /// Soil: linear hardening modulus of ψ′.
+    #[serde(default)]
+    pub hardening_dilation: Option<f64>,
+    /// Soil: compaction exponent n of K_t = K₀ J⁻ⁿ (0 switches compaction off).
+    #[serde(default)]
+    pub compaction_exponent: Option<f64>,
+    /// Soil: J below which the compaction stiffening is frozen.
+    #[serde(default)]
+    pub compaction_j_min: Option<f64>,
+    /// Soil: bond critical stretch s_c.
+    #[serde(default)]
+    pub critical_stretch: Option<f64>,
+    /// Soil: energy release rate G_c (J/m²), alternative to `critical_stretch`.
+    #[serde(default)]
+    pub energy_release_rate: Option<f64>,
+    /// Soil: horizon δ = m Δx, this is m.
+    #[serde(default)]
+    pub horizon_factor: Option<f64>,
+    /// Soil: influence function `"constant"`, `"linear"` (1 − r/δ) or `"inverse"` (δ/r).
+    #[serde(default)]
+    pub influence: Option<String>,
+    /// Soil: artificial-viscosity quadratic coefficient C_q.
+    #[serde(default)]
+    pub viscosity_quadratic: Option<f64>,
+    /// Soil: artificial-viscosity linear coefficient C_l.
+    #[serde(default)]
+    pub viscosity_linear: Option<f64>,
+    /// Soil: zero-energy-mode stabilisation coefficient (0: off).
+    #[serde(default)]
+    pub stabilisation: Option<f64>,
+}
+
+/// `[[region]]`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RegionSpec {
+    /// Material name.
+    pub material: String,
+    /// `"box"`, `"sphere"` or `"cylinder"`.
+    pub shape: String,
+    /// Box corner.
+    #[serde(default)]
+    pub min: Option<Vec<f64>>,
+    /// Box corner.
+    #[serde(default)]
+    pub max: Option<Vec<f64>>,
+    /// Sphere/cylinder centre.
+    #[serde(default)]
+    pub center: Option<Vec<f64>>,
+    /// Sphere/cylinder radius.
+    #[serde(default)]
+    pub radius: Option<f64>,
+    /// Cylinder length.
+    #[serde(default)]
+    pub length: Option<f64>,
+    /// Cylinder axis (0, 1, 2).
+    #[serde(default)]
+    pub axis: Option<usize>,
+    /// Lattice spacing Δx (m). Required for `mode = "fill"`.
+    #[serde(default)]
+    pub spacing: Option<f64>,
+    /// `"nodes"` (default) or `"cells"`.
+    #[serde(default)]
+    pub lattice: Option<Lattice>,
+    /// `"fill"` (default): remove earlier particles inside the shape and fill it;
+    /// `"modify"`: change the initial fields of the particles already inside.
+    #[serde(default)]
+    pub mode: Option<String>,
+    /// Initial velocity.
+    #[serde(default)]
+    pub velocity: Option<Vec<f64>>,
+    /// Gas: initial specific internal energy (J/kg), overriding the material's.
+    #[serde(default)]
+    pub energy: Option<f64>,
+    /// Gas: initial pressure (Pa), overriding the material's.
+    #[serde(default)]
+    pub pressure: Option<f64>,
+    /// Gas (`modify` only): total internal energy (J) shared by mass among the particles
+    /// inside.
+    #[serde(default)]
+    pub total_energy: Option<f64>,
+    /// Gas: initial density overriding the material's (kg/m³).
+    #[serde(default)]
+    pub density: Option<f64>,
+}
+
+impl Case {
+    /// Parses a case from TOML text, applying `--set` overrides first. `file` is used in
+    /// messages.
+    pub fn from_str_with(file: &str, text: &str, overrides: &[String]) -> Result<Case> {
+        let table: toml::Table = text.parse().map_err(|e: toml::de::Error| Error::Case {
+            file: file.into(),
+            message: one_line(&e.to_string()),
+        })?;
+        let mut tree = toml::Value::Table(table);
+        for o in overrides {
+            apply_override(&mut tree, o).map_err(|m| Error::Case {
+                file: file.into(),
+                message: m,
+            })?;
+        }
+        let case: Case = tree.try_into().map_err(|e: toml::de::Error| Error::Case {
+            file: file.into(),
+            message: one_line(&e.to_string()),
+        })?;
+        case.validate(file)?;
+        Ok(case)
+    }
+
+    /// Reads and parses a case file.
+    pub fn load(path: &std::path::Path, overrides: &[String]) -> Result<Case> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| Error::Case {
+            file: file.clone(),
+            message: format!("cannot read the case file: {e}"),
+        })?;
+        Self::from_str_with(&file, &text, overrides)
+    }
+
+    /// Checks every value against its allowed range.
+    pub fn validate(&self, file: &str) -> Result<()> {
+        let bad = |k: &str, v: &dyn std::fmt::Display, e: &str| Err(Error::invalid(file, k, v, e));
+        if self.version != VERSION {
+            return bad(
+                "version",
+                &self.version,
+                "is not supported (this build reads version 1)",
+            );
+        }
+        if !(1..=3).contains(&self.dimension) {
+            return bad("dimension", &self.dimension, "must be 1, 2 or 3");
+        }
+        if self.precision != "f64" && self.precision != "f32" {
+            return bad(
+                "precision",
+                &format!("{:?}", self.precision),
+                "must be \"f32\" or \"f64\"",
+            );
+        }
+        let t = &self.time;
+        if !(t.dt > 0.0 && t.dt.is_finite()) {
+            return bad("time.dt", &t.dt, "must be > 0");
+        }
+        if !(t.end >= 0.0 && t.end.is_finite()) {
+            return bad("time.end", &t.end, "must be ≥ 0");
+        }
+        if !(t.cfl > 0.0 && t.cfl <= 1.0) {
+            return bad("time.cfl", &t.cfl, "must be in (0, 1]");
+        }
+        if t.end / t.dt > 1e9 {
+            return bad("time.dt", &t.dt, "gives more than 10⁹ steps to time.end");
+        }
+        if !(self.output.interval >= 0.0) {
+            return bad("output.interval", &self.output.interval, "must be ≥ 0");
+        }
+        let s = &self.sph;
+        if !(s.eta > 0.5 && s.eta <= 3.0) {
+            return bad("sph.eta", &s.eta, "must be in (0.5, 3]");
+        }
+        for (k, v) in [
+            ("sph.alpha", s.alpha),
+            ("sph.beta", s.beta),
+            ("sph.epsilon", s.epsilon),
+            ("sph.guard", s.guard),
+        ] {
+            if !(v >= 0.0 && v.is_finite()) {
+                return bad(k, &v, "must be ≥ 0");
+            }
+        }
+        if !(self.neighbour.skin >= 0.0 && self.neighbour.skin <= 2.0) {
+            return bad(
+                "neighbour.skin",
+                &self.neighbour.skin,
+                "must be in [0, 2] (a fraction of h)",
+            );
+        }
+        if self.materials.is_empty() {
+            return Err(Error::Case {
+                file: file.into(),
+                message: "no [[material]] is given".into(),
+            });
+        }
+        for (m, mat) in self.materials.iter().enumerate() {
+            crate::setup::validate_material(file, m, mat)?;
+        }
+        if self.regions.is_empty() {
+            return Err(Error::Case {
+                file: file.into(),
+                message: "no [[region]] is given".into(),
+            });
+        }
+        for (r, reg) in self.regions.iter().enumerate() {
+            self.validate_region(file, r, reg)?;
+        }
+        Ok(())
+    }
+
+    fn validate_region(&self, file: &str, r: usize, reg: &RegionSpec) -> Result<()> {
+        let key = |k: &str| format!("region[{r}].{k}");
+        let bad =
+            |k: &str, v: &dyn std::fmt::Display, e: &str| Err(Error::invalid(file, key(k), v, e));
+        let d = self.dimension;
+        if !self.materials.iter().any(|m| m.name == reg.material) {
+            let names: Vec<_> = self.materials.iter().map(|m| m.name.as_str()).collect();
+            return bad(
+                "material",
+                &format!("{:?}", reg.material),
+                &format!("is not a material of this case (one of {names:?})"),
+            );
+        }
+        let mode = reg.mode.as_deref().unwrap_or("fill");
+        if mode != "fill" && mode != "modify" {
+            return bad(
+                "mode",
+                &format!("{mode:?}"),
+                "must be \"fill\" or \"modify\"",
+            );
+        }
+        let vec_ok = |k: &str, v: &Option<Vec<f64>>| -> Result<()> {
+            if let Some(v) = v {
+                if v.len() != d {
+                    return Err(Error::invalid(
+                        file,
+                        key(k),
+                        format!("{v:?}"),
+                        format!("must have {d} components (dimension = {d})"),
+                    ));
+                }
+                if v.iter().any(|x| !x.is_finite()) {
+                    return Err(Error::invalid(
+                        file,
+                        key(k),
+                        format!("{v:?}"),
+                        "must be finite",
+                    ));
+                }
+            }
+            Ok(())
+        };
+        vec_ok("min", &reg.min)?;
+        vec_ok("max", &reg.max)?;
+        vec_ok("center", &reg.center)?;
+        vec_ok("velocity", &reg.velocity)?;
+        let shape = self.region_shape(file, r)?;
+        if mode == "fill" {
+            let Some(dx) = reg.spacing else {
+                return bad("spacing", &"(missing)", "is required for mode = \"fill\"");
+            };
+            if !(dx > 0.0 && dx.is_finite()) {
+                return bad("spacing", &dx, "must be > 0");
+            }
+            let est = shape.lattice_estimate(d, dx);
+            if est > 2e8 {
+                return bad(
+                    "spacing",
+                    &dx,
+                    &format!(
+                        "would generate about {est:.3e} particles (≈ {:.1} GB); the limit is 2·10⁸",
+                        est * 600.0 / 1e9
+                    ),
+                );
+            }
+            let lat = reg.lattice.unwrap_or(Lattice::Nodes);
+            let n = match d {
+                1 => shape.lattice::<f64, 1>(dx, lat).len(),
+                2 => shape.lattice::<f64, 2>(dx, lat).len(),
+                _ => shape.lattice::<f64, 3>(dx, lat).len(),
+            };
+            if n == 0 {
+                return bad(
+                    "spacing",
+                    &dx,
+                    "leaves the region empty (no lattice point inside the shape)",
+                );
+            }
+        }
+        for (k, v) in [
+            ("energy", reg.energy),
+            ("pressure", reg.pressure),
+            ("total_energy", reg.total_energy),
+            ("density", reg.density),
+        ] {
+            if let Some(v) = v {
+                if !(v >= 0.0 && v.is_finite()) {
+                    return bad(k, &v, "must be ≥ 0");
+                }
+            }
+        }
+        if reg.density == Some(0.0) {
+            return bad("density", &0.0, "must be > 0");
+        }
+        Ok(())
+    }
+
+    /// The shape of region `r` (validated).
+    pub fn region_shape(&self, file: &str, r: usize) -> Result<Shape> {
+        let reg = &self.regions[r];
+        let key = |k: &str| format!("region[{r}].{k}");
+        let need_v = |k: &str, v: &Option<Vec<f64>>| -> Result<Vec<f64>> {
+            v.clone().ok_or_else(|| {
+                Error::invalid(
+                    file,
+                    key(k),
+                    "(missing)",
+                    format!("is required for shape = {:?}", reg.shape),
+                )
+            })
+        };
+        let need_f = |k: &str, v: Option<f64>| -> Result<f64> {
+            let x = v.ok_or_else(|| {
+                Error::invalid(
+                    file,
+                    key(k),
+                    "(missing)",
+                    format!("is required for shape = {:?}", reg.shape),
+                )
+            })?;
+            if !(x > 0.0 && x.is_finite()) {
+                return Err(Error::invalid(file, key(k), x, "must be > 0"));
+            }
+            Ok(x)
+        };
+        match reg.shape.as_str() {
+            "box" => {
+                let min = need_v("min", &reg.min)?;
+                let max = need_v("max", &reg.max)?;
+                for k in 0..min.len().min(max.len()) {
+                    if !(max[k] >= min[k]) {
+                        return Err(Error::invalid(
+                            file,
+                            key("max"),
+                            format!("{max:?}"),
+                            format!("must be ≥ min = {min:?} in every component"),
+                        ));
+                    }
+                }
+                Ok(Shape::Box { min, max })
+            }
+            "sphere" => Ok(Shape::Sphere {
+                center: need_v("center", &reg.center)?,
+                radius: need_f("radius", reg.radius)?,
+            }),
+            "cylinder" => {
+                let axis = reg.axis.unwrap_or(self.dimension - 1);
+                if axis >= self.dimension {
+                    return Err(Error::invalid(
+                        file,
+                        key("axis"),
+                        axis,
+                        format!("must be < dimension = {}", self.dimension),
+                    ));
+                }
+                Ok(Shape::Cylinder {
+                    center: need_v("center", &reg.center)?,
+                    radius: need_f("radius", reg.radius)?,
+                    length: need_f("length", reg.length)?,
+                    axis,
+                })
+            }
+            other => Err(Error::invalid(
+                file,
+                key("shape"),
+                format!("{other:?}"),
+                "must be \"box\", \"sphere\" or \"cylinder\"",
+            )),
+        }
+    }
+}
+
+/// Applies one `key=value` override to a parsed case. Keys are dotted paths; a number
+/// indexes an array of tables (`region.0.spacing=0.002`, `time.end=1e-5`). The value is read
+/// as a TOML value (`1e-5`, `true`, `[0.0, 1.0]`, `"rtree"`), or as a bare string.
+pub fn apply_override(tree: &mut toml::Value, set: &str) -> std::result::Result<(), String> {
+    let (key, value) = set
+        .split_once('=')
+        .ok_or_else(|| format!("--set {set:?}: expected key=value"))?;
+    let key = key.trim();
+    let value = value.trim();
+    let parsed: toml::Value = match format!("v = {value}").parse::<toml::Table>() {
+        Ok(mut t) => t.remove("v").unwrap(),
+        Err(_) => toml::Value::String(value.to_string()),
+    };
+    let parts: Vec<&str> = key.split('.').collect();
+    if parts.iter().any(|p| p.is_empty()) {
+        return Err(format!("--set {set:?}: empty key segment"));
+    }
+    let mut cur: &mut toml::Value = tree;
+    for (n, part) in parts.iter().enumerate() {
+        let last = n + 1 == parts.len();
+        match cur {
+            toml::Value::Table(t) => {
+                if last {
+                    t.insert(part.to_string(), parsed);
+                    return Ok(());
+                }
+                cur = t
+                    .entry(part.to_string())
+                    .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            }
+            toml::Value::Array(a) => {
+                let i: usize = part.parse().map_err(|_| {
+                    format!("--set {key}: {part:?} must be an index into the array")
+                })?;
+                let len = a.len();
+                let slot = a.get_mut(i).ok_or_else(|| {
+                    format!("--set {key}: index {i} is out of range (the array has {len} entries)")
+                })?;
+                if last {
+                    *slot = parsed;
+                    return Ok(());
+                }
+                cur = slot;
+            }
+            _ => return Err(format!("--set {key}: {part:?} is not inside a table")),
+        }
+    }
+    Ok(())
+}
+
+fn one_line(s: &str) -> String {
+    s.split_whitespace().collect::<Vec<_>>().join(" ")
+}

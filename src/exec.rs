@@ -1,0 +1,194 @@
+//! Serial and rayon backends behind one loop body.
+//!
+//! Every kernel is a *gather*: particle `i` computes its own output slot from read-only
+//! inputs, so the result does not depend on how the index range is split among threads.
+//! Reductions are done in fixed-size chunks whose partial sums are combined in chunk order,
+//! so they too are bitwise identical for any thread count and for the serial build.
+
+use std::sync::atomic::{AtomicU8, Ordering};
+
+/// How a parallel loop hands particles to threads.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Schedule {
+    /// Fixed contiguous chunks, one run of chunks per thread (OpenMP `schedule(static)`).
+    Static,
+    /// Small blocks taken by work stealing (OpenMP `schedule(dynamic)`).
+    Dynamic,
+}
+
+static SCHEDULE: AtomicU8 = AtomicU8::new(1);
+
+/// Sets the process-wide schedule (the `--schedule` option). Results do not depend on it.
+pub fn set_schedule(s: Schedule) {
+    SCHEDULE.store(
+        match s {
+            Schedule::Static => 0,
+            Schedule::Dynamic => 1,
+        },
+        Ordering::Relaxed,
+    );
+}
+
+/// The schedule in force (default: dynamic).
+pub fn schedule() -> Schedule {
+    match SCHEDULE.load(Ordering::Relaxed) {
+        0 => Schedule::Static,
+        _ => Schedule::Dynamic,
+    }
+}
+
+/// Block length of the dynamic schedule and of ordered reductions.
+pub const BLOCK: usize = 256;
+
+/// Number of worker threads the loops run on (1 in the serial build).
+pub fn num_threads() -> usize {
+    #[cfg(feature = "rayon")]
+    {
+        rayon::current_num_threads()
+    }
+    #[cfg(not(feature = "rayon"))]
+    {
+        1
+    }
+}
+
+/// Runs `f(i, &mut out[i])` for every `i`, in parallel when the `rayon` feature is on.
+pub fn for_each_mut<O, F>(out: &mut [O], f: F)
+where
+    O: Send,
+    F: Fn(usize, &mut O) + Sync + Send,
+{
+    #[cfg(feature = "rayon")]
+    {
+        use rayon::prelude::*;
+        let n = out.len();
+        let chunk = match schedule() {
+            Schedule::Static => n.div_ceil(num_threads().max(1)).max(1),
+            Schedule::Dynamic => BLOCK,
+        };
+        out.par_chunks_mut(chunk)
+            .enumerate()
+            .for_each(|(c, block)| {
+                let base = c * chunk;
+                for (k, o) in block.iter_mut().enumerate() {
+                    f(base + k, o);
+                }
+            });
+    }
+    #[cfg(not(feature = "rayon"))]
+    {
+        for (i, o) in out.iter_mut().enumerate() {
+            f(i, o);
+        }
+    }
+}
+
+/// Runs `f(i, &mut a[i], &mut b[i])` for every `i` (two output arrays of equal length).
+pub fn for_each_mut2<A, B, F>(a: &mut [A], b: &mut [B], f: F)
+where
+    A: Send,
+    B: Send,
+    F: Fn(usize, &mut A, &mut B) + Sync + Send,
+{
+    assert_eq!(a.len(), b.len());
+    #[cfg(feature = "rayon")]
+    {
+        use rayon::prelude::*;
+        let n = a.len();
+        let chunk = match schedule() {
+            Schedule::Static => n.div_ceil(num_threads().max(1)).max(1),
+            Schedule::Dynamic => BLOCK,
+        };
+        a.par_chunks_mut(chunk)
+            .zip(b.par_chunks_mut(chunk))
+            .enumerate()
+            .for_each(|(c, (ba, bb))| {
+                let base = c * chunk;
+                for (k, (oa, ob)) in ba.iter_mut().zip(bb.iter_mut()).enumerate() {
+                    f(base + k, oa, ob);
+                }
+            });
+    }
+    #[cfg(not(feature = "rayon"))]
+    {
+        for (i, (oa, ob)) in a.iter_mut().zip(b.iter_mut()).enumerate() {
+            f(i, oa, ob);
+        }
+    }
+}
+
+/// Deterministic parallel sum of `f(i)` for `i in 0..n` over an accumulator type `A`:
+/// fixed blocks of [`BLOCK`] indices are summed in order, then the block sums in order.
+pub fn sum_ordered<A, F>(n: usize, zero: A, f: F) -> A
+where
+    A: Copy + Send + Sync + std::ops::Add<Output = A>,
+    F: Fn(usize) -> A + Sync + Send,
+{
+    let nblocks = n.div_ceil(BLOCK);
+    let block_sum = |b: usize| {
+        let mut s = zero;
+        for i in b * BLOCK..((b + 1) * BLOCK).min(n) {
+            s = s + f(i);
+        }
+        s
+    };
+    #[cfg(feature = "rayon")]
+    let partial: Vec<A> = {
+        use rayon::prelude::*;
+        (0..nblocks).into_par_iter().map(block_sum).collect()
+    };
+    #[cfg(not(feature = "rayon"))]
+    let partial: Vec<A> = (0..nblocks).map(block_sum).collect();
+    partial.into_iter().fold(zero, |a, b| a + b)
+}
+
+/// Deterministic parallel maximum of `f(i)` (NaN-propagating: a NaN anywhere gives NaN).
+pub fn max_ordered<F>(n: usize, f: F) -> f64
+where
+    F: Fn(usize) -> f64 + Sync + Send,
+{
+    let m = |a: f64, b: f64| {
+        if a.is_nan() || b.is_nan() {
+            f64::NAN
+        } else {
+            a.max(b)
+        }
+    };
+    let nblocks = n.div_ceil(BLOCK);
+    let block_max = |b: usize| {
+        let mut s = f64::NEG_INFINITY;
+        for i in b * BLOCK..((b + 1) * BLOCK).min(n) {
+            s = m(s, f(i));
+        }
+        s
+    };
+    #[cfg(feature = "rayon")]
+    let partial: Vec<f64> = {
+        use rayon::prelude::*;
+        (0..nblocks).into_par_iter().map(block_max).collect()
+    };
+    #[cfg(not(feature = "rayon"))]
+    let partial: Vec<f64> = (0..nblocks).map(block_max).collect();
+    partial.into_iter().fold(f64::NEG_INFINITY, m)
+}
+
+/// Runs `f` on a pool of `threads` workers (ignored in the serial build).
+pub fn with_threads<R: Send, F: FnOnce() -> R + Send>(threads: Option<usize>, f: F) -> R {
+    #[cfg(feature = "rayon")]
+    {
+        if let Some(n) = threads {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(n.max(1))
+                .build()
+                .expect("thread pool");
+            return pool.install(f);
+        }
+        f()
+    }
+    #[cfg(not(feature = "rayon"))]
+    {
+        let _ = threads;
+        f()
+    }
+}

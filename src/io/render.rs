@@ -1,0 +1,1161 @@
+//! Self-contained PNG figures: a coloured cross-section scatter plot with a colour bar, and a
+//! line plot (e.g. speed-up or efficiency against threads).
+//!
+//! Everything is drawn by a tiny rasteriser into an RGB buffer, with a built-in 5×7 bitmap
+//! font (printable ASCII plus `µ`, `°`), and encoded as PNG with `flate2`. No system fonts and
+//! no external programs are needed. Characters outside the font are drawn as `?`.
+
+use super::atomic::write_atomic;
+use super::OutputError;
+use std::io::{self, Write};
+use std::path::Path;
+
+/// Pixel size `(width, height)` of [`render_scatter_png`] images.
+pub const SCATTER_SIZE: (u32, u32) = (1000, 800);
+/// Pixel size `(width, height)` of [`render_lines_png`] images.
+pub const LINES_SIZE: (u32, u32) = (900, 650);
+
+type Rgb = [u8; 3];
+const WHITE: Rgb = [255, 255, 255];
+const BLACK: Rgb = [0, 0, 0];
+const GRID: Rgb = [225, 225, 225];
+const NAN_GREY: Rgb = [150, 150, 150];
+/// Series colours of [`render_lines_png`] (matplotlib's "tab10").
+const PALETTE: [Rgb; 8] = [
+    [31, 119, 180],
+    [255, 127, 14],
+    [44, 160, 44],
+    [214, 39, 40],
+    [148, 103, 189],
+    [140, 86, 75],
+    [227, 119, 194],
+    [127, 127, 127],
+];
+
+// ---------------------------------------------------------------------------------------------
+// Font
+
+/// Classic 5×7 font for ASCII 0x20..=0x7E: five columns per glyph, bit 0 = top row.
+const FONT: [[u8; 5]; 95] = [
+    [0x00, 0x00, 0x00, 0x00, 0x00], // ' '
+    [0x00, 0x00, 0x5f, 0x00, 0x00], // !
+    [0x00, 0x07, 0x00, 0x07, 0x00], // "
+    [0x14, 0x7f, 0x14, 0x7f, 0x14], // #
+    [0x24, 0x2a, 0x7f, 0x2a, 0x12], // $
+    [0x23, 0x13, 0x08, 0x64, 0x62], // %
+    [0x36, 0x49, 0x55, 0x22, 0x50], // &
+    [0x00, 0x05, 0x03, 0x00, 0x00], // '
+    [0x00, 0x1c, 0x22, 0x41, 0x00], // (
+    [0x00, 0x41, 0x22, 0x1c, 0x00], // )
+    [0x14, 0x08, 0x3e, 0x08, 0x14], // *
+    [0x08, 0x08, 0x3e, 0x08, 0x08], // +
+    [0x00, 0x50, 0x30, 0x00, 0x00], // ,
+    [0x08, 0x08, 0x08, 0x08, 0x08], // -
+    [0x00, 0x60, 0x60, 0x00, 0x00], // .
+    [0x20, 0x10, 0x08, 0x04, 0x02], // /
+    [0x3e, 0x51, 0x49, 0x45, 0x3e], // 0
+    [0x00, 0x42, 0x7f, 0x40, 0x00], // 1
+    [0x42, 0x61, 0x51, 0x49, 0x46], // 2
+    [0x21, 0x41, 0x45, 0x4b, 0x31], // 3
+    [0x18, 0x14, 0x12, 0x7f, 0x10], // 4
+    [0x27, 0x45, 0x45, 0x45, 0x39], // 5
+    [0x3c, 0x4a, 0x49, 0x49, 0x30], // 6
+    [0x01, 0x71, 0x09, 0x05, 0x03], // 7
+    [0x36, 0x49, 0x49, 0x49, 0x36], // 8
+    [0x06, 0x49, 0x49, 0x29, 0x1e], // 9
+    [0x00, 0x36, 0x36, 0x00, 0x00], // :
+    [0x00, 0x56, 0x36, 0x00, 0x00], // ;
+    [0x08, 0x14, 0x22, 0x41, 0x00], // <
+    [0x14, 0x14, 0x14, 0x14, 0x14], // =
+    [0x00, 0x41, 0x22, 0x14, 0x08], // >
+    [0x02, 0x01, 0x51, 0x09, 0x06], // ?
+    [0x32, 0x49, 0x79, 0x41, 0x3e], // @
+    [0x7e, 0x11, 0x11, 0x11, 0x7e], // A
+    [0x7f, 0x49, 0x49, 0x49, 0x36], // B
+    [0x3e, 0x41, 0x41, 0x41, 0x22], // C
+    [0x7f, 0x41, 0x41, 0x22, 0x1c], // D
+    [0x7f, 0x49, 0x49, 0x49, 0x41], // E
+    [0x7f, 0x09, 0x09, 0x09, 0x01], // F
+    [0x3e, 0x41, 0x49, 0x49, 0x7a], // G
+    [0x7f, 0x08, 0x08, 0x08, 0x7f], // H
+    [0x00, 0x41, 0x7f, 0x41, 0x00], // I
+    [0x20, 0x40, 0x41, 0x3f, 0x01], // J
+    [0x7f, 0x08, 0x14, 0x22, 0x41], // K
+    [0x7f, 0x40, 0x40, 0x40, 0x40], // L
+    [0x7f, 0x02, 0x0c, 0x02, 0x7f], // M
+    [0x7f, 0x04, 0x08, 0x10, 0x7f], // N
+    [0x3e, 0x41, 0x41, 0x41, 0x3e], // O
+    [0x7f, 0x09, 0x09, 0x09, 0x06], // P
+    [0x3e, 0x41, 0x51, 0x21, 0x5e], // Q
+    [0x7f, 0x09, 0x19, 0x29, 0x46], // R
+    [0x46, 0x49, 0x49, 0x49, 0x31], // S
+    [0x01, 0x01, 0x7f, 0x01, 0x01], // T
+    [0x3f, 0x40, 0x40, 0x40, 0x3f], // U
+    [0x1f, 0x20, 0x40, 0x20, 0x1f], // V
+    [0x3f, 0x40, 0x38, 0x40, 0x3f], // W
+    [0x63, 0x14, 0x08, 0x14, 0x63], // X
+    [0x07, 0x08, 0x70, 0x08, 0x07], // Y
+    [0x61, 0x51, 0x49, 0x45, 0x43], // Z
+    [0x00, 0x7f, 0x41, 0x41, 0x00], // [
+    [0x02, 0x04, 0x08, 0x10, 0x20], // backslash
+    [0x00, 0x41, 0x41, 0x7f, 0x00], // ]
+    [0x04, 0x02, 0x01, 0x02, 0x04], // ^
+    [0x40, 0x40, 0x40, 0x40, 0x40], // _
+    [0x00, 0x01, 0x02, 0x04, 0x00], // `
+    [0x20, 0x54, 0x54, 0x54, 0x78], // a
+    [0x7f, 0x48, 0x44, 0x44, 0x38], // b
+    [0x38, 0x44, 0x44, 0x44, 0x20], // c
+    [0x38, 0x44, 0x44, 0x48, 0x7f], // d
+    [0x38, 0x54, 0x54, 0x54, 0x18], // e
+    [0x08, 0x7e, 0x09, 0x01, 0x02], // f
+    [0x0c, 0x52, 0x52, 0x52, 0x3e], // g
+    [0x7f, 0x08, 0x04, 0x04, 0x78], // h
+    [0x00, 0x44, 0x7d, 0x40, 0x00], // i
+    [0x20, 0x40, 0x44, 0x3d, 0x00], // j
+    [0x7f, 0x10, 0x28, 0x44, 0x00], // k
+    [0x00, 0x41, 0x7f, 0x40, 0x00], // l
+    [0x7c, 0x04, 0x18, 0x04, 0x78], // m
+    [0x7c, 0x08, 0x04, 0x04, 0x78], // n
+    [0x38, 0x44, 0x44, 0x44, 0x38], // o
+    [0x7c, 0x14, 0x14, 0x14, 0x08], // p
+    [0x08, 0x14, 0x14, 0x18, 0x7c], // q
+    [0x7c, 0x08, 0x04, 0x04, 0x08], // r
+    [0x48, 0x54, 0x54, 0x54, 0x20], // s
+    [0x04, 0x3f, 0x44, 0x40, 0x20], // t
+    [0x3c, 0x40, 0x40, 0x20, 0x7c], // u
+    [0x1c, 0x20, 0x40, 0x20, 0x1c], // v
+    [0x3c, 0x40, 0x30, 0x40, 0x3c], // w
+    [0x44, 0x28, 0x10, 0x28, 0x44], // x
+    [0x0c, 0x50, 0x50, 0x50, 0x3c], // y
+    [0x44, 0x64, 0x54, 0x4c, 0x44], // z
+    [0x00, 0x08, 0x36, 0x41, 0x00], // {
+    [0x00, 0x00, 0x7f, 0x00, 0x00], // |
+    [0x00, 0x41, 0x36, 0x08, 0x00], // }
+    [0x10, 0x08, 0x08, 0x10, 0x08], // ~
+];
+/// `µ` with a descender (bit 7 = the row below the baseline).
+const GLYPH_MU: [u8; 5] = [0xfc, 0x40, 0x40, 0x20, 0x7c];
+/// `°`.
+const GLYPH_DEGREE: [u8; 5] = [0x00, 0x06, 0x09, 0x09, 0x06];
+
+/// Converts 8 rows of 5 pixels (bit 4 = leftmost column) into the column format of [`FONT`].
+const fn from_rows(rows: [u8; 8]) -> [u8; 5] {
+    let mut cols = [0u8; 5];
+    let mut r = 0;
+    while r < 8 {
+        let mut c = 0;
+        while c < 5 {
+            if rows[r] & (0x10 >> c) != 0 {
+                cols[c] |= 1 << r;
+            }
+            c += 1;
+        }
+        r += 1;
+    }
+    cols
+}
+
+/// Lower-case letters with real descenders (row 7), replacing the cramped classic ones.
+const GLYPH_G: [u8; 5] = from_rows([0, 0, 0x0f, 0x11, 0x11, 0x0f, 0x01, 0x0e]);
+const GLYPH_J: [u8; 5] = from_rows([0x02, 0, 0x06, 0x02, 0x02, 0x02, 0x12, 0x0c]);
+const GLYPH_P: [u8; 5] = from_rows([0, 0, 0x1e, 0x11, 0x11, 0x1e, 0x10, 0x10]);
+const GLYPH_Q: [u8; 5] = from_rows([0, 0, 0x0f, 0x11, 0x11, 0x0f, 0x01, 0x01]);
+const GLYPH_Y: [u8; 5] = from_rows([0, 0, 0x11, 0x11, 0x11, 0x0f, 0x01, 0x0e]);
+
+fn glyph(c: char) -> [u8; 5] {
+    match c {
+        'g' => GLYPH_G,
+        'j' => GLYPH_J,
+        'p' => GLYPH_P,
+        'q' => GLYPH_Q,
+        'y' => GLYPH_Y,
+        ' '..='~' => FONT[c as usize - 0x20],
+        'µ' | 'μ' => GLYPH_MU,
+        '°' => GLYPH_DEGREE,
+        '²' => FONT['2' as usize - 0x20],
+        '³' => FONT['3' as usize - 0x20],
+        '−' | '–' | '—' => FONT['-' as usize - 0x20],
+        _ => FONT['?' as usize - 0x20],
+    }
+}
+
+/// Horizontal advance of one character at `scale` (5 columns + 1 gap).
+fn advance(scale: i32) -> i32 {
+    6 * scale
+}
+
+/// Width in pixels of `s` drawn at `scale`.
+fn text_width(s: &str, scale: i32) -> i32 {
+    let n = s.chars().count() as i32;
+    if n == 0 {
+        0
+    } else {
+        n * advance(scale) - scale
+    }
+}
+
+/// Height in pixels of a line of text at `scale` (7 rows; descenders go one row lower).
+fn text_height(scale: i32) -> i32 {
+    7 * scale
+}
+
+#[derive(Clone, Copy)]
+enum Align {
+    Start,
+    Center,
+    End,
+}
+
+// ---------------------------------------------------------------------------------------------
+// Canvas
+
+struct Canvas {
+    w: i32,
+    h: i32,
+    px: Vec<u8>,
+    /// Drawing is restricted to `[x0, x1) × [y0, y1)`.
+    clip: (i32, i32, i32, i32),
+}
+
+impl Canvas {
+    fn new(w: u32, h: u32) -> Self {
+        let (w, h) = (w as i32, h as i32);
+        Canvas {
+            w,
+            h,
+            px: vec![255; (w * h * 3) as usize],
+            clip: (0, 0, w, h),
+        }
+    }
+
+    fn set_clip(&mut self, x0: i32, y0: i32, x1: i32, y1: i32) {
+        self.clip = (x0.max(0), y0.max(0), x1.min(self.w), y1.min(self.h));
+    }
+
+    fn reset_clip(&mut self) {
+        self.clip = (0, 0, self.w, self.h);
+    }
+
+    fn put(&mut self, x: i32, y: i32, c: Rgb) {
+        let (x0, y0, x1, y1) = self.clip;
+        if x >= x0 && x < x1 && y >= y0 && y < y1 {
+            let i = ((y * self.w + x) * 3) as usize;
+            self.px[i..i + 3].copy_from_slice(&c);
+        }
+    }
+
+    fn fill_rect(&mut self, x0: i32, y0: i32, x1: i32, y1: i32, c: Rgb) {
+        for y in y0..y1 {
+            for x in x0..x1 {
+                self.put(x, y, c);
+            }
+        }
+    }
+
+    /// One-pixel outline of the rectangle with corners `(x0, y0)` and `(x1, y1)` inclusive.
+    fn rect_outline(&mut self, x0: i32, y0: i32, x1: i32, y1: i32, c: Rgb) {
+        self.fill_rect(x0, y0, x1 + 1, y0 + 1, c);
+        self.fill_rect(x0, y1, x1 + 1, y1 + 1, c);
+        self.fill_rect(x0, y0, x0 + 1, y1 + 1, c);
+        self.fill_rect(x1, y0, x1 + 1, y1 + 1, c);
+    }
+
+    /// Filled disk of diameter `d` centred at `(cx, cy)` (pixel centres at `+0.5`).
+    fn fill_disk(&mut self, cx: f64, cy: f64, d: f64, c: Rgb) {
+        let r = 0.5 * d.max(1.0);
+        let r2 = r * r;
+        let (xa, xb) = ((cx - r).floor() as i32, (cx + r).ceil() as i32);
+        let (ya, yb) = ((cy - r).floor() as i32, (cy + r).ceil() as i32);
+        let mut any = false;
+        for y in ya..=yb {
+            for x in xa..=xb {
+                let (dx, dy) = (x as f64 + 0.5 - cx, y as f64 + 0.5 - cy);
+                if dx * dx + dy * dy <= r2 {
+                    self.put(x, y, c);
+                    any = true;
+                }
+            }
+        }
+        if !any {
+            self.put(cx.floor() as i32, cy.floor() as i32, c);
+        }
+    }
+
+    /// Filled axis-aligned square of side `d` centred at `(cx, cy)`.
+    fn fill_square(&mut self, cx: f64, cy: f64, d: f64, c: Rgb) {
+        let d = d.max(1.0);
+        let x0 = (cx - 0.5 * d).round() as i32;
+        let y0 = (cy - 0.5 * d).round() as i32;
+        let n = d.round().max(1.0) as i32;
+        self.fill_rect(x0, y0, x0 + n, y0 + n, c);
+    }
+
+    /// Filled triangle (pointing up) or diamond of size `d` centred at `(cx, cy)`.
+    fn fill_polygon_marker(&mut self, cx: f64, cy: f64, d: f64, diamond: bool, c: Rgb) {
+        let r = 0.5 * d;
+        let (ya, yb) = ((cy - r).floor() as i32, (cy + r).ceil() as i32);
+        let (xa, xb) = ((cx - r).floor() as i32, (cx + r).ceil() as i32);
+        for y in ya..=yb {
+            for x in xa..=xb {
+                let (dx, dy) = (x as f64 + 0.5 - cx, y as f64 + 0.5 - cy);
+                let inside = if diamond {
+                    dx.abs() + dy.abs() <= r
+                } else {
+                    // Apex at the top, base at the bottom.
+                    dy <= r && dy >= -r && dx.abs() <= 0.5 * (dy + r)
+                };
+                if inside {
+                    self.put(x, y, c);
+                }
+            }
+        }
+    }
+
+    /// A line of the given width from `(x0, y0)` to `(x1, y1)`.
+    fn line(&mut self, x0: f64, y0: f64, x1: f64, y1: f64, width: f64, c: Rgb) {
+        let len = ((x1 - x0).powi(2) + (y1 - y0).powi(2)).sqrt();
+        let steps = (len * 2.0).ceil().max(1.0) as usize;
+        for i in 0..=steps {
+            let t = i as f64 / steps as f64;
+            self.fill_disk(x0 + t * (x1 - x0), y0 + t * (y1 - y0), width, c);
+        }
+    }
+
+    /// Draws `s` with its top-left corner at `(x, y)`.
+    fn text(&mut self, x: i32, y: i32, s: &str, scale: i32, c: Rgb) {
+        for (k, ch) in s.chars().enumerate() {
+            let gx = x + k as i32 * advance(scale);
+            for (col, bits) in glyph(ch).iter().enumerate() {
+                for row in 0..8 {
+                    if bits & (1 << row) != 0 {
+                        let px = gx + col as i32 * scale;
+                        let py = y + row * scale;
+                        self.fill_rect(px, py, px + scale, py + scale, c);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Draws `s` aligned horizontally and vertically relative to `(x, y)`.
+    #[allow(clippy::too_many_arguments)]
+    fn text_aligned(&mut self, x: i32, y: i32, s: &str, scale: i32, c: Rgb, h: Align, v: Align) {
+        let w = text_width(s, scale);
+        let hh = text_height(scale);
+        let x0 = match h {
+            Align::Start => x,
+            Align::Center => x - w / 2,
+            Align::End => x - w,
+        };
+        let y0 = match v {
+            Align::Start => y,
+            Align::Center => y - hh / 2,
+            Align::End => y - hh,
+        };
+        self.text(x0, y0, s, scale, c);
+    }
+
+    /// Draws `s` rotated 90° counter-clockwise (reading bottom to top), centred on `(cx, cy)`.
+    fn text_vertical(&mut self, cx: i32, cy: i32, s: &str, scale: i32, c: Rgb) {
+        let w = text_width(s, scale);
+        let x_left = cx - text_height(scale) / 2; // glyph top row maps to the left
+        let y_bottom = cy + w / 2;
+        for (k, ch) in s.chars().enumerate() {
+            let gy = y_bottom - k as i32 * advance(scale);
+            for (col, bits) in glyph(ch).iter().enumerate() {
+                for row in 0..8 {
+                    if bits & (1 << row) != 0 {
+                        let px = x_left + row * scale;
+                        let py = gy - (col as i32 + 1) * scale;
+                        self.fill_rect(px, py, px + scale, py + scale, c);
+                    }
+                }
+            }
+        }
+    }
+
+    fn is_background(&self, x: i32, y: i32) -> bool {
+        let i = ((y * self.w + x) * 3) as usize;
+        self.px[i..i + 3] == WHITE
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// PNG encoding
+
+fn crc32(chunks: &[&[u8]]) -> u32 {
+    static TABLE: std::sync::OnceLock<[u32; 256]> = std::sync::OnceLock::new();
+    let table = TABLE.get_or_init(|| {
+        let mut t = [0u32; 256];
+        for (n, e) in t.iter_mut().enumerate() {
+            let mut c = n as u32;
+            for _ in 0..8 {
+                c = if c & 1 != 0 {
+                    0xedb8_8320 ^ (c >> 1)
+                } else {
+                    c >> 1
+                };
+            }
+            *e = c;
+        }
+        t
+    });
+    let mut c = 0xffff_ffffu32;
+    for chunk in chunks {
+        for &b in *chunk {
+            c = table[((c ^ b as u32) & 0xff) as usize] ^ (c >> 8);
+        }
+    }
+    c ^ 0xffff_ffff
+}
+
+fn write_chunk(w: &mut dyn Write, kind: &[u8; 4], data: &[u8]) -> io::Result<()> {
+    w.write_all(&(data.len() as u32).to_be_bytes())?;
+    w.write_all(kind)?;
+    w.write_all(data)?;
+    w.write_all(&crc32(&[kind, data]).to_be_bytes())
+}
+
+/// Encodes an 8-bit RGB image as PNG.
+fn encode_png(w: &mut dyn Write, width: u32, height: u32, rgb: &[u8]) -> io::Result<()> {
+    w.write_all(b"\x89PNG\r\n\x1a\n")?;
+    let mut ihdr = Vec::with_capacity(13);
+    ihdr.extend_from_slice(&width.to_be_bytes());
+    ihdr.extend_from_slice(&height.to_be_bytes());
+    ihdr.extend_from_slice(&[8, 2, 0, 0, 0]); // 8 bit, truecolour, deflate, no filter, no interlace
+    write_chunk(w, b"IHDR", &ihdr)?;
+    let stride = width as usize * 3;
+    let mut z = flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::default());
+    for row in rgb.chunks_exact(stride) {
+        z.write_all(&[0])?; // filter type "None"
+        z.write_all(row)?;
+    }
+    write_chunk(w, b"IDAT", &z.finish()?)?;
+    write_chunk(w, b"IEND", &[])
+}
+
+fn save(path: &Path, canvas: &Canvas) -> Result<(), OutputError> {
+    write_atomic(path, |w| {
+        encode_png(w, canvas.w as u32, canvas.h as u32, &canvas.px)
+    })
+}
+
+// ---------------------------------------------------------------------------------------------
+// Scales, ticks, colours
+
+/// "Nice" tick values (steps of 1, 2, 2.5 or 5 × 10^k) covering `[lo, hi]`, about `target` of
+/// them, and the step.
+fn nice_ticks(lo: f64, hi: f64, target: usize) -> (Vec<f64>, f64) {
+    let span = (hi - lo).abs().max(f64::MIN_POSITIVE);
+    let target = target.max(1);
+    let raw = span / target as f64;
+    let mag = 10f64.powf(raw.log10().floor());
+    let count = |step: f64| ((hi / step + 1e-9).floor() - (lo / step - 1e-9).ceil()) as usize + 1;
+    let step = [1.0, 2.0, 2.5, 5.0, 10.0, 20.0]
+        .iter()
+        .map(|m| m * mag)
+        .find(|&s| count(s) <= target + 1)
+        .unwrap_or(20.0 * mag);
+    let first = (lo / step - 1e-9).ceil() as i64;
+    let last = (hi / step + 1e-9).floor() as i64;
+    let ticks = (first..=last).map(|k| k as f64 * step).collect();
+    (ticks, step)
+}
+
+/// Labels for `ticks` (spaced by `step`) with as many decimals as the step needs; scientific
+/// notation with a common exponent for very large or small magnitudes.
+fn tick_labels(ticks: &[f64], step: f64) -> Vec<String> {
+    let amax = ticks.iter().fold(0.0f64, |m, t| m.max(t.abs()));
+    let decimals = |s: f64| -> usize {
+        let d = -(s.log10() + 1e-9).floor();
+        let mut d = d.max(0.0) as usize;
+        // 2.5 × 10^k needs one more digit than 10^k.
+        if ((s / 10f64.powi(-(d as i32))) - (s / 10f64.powi(-(d as i32))).round()).abs() > 1e-6 {
+            d += 1;
+        }
+        d.min(12)
+    };
+    let clean = |s: String| -> String {
+        if s.starts_with('-') && s[1..].chars().all(|c| c == '0' || c == '.') {
+            s[1..].to_string()
+        } else {
+            s
+        }
+    };
+    if amax != 0.0 && !(1e-2..1e5).contains(&amax) {
+        let exp = amax.log10().floor() as i32;
+        let scale = 10f64.powi(exp);
+        let d = decimals(step / scale);
+        ticks
+            .iter()
+            .map(|t| {
+                let m = clean(format!("{:.*}", d, t / scale));
+                if m == "0" || m.chars().all(|c| c == '0' || c == '.') {
+                    "0".to_string()
+                } else {
+                    format!("{m}e{exp}")
+                }
+            })
+            .collect()
+    } else {
+        let d = decimals(step);
+        ticks
+            .iter()
+            .map(|t| clean(format!("{:.*}", d, t)))
+            .collect()
+    }
+}
+
+/// The "jet" colour map: blue → cyan → yellow → red for `t` in `[0, 1]`.
+fn jet(t: f64) -> Rgb {
+    let t = t.clamp(0.0, 1.0);
+    let ch = |x: f64| ((1.5 - x.abs()).clamp(0.0, 1.0) * 255.0).round() as u8;
+    [ch(4.0 * t - 3.0), ch(4.0 * t - 2.0), ch(4.0 * t - 1.0)]
+}
+
+/// Finite min and max of `v`, if any.
+fn finite_range(v: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
+    v.filter(|x| x.is_finite()).fold(None, |acc, x| match acc {
+        None => Some((x, x)),
+        Some((a, b)) => Some((a.min(x), b.max(x))),
+    })
+}
+
+/// Widens a degenerate range so that `hi > lo`.
+fn widen(lo: f64, hi: f64) -> (f64, f64) {
+    if hi > lo {
+        (lo, hi)
+    } else {
+        let d = if lo == 0.0 { 0.5 } else { 0.05 * lo.abs() };
+        (lo - d, hi + d)
+    }
+}
+
+/// Largest text scale (≤ `max_scale`, ≥ 1) at which `s` fits in `width` pixels.
+fn fit_scale(s: &str, width: i32, max_scale: i32) -> i32 {
+    (1..=max_scale)
+        .rev()
+        .find(|&k| text_width(s, k) <= width)
+        .unwrap_or(1)
+}
+
+// ---------------------------------------------------------------------------------------------
+// Scatter plot
+
+/// Draws a cross-section picture: a coloured marker per point `(xs[i], ys[i])`, coloured by
+/// `values[i]` with the jet colour map clamped to `[vmin, vmax]`, in an equal-aspect axis box
+/// with ticks, a vertical colour bar labelled `colorbar_label`, and `title` on top (e.g.
+/// `"t = 20.0 µs"`). The image is [`SCATTER_SIZE`] pixels.
+///
+/// `marker_px` is the marker diameter in pixels (disks from 3 px up, squares below); `0` or
+/// less picks one from the mean point spacing. Non-finite values are drawn grey, points with
+/// non-finite coordinates are skipped. When `vmin`/`vmax` are not finite or `vmin >= vmax`,
+/// the finite data range is used. Written atomically.
+#[allow(clippy::too_many_arguments)]
+pub fn render_scatter_png(
+    path: &Path,
+    xs: &[f64],
+    ys: &[f64],
+    values: &[f64],
+    title: &str,
+    colorbar_label: &str,
+    vmin: f64,
+    vmax: f64,
+    marker_px: f64,
+) -> Result<(), OutputError> {
+    if xs.len() != ys.len() || xs.len() != values.len() {
+        return Err(OutputError::format(
+            "write",
+            path,
+            format!(
+                "scatter plot needs equally long inputs, got {} x, {} y, {} values",
+                xs.len(),
+                ys.len(),
+                values.len()
+            ),
+        ));
+    }
+    let (w, h) = SCATTER_SIZE;
+    let mut cv = Canvas::new(w, h);
+    let (w, h) = (w as i32, h as i32);
+
+    // Title.
+    let title_scale = fit_scale(title, w - 40, 3);
+    cv.text_aligned(
+        w / 2,
+        22,
+        title,
+        title_scale,
+        BLACK,
+        Align::Center,
+        Align::Start,
+    );
+
+    // Data extent, padded by 3 % on each side.
+    let pts = || {
+        xs.iter()
+            .zip(ys)
+            .filter(|(x, y)| x.is_finite() && y.is_finite())
+    };
+    let (x_lo, x_hi) = finite_range(pts().map(|(x, _)| *x)).unwrap_or((0.0, 1.0));
+    let (y_lo, y_hi) = finite_range(pts().map(|(_, y)| *y)).unwrap_or((0.0, 1.0));
+    let (mut dx, mut dy) = (x_hi - x_lo, y_hi - y_lo);
+    if dx <= 0.0 && dy <= 0.0 {
+        (dx, dy) = (1.0, 1.0);
+    } else if dx <= 0.0 {
+        dx = dy;
+    } else if dy <= 0.0 {
+        dy = dx;
+    }
+    let pad = 0.03 * dx.max(dy);
+    let (x0, x1) = (
+        0.5 * (x_lo + x_hi) - 0.5 * dx - pad,
+        0.5 * (x_lo + x_hi) + 0.5 * dx + pad,
+    );
+    let (y0, y1) = (
+        0.5 * (y_lo + y_hi) - 0.5 * dy - pad,
+        0.5 * (y_lo + y_hi) + 0.5 * dy + pad,
+    );
+
+    // Axis box: equal aspect inside the available area.
+    let (area_l, area_r, area_t, area_b) = (150, w - 230, 80, h - 80);
+    let (aw, ah) = ((area_r - area_l) as f64, (area_b - area_t) as f64);
+    let s = (aw / (x1 - x0)).min(ah / (y1 - y0));
+    let (bw, bh) = ((x1 - x0) * s, (y1 - y0) * s);
+    let bl = area_l as f64 + 0.5 * (aw - bw);
+    let bt = area_t as f64 + 0.5 * (ah - bh);
+    let (box_l, box_t) = (bl.round() as i32, bt.round() as i32);
+    let (box_r, box_b) = ((bl + bw).round() as i32, (bt + bh).round() as i32);
+    let to_px = |x: f64, y: f64| (bl + (x - x0) * s, bt + (y1 - y) * s);
+
+    // Colour range.
+    let (vlo, vhi) = if vmin.is_finite() && vmax.is_finite() && vmin < vmax {
+        (vmin, vmax)
+    } else {
+        let (a, b) = finite_range(values.iter().copied()).unwrap_or((0.0, 1.0));
+        widen(a, b)
+    };
+
+    // Markers.
+    let n = pts().count();
+    let marker = if marker_px > 0.0 && marker_px.is_finite() {
+        marker_px
+    } else {
+        let spacing = ((x_hi - x_lo).max(0.0) * (y_hi - y_lo).max(0.0) / n.max(1) as f64).sqrt();
+        let spacing = if spacing > 0.0 {
+            spacing
+        } else {
+            0.01 * dx.max(dy)
+        };
+        (spacing * s).clamp(1.0, 30.0)
+    };
+    cv.set_clip(box_l + 1, box_t + 1, box_r, box_b);
+    for ((x, y), v) in xs.iter().zip(ys).zip(values) {
+        if !(x.is_finite() && y.is_finite()) {
+            continue;
+        }
+        let c = if v.is_finite() {
+            jet((v - vlo) / (vhi - vlo))
+        } else {
+            NAN_GREY
+        };
+        let (px, py) = to_px(*x, *y);
+        if marker >= 3.0 {
+            cv.fill_disk(px, py, marker, c);
+        } else {
+            cv.fill_square(px, py, marker, c);
+        }
+    }
+    cv.reset_clip();
+    cv.rect_outline(box_l, box_t, box_r, box_b, BLACK);
+
+    // Axis ticks and labels.
+    let tick_scale = 2;
+    let (xt, xstep) = nice_ticks(x0, x1, ((bw / 110.0).round() as usize).clamp(2, 8));
+    for (t, label) in xt.iter().zip(tick_labels(&xt, xstep)) {
+        let (px, _) = to_px(*t, y0);
+        let px = px.round() as i32;
+        cv.fill_rect(px, box_b, px + 1, box_b + 7, BLACK);
+        cv.text_aligned(
+            px,
+            box_b + 12,
+            &label,
+            tick_scale,
+            BLACK,
+            Align::Center,
+            Align::Start,
+        );
+    }
+    let (yt, ystep) = nice_ticks(y0, y1, ((bh / 80.0).round() as usize).clamp(2, 8));
+    let ylabels = tick_labels(&yt, ystep);
+    let ylabel_w = ylabels
+        .iter()
+        .map(|l| text_width(l, tick_scale))
+        .max()
+        .unwrap_or(0);
+    for (t, label) in yt.iter().zip(&ylabels) {
+        let (_, py) = to_px(x0, *t);
+        let py = py.round() as i32;
+        cv.fill_rect(box_l - 6, py, box_l, py + 1, BLACK);
+        cv.text_aligned(
+            box_l - 10,
+            py,
+            label,
+            tick_scale,
+            BLACK,
+            Align::End,
+            Align::Center,
+        );
+    }
+    cv.text_aligned(
+        (box_l + box_r) / 2,
+        box_b + 40,
+        "x",
+        2,
+        BLACK,
+        Align::Center,
+        Align::Start,
+    );
+    let y_mid = (box_t + box_b) / 2;
+    cv.text_aligned(
+        box_l - 28 - ylabel_w,
+        y_mid,
+        "y",
+        2,
+        BLACK,
+        Align::End,
+        Align::Center,
+    );
+
+    // Colour bar.
+    let bar_h = (box_b - box_t).max(300).min(area_b - area_t);
+    let bar_t = (box_t + box_b) / 2 - bar_h / 2;
+    let bar_b = bar_t + bar_h;
+    let bar_l = box_r + 40;
+    let bar_r = bar_l + 28;
+    for y in bar_t..=bar_b {
+        let c = jet((bar_b - y) as f64 / bar_h as f64);
+        cv.fill_rect(bar_l, y, bar_r, y + 1, c);
+    }
+    cv.rect_outline(bar_l, bar_t, bar_r, bar_b, BLACK);
+    let (ct, cstep) = nice_ticks(vlo, vhi, 6);
+    let clabels = tick_labels(&ct, cstep);
+    let clabel_w = clabels
+        .iter()
+        .map(|l| text_width(l, tick_scale))
+        .max()
+        .unwrap_or(0);
+    for (t, label) in ct.iter().zip(&clabels) {
+        let py = (bar_b as f64 - (t - vlo) / (vhi - vlo) * bar_h as f64).round() as i32;
+        cv.fill_rect(bar_r, py, bar_r + 6, py + 1, BLACK);
+        cv.text_aligned(
+            bar_r + 10,
+            py,
+            label,
+            tick_scale,
+            BLACK,
+            Align::Start,
+            Align::Center,
+        );
+    }
+    if !colorbar_label.is_empty() {
+        let label_scale = fit_scale(colorbar_label, bar_h, 2);
+        let lx = (bar_r + 10 + clabel_w + 12 + text_height(label_scale) / 2).min(w - 12);
+        cv.text_vertical(lx, (bar_t + bar_b) / 2, colorbar_label, label_scale, BLACK);
+    }
+
+    save(path, &cv)
+}
+
+// ---------------------------------------------------------------------------------------------
+// Line plot
+
+/// Draws a line plot: each series as a coloured polyline with markers (circle, square,
+/// triangle, diamond, …), axes with ticks and a light grid, axis labels, a legend placed in
+/// the emptiest corner, and `title` on top. The image is [`LINES_SIZE`] pixels. Non-finite
+/// points are skipped. Written atomically.
+pub fn render_lines_png(
+    path: &Path,
+    title: &str,
+    xlabel: &str,
+    ylabel: &str,
+    series: &[(&str, Vec<(f64, f64)>)],
+) -> Result<(), OutputError> {
+    let (w, h) = LINES_SIZE;
+    let mut cv = Canvas::new(w, h);
+    let (w, h) = (w as i32, h as i32);
+    let tick_scale = 2;
+
+    let title_scale = fit_scale(title, w - 40, 3);
+    cv.text_aligned(
+        w / 2,
+        20,
+        title,
+        title_scale,
+        BLACK,
+        Align::Center,
+        Align::Start,
+    );
+
+    let all = || {
+        series
+            .iter()
+            .flat_map(|(_, p)| p.iter())
+            .filter(|(x, y)| x.is_finite() && y.is_finite())
+    };
+    let (xa, xb) = widen_opt(finite_range(all().map(|p| p.0)));
+    let (ya, yb) = widen_opt(finite_range(all().map(|p| p.1)));
+    // Axis ranges: the data plus 4 % on each side, so that no marker sits on the frame.
+    let (px, py) = (0.04 * (xb - xa), 0.04 * (yb - ya));
+    let (x0, x1) = (xa - px, xb + px);
+    let (y0, y1) = (ya - py, yb + py);
+    let (xt, xstep) = nice_ticks(x0, x1, 8);
+    let (yt, ystep) = nice_ticks(y0, y1, 6);
+    let ylabels = tick_labels(&yt, ystep);
+    let ylabel_w = ylabels
+        .iter()
+        .map(|l| text_width(l, tick_scale))
+        .max()
+        .unwrap_or(0);
+
+    let box_l = (ylabel_w + 60).max(90);
+    let (box_r, box_t, box_b) = (w - 30, 70, h - 80);
+    let to_px = |x: f64, y: f64| {
+        (
+            box_l as f64 + (x - x0) / (x1 - x0) * (box_r - box_l) as f64,
+            box_b as f64 - (y - y0) / (y1 - y0) * (box_b - box_t) as f64,
+        )
+    };
+
+    // Grid, ticks, labels.
+    for (t, label) in xt.iter().zip(tick_labels(&xt, xstep)) {
+        let px = to_px(*t, y0).0.round() as i32;
+        cv.fill_rect(px, box_t + 1, px + 1, box_b, GRID);
+        cv.fill_rect(px, box_b, px + 1, box_b + 7, BLACK);
+        cv.text_aligned(
+            px,
+            box_b + 12,
+            &label,
+            tick_scale,
+            BLACK,
+            Align::Center,
+            Align::Start,
+        );
+    }
+    for (t, label) in yt.iter().zip(&ylabels) {
+        let py = to_px(x0, *t).1.round() as i32;
+        cv.fill_rect(box_l + 1, py, box_r, py + 1, GRID);
+        cv.fill_rect(box_l - 6, py, box_l, py + 1, BLACK);
+        cv.text_aligned(
+            box_l - 10,
+            py,
+            label,
+            tick_scale,
+            BLACK,
+            Align::End,
+            Align::Center,
+        );
+    }
+    cv.rect_outline(box_l, box_t, box_r, box_b, BLACK);
+    let xl_scale = fit_scale(xlabel, box_r - box_l, 2);
+    cv.text_aligned(
+        (box_l + box_r) / 2,
+        box_b + 42,
+        xlabel,
+        xl_scale,
+        BLACK,
+        Align::Center,
+        Align::Start,
+    );
+    let yl_scale = fit_scale(ylabel, box_b - box_t, 2);
+    cv.text_vertical(
+        box_l - 24 - ylabel_w,
+        (box_t + box_b) / 2,
+        ylabel,
+        yl_scale,
+        BLACK,
+    );
+
+    // Series.
+    cv.set_clip(box_l + 1, box_t + 1, box_r, box_b);
+    for (k, (_, pts)) in series.iter().enumerate() {
+        let c = PALETTE[k % PALETTE.len()];
+        let px: Vec<(f64, f64)> = pts
+            .iter()
+            .filter(|(x, y)| x.is_finite() && y.is_finite())
+            .map(|&(x, y)| to_px(x, y))
+            .collect();
+        for seg in px.windows(2) {
+            cv.line(seg[0].0, seg[0].1, seg[1].0, seg[1].1, 2.5, c);
+        }
+        for &(x, y) in &px {
+            draw_marker(&mut cv, k, x, y, 11.0, c);
+        }
+    }
+    cv.reset_clip();
+
+    // Legend in the corner with the fewest data pixels under it.
+    let named: Vec<(usize, &str)> = series
+        .iter()
+        .enumerate()
+        .filter(|(_, (name, _))| !name.is_empty())
+        .map(|(k, (name, _))| (k, *name))
+        .collect();
+    if !named.is_empty() {
+        let row_h = 26;
+        let lw = 60
+            + named
+                .iter()
+                .map(|(_, n)| text_width(n, 2))
+                .max()
+                .unwrap_or(0)
+            + 12;
+        let lh = named.len() as i32 * row_h + 12;
+        let corners = [
+            (box_l + 12, box_t + 12),
+            (box_r - 12 - lw, box_t + 12),
+            (box_l + 12, box_b - 12 - lh),
+            (box_r - 12 - lw, box_b - 12 - lh),
+        ];
+        let busy = |(lx, ly): (i32, i32)| -> usize {
+            let mut n = 0;
+            for y in ly.max(0)..(ly + lh).min(h) {
+                for x in lx.max(0)..(lx + lw).min(w) {
+                    if !cv.is_background(x, y) && cv.px[((y * w + x) * 3) as usize..][..3] != GRID {
+                        n += 1;
+                    }
+                }
+            }
+            n
+        };
+        let (lx, ly) = corners
+            .iter()
+            .copied()
+            .min_by_key(|&c| busy(c))
+            .unwrap_or(corners[0]);
+        cv.fill_rect(lx, ly, lx + lw, ly + lh, WHITE);
+        cv.rect_outline(lx, ly, lx + lw, ly + lh, [120, 120, 120]);
+        for (row, (k, name)) in named.iter().enumerate() {
+            let c = PALETTE[k % PALETTE.len()];
+            let cy = ly + 6 + row as i32 * row_h + row_h / 2;
+            cv.line(
+                (lx + 10) as f64,
+                cy as f64,
+                (lx + 50) as f64,
+                cy as f64,
+                2.5,
+                c,
+            );
+            draw_marker(&mut cv, *k, (lx + 30) as f64, cy as f64, 11.0, c);
+            cv.text_aligned(lx + 60, cy, name, 2, BLACK, Align::Start, Align::Center);
+        }
+    }
+
+    save(path, &cv)
+}
+
+fn widen_opt(r: Option<(f64, f64)>) -> (f64, f64) {
+    let (a, b) = r.unwrap_or((0.0, 1.0));
+    widen(a, b)
+}
+
+/// Marker shape `k % 4`: circle, square, triangle, diamond.
+fn draw_marker(cv: &mut Canvas, k: usize, x: f64, y: f64, d: f64, c: Rgb) {
+    match k % 4 {
+        0 => cv.fill_disk(x, y, d, c),
+        1 => cv.fill_square(x, y, d - 1.0, c),
+        2 => cv.fill_polygon_marker(x, y, d + 1.0, false, c),
+        _ => cv.fill_polygon_marker(x, y, d + 2.0, true, c),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::io::test_util::TempDir;
+    use std::io::Read;
+
+    /// Minimal PNG reader for what `encode_png` writes: returns `(width, height, rgb)`,
+    /// checking the signature, chunk CRCs, format and filter bytes.
+    fn decode_png(bytes: &[u8]) -> (u32, u32, Vec<u8>) {
+        assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+        let mut pos = 8;
+        let (mut w, mut h) = (0, 0);
+        let mut idat = Vec::new();
+        let mut seen_end = false;
+        while pos < bytes.len() {
+            let len = u32::from_be_bytes(bytes[pos..pos + 4].try_into().unwrap()) as usize;
+            let kind = &bytes[pos + 4..pos + 8];
+            let data = &bytes[pos + 8..pos + 8 + len];
+            let crc = u32::from_be_bytes(bytes[pos + 8 + len..pos + 12 + len].try_into().unwrap());
+            assert_eq!(crc, crc32(&[kind, data]), "bad CRC");
+            match kind {
+                b"IHDR" => {
+                    w = u32::from_be_bytes(data[0..4].try_into().unwrap());
+                    h = u32::from_be_bytes(data[4..8].try_into().unwrap());
+                    assert_eq!(&data[8..13], &[8, 2, 0, 0, 0]);
+                }
+                b"IDAT" => idat.extend_from_slice(data),
+                b"IEND" => seen_end = true,
+                _ => {}
+            }
+            pos += 12 + len;
+        }
+        assert!(seen_end);
+        let mut raw = Vec::new();
+        flate2::read::ZlibDecoder::new(&idat[..])
+            .read_to_end(&mut raw)
+            .unwrap();
+        let stride = w as usize * 3;
+        assert_eq!(raw.len(), h as usize * (stride + 1));
+        let mut rgb = Vec::with_capacity(h as usize * stride);
+        for row in raw.chunks_exact(stride + 1) {
+            assert_eq!(row[0], 0);
+            rgb.extend_from_slice(&row[1..]);
+        }
+        (w, h, rgb)
+    }
+
+    fn count_pixels(rgb: &[u8], pred: impl Fn(&[u8]) -> bool) -> usize {
+        rgb.chunks_exact(3).filter(|p| pred(p)).count()
+    }
+
+    #[test]
+    fn crc32_matches_reference() {
+        assert_eq!(crc32(&[b"123456789"]), 0xcbf4_3926);
+        assert_eq!(crc32(&[b"IEND"]), 0xae42_6082);
+    }
+
+    #[test]
+    fn scatter_png_has_size_and_content() {
+        let dir = TempDir::new("scatter");
+        let (mut xs, mut ys, mut vs) = (vec![], vec![], vec![]);
+        for i in 0..60 {
+            for j in 0..20 {
+                let (x, y) = (i as f64 * 1e-3, j as f64 * 1e-3);
+                xs.push(x);
+                ys.push(y);
+                vs.push(((x - 0.03).powi(2) + (y - 0.01).powi(2)).sqrt() * 1e8);
+            }
+        }
+        let path = dir.0.join("cut.png");
+        render_scatter_png(
+            &path,
+            &xs,
+            &ys,
+            &vs,
+            "Pressure, t = 20.0 µs",
+            "pressure (Pa)",
+            0.0,
+            3.0e6,
+            0.0,
+        )
+        .unwrap();
+        let (w, h, rgb) = decode_png(&std::fs::read(&path).unwrap());
+        assert_eq!((w, h), SCATTER_SIZE);
+        let non_bg = count_pixels(&rgb, |p| p != WHITE);
+        assert!(non_bg > 50_000, "{non_bg}");
+        // Both ends of the colour map appear (blue near the centre, red far away).
+        let blue = count_pixels(&rgb, |p| p[2] > 200 && p[0] < 60 && p[1] < 60);
+        let red = count_pixels(&rgb, |p| p[0] > 200 && p[1] < 60 && p[2] < 60);
+        assert!(blue > 500 && red > 500, "blue {blue}, red {red}");
+        // Only the final file is left.
+        assert_eq!(std::fs::read_dir(&dir.0).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn scatter_png_tolerates_degenerate_input() {
+        let dir = TempDir::new("scatter-degenerate");
+        let path = dir.0.join("one.png");
+        render_scatter_png(
+            &path,
+            &[1.0],
+            &[2.0],
+            &[f64::NAN],
+            "t = 0",
+            "",
+            1.0,
+            1.0,
+            5.0,
+        )
+        .unwrap();
+        let (w, h, _) = decode_png(&std::fs::read(&path).unwrap());
+        assert_eq!((w, h), SCATTER_SIZE);
+        let empty = dir.0.join("empty.png");
+        render_scatter_png(&empty, &[], &[], &[], "empty", "v", 0.0, 1.0, 0.0).unwrap();
+        let bad = dir.0.join("bad.png");
+        let msg = render_scatter_png(&bad, &[1.0], &[], &[], "", "", 0.0, 1.0, 1.0)
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("bad.png"), "{msg}");
+        assert!(!bad.exists());
+    }
+
+    #[test]
+    fn lines_png_has_size_and_content() {
+        let dir = TempDir::new("lines");
+        let threads = [1.0, 2.0, 4.0, 8.0, 16.0];
+        let speedup: Vec<(f64, f64)> = threads
+            .iter()
+            .map(|&t| (t, t / (1.0 + 0.05 * (t - 1.0))))
+            .collect();
+        let ideal: Vec<(f64, f64)> = threads.iter().map(|&t| (t, t)).collect();
+        let eff: Vec<(f64, f64)> = speedup.iter().map(|&(t, s)| (t, s / t)).collect();
+        let path = dir.0.join("speedup.png");
+        render_lines_png(
+            &path,
+            "Strong scaling, 1.2e6 particles",
+            "threads",
+            "speed-up",
+            &[("measured", speedup), ("ideal", ideal), ("efficiency", eff)],
+        )
+        .unwrap();
+        let (w, h, rgb) = decode_png(&std::fs::read(&path).unwrap());
+        assert_eq!((w, h), LINES_SIZE);
+        for c in &PALETTE[..3] {
+            let n = count_pixels(&rgb, |p| p == c);
+            assert!(n > 300, "colour {c:?}: {n}");
+        }
+        let dark = count_pixels(&rgb, |p| p == BLACK);
+        assert!(dark > 2_000, "{dark}");
+    }
+
+    #[test]
+    fn lines_png_tolerates_empty_series() {
+        let dir = TempDir::new("lines-empty");
+        let path = dir.0.join("empty.png");
+        render_lines_png(&path, "", "", "", &[]).unwrap();
+        render_lines_png(&path, "one", "x", "y", &[("p", vec![(1.0, 1.0)])]).unwrap();
+        let (w, h, _) = decode_png(&std::fs::read(&path).unwrap());
+        assert_eq!((w, h), LINES_SIZE);
+    }
+
+    #[test]
+    fn tick_labels_are_readable() {
+        let (t, s) = nice_ticks(0.0, 1.0, 5);
+        assert_eq!(
+            tick_labels(&t, s),
+            ["0.0", "0.2", "0.4", "0.6", "0.8", "1.0"]
+        );
+        let (t, s) = nice_ticks(0.0, 16.0, 8);
+        assert_eq!(
+            tick_labels(&t, s),
+            ["0", "2", "4", "6", "8", "10", "12", "14", "16"]
+        );
+        let (t, s) = nice_ticks(0.0, 3.0e6, 6);
+        assert_eq!(
+            tick_labels(&t, s),
+            ["0", "0.5e6", "1.0e6", "1.5e6", "2.0e6", "2.5e6", "3.0e6"]
+        );
+        let (t, s) = nice_ticks(0.0, 1.0e-3, 4);
+        assert_eq!(
+            tick_labels(&t, s),
+            ["0", "0.25e-3", "0.50e-3", "0.75e-3", "1.00e-3"]
+        );
+        let (t, s) = nice_ticks(-0.025, 0.025, 5);
+        assert_eq!(
+            tick_labels(&t, s),
+            ["-0.02", "-0.01", "0.00", "0.01", "0.02"]
+        );
+    }
+}

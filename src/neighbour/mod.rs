@@ -1,0 +1,308 @@
+//! Fixed-radius neighbour search in the current configuration, for the SPH support S_A
+//! (DESIGN §2, §4).
+//!
+//! A pair (A, B), A ≠ B, is a neighbour pair when |x_A − x_B| < ½ (r_A + r_B), with r the
+//! particle's *reach* (κ h, plus the Verlet skin when one is used). The criterion is
+//! symmetric, so B ∈ S_A ⇔ A ∈ S_B and SPH pair forces stay antisymmetric.
+//!
+//! Rows are built for the *query* particles (the gas); the rows of the other particles (soil
+//! seen as SPH) are the transpose, so each of them lists the query particles that see it.
+//! Every row is sorted by particle index, which makes all sums over it deterministic.
+
+mod grid;
+mod rtree;
+
+pub use grid::CellGrid;
+pub use rtree::RTreeSearch;
+
+use crate::linalg::Vector;
+use crate::real::Real;
+
+/// A neighbour list in compressed-row (CSR) form.
+#[derive(Clone, Debug, Default)]
+pub struct NeighbourList {
+    /// Row `i` is `index[offsets[i]..offsets[i + 1]]`.
+    pub offsets: Vec<usize>,
+    /// Neighbour indices, each row sorted ascending.
+    pub index: Vec<u32>,
+}
+
+impl NeighbourList {
+    /// The neighbours of particle `i`.
+    #[inline]
+    pub fn row(&self, i: usize) -> &[u32] {
+        &self.index[self.offsets[i]..self.offsets[i + 1]]
+    }
+
+    /// Total number of (directed) entries.
+    pub fn len(&self) -> usize {
+        self.index.len()
+    }
+
+    /// `true` when the list holds no pair.
+    pub fn is_empty(&self) -> bool {
+        self.index.is_empty()
+    }
+
+    /// Number of rows.
+    pub fn rows(&self) -> usize {
+        self.offsets.len().saturating_sub(1)
+    }
+}
+
+/// A fixed-radius search structure. Implementations fill the rows of the query particles;
+/// [`complete_transpose`] then adds the rows of the others.
+pub trait NeighbourSearch<T: Real, const D: usize>: Send {
+    /// Short name (`"grid"`, `"rtree"`).
+    fn name(&self) -> &'static str;
+    /// Builds the rows of every `query[i] == true` particle against all `member` particles
+    /// (rows of non-query particles are left empty).
+    fn build(
+        &mut self,
+        x: &[Vector<T, D>],
+        reach: &[T],
+        query: &[bool],
+        member: &[bool],
+        out: &mut NeighbourList,
+    );
+}
+
+/// Adds to the (empty) rows of non-query particles the query particles that list them, in
+/// ascending order, so that every pair appears in both rows.
+pub fn complete_transpose(query: &[bool], list: &mut NeighbourList, scratch: &mut Vec<usize>) {
+    let n = query.len();
+    if query.iter().all(|&q| q) {
+        return;
+    }
+    // count transposed entries per non-query row
+    scratch.clear();
+    scratch.resize(n + 1, 0);
+    for i in 0..n {
+        if !query[i] {
+            continue;
+        }
+        for &j in list.row(i) {
+            if !query[j as usize] {
+                scratch[j as usize] += 1;
+            }
+        }
+    }
+    // new offsets: query rows keep their length, non-query rows get their counts
+    let mut new_offsets = Vec::with_capacity(n + 1);
+    new_offsets.push(0usize);
+    for i in 0..n {
+        let len = if query[i] {
+            list.offsets[i + 1] - list.offsets[i]
+        } else {
+            scratch[i]
+        };
+        new_offsets.push(new_offsets[i] + len);
+    }
+    let total = new_offsets[n];
+    let mut index = vec![0u32; total];
+    // copy query rows, and prepare fill cursors of non-query rows
+    for i in 0..n {
+        if query[i] {
+            let src = list.row(i);
+            index[new_offsets[i]..new_offsets[i] + src.len()].copy_from_slice(src);
+        } else {
+            scratch[i] = new_offsets[i];
+        }
+    }
+    for i in 0..n {
+        if !query[i] {
+            continue;
+        }
+        for k in list.offsets[i]..list.offsets[i + 1] {
+            let j = list.index[k] as usize;
+            if !query[j] {
+                index[scratch[j]] = i as u32;
+                scratch[j] += 1;
+            }
+        }
+    }
+    list.offsets = new_offsets;
+    list.index = index;
+}
+
+/// Which search structure a run uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SearchMethod {
+    /// Uniform cell grid (counting sort), the default.
+    Grid,
+    /// rstar R-tree rebuilt at each list update.
+    Rtree,
+}
+
+/// Makes the search structure of a method.
+pub fn make_search<T: Real, const D: usize>(m: SearchMethod) -> Box<dyn NeighbourSearch<T, D>> {
+    match m {
+        SearchMethod::Grid => Box::new(CellGrid::default()),
+        SearchMethod::Rtree => Box::new(RTreeSearch::default()),
+    }
+}
+
+/// A neighbour list with an optional Verlet skin: the list is built with reach r + skin and
+/// rebuilt only when some particle has moved, or grown its reach, by more than half the
+/// skin since the last build (DESIGN §2).
+pub struct VerletList<T: Real, const D: usize> {
+    search: Box<dyn NeighbourSearch<T, D>>,
+    /// The list (pairs within ½(r_A + r_B) + skin at the last build).
+    pub list: NeighbourList,
+    skin: T,
+    x_built: Vec<Vector<T, D>>,
+    reach_built: Vec<T>,
+    reach_skin: Vec<T>,
+    scratch: Vec<usize>,
+    /// Number of builds so far.
+    pub builds: usize,
+}
+
+impl<T: Real, const D: usize> VerletList<T, D> {
+    /// A list using `search` with Verlet skin `skin` (0 rebuilds every step).
+    pub fn new(search: Box<dyn NeighbourSearch<T, D>>, skin: T) -> Self {
+        Self {
+            search,
+            list: NeighbourList::default(),
+            skin,
+            x_built: Vec::new(),
+            reach_built: Vec::new(),
+            reach_skin: Vec::new(),
+            scratch: Vec::new(),
+            builds: 0,
+        }
+    }
+
+    /// Name of the search structure.
+    pub fn method(&self) -> &'static str {
+        self.search.name()
+    }
+
+    /// Brings the list up to date for positions `x` and reaches `reach`; returns `true` when
+    /// it was rebuilt.
+    pub fn update(
+        &mut self,
+        x: &[Vector<T, D>],
+        reach: &[T],
+        query: &[bool],
+        member: &[bool],
+    ) -> bool {
+        let n = x.len();
+        let need = if self.x_built.len() != n || self.skin <= T::zero() {
+            true
+        } else {
+            let half = self.skin.to_f64() * 0.5;
+            let xb = &self.x_built;
+            let rb = &self.reach_built;
+            let worst = crate::exec::max_ordered(n, |i| {
+                if !member[i] {
+                    return 0.0;
+                }
+                let d = (x[i] - xb[i]).norm().to_f64();
+                let g = (reach[i] - rb[i]).to_f64().max(0.0);
+                d + 0.5 * g
+            });
+            !(worst < half)
+        };
+        if need {
+            self.x_built.clear();
+            self.x_built.extend_from_slice(x);
+            self.reach_built.clear();
+            self.reach_built.extend_from_slice(reach);
+            self.reach_skin.clear();
+            let s2 = self.skin + self.skin;
+            self.reach_skin.extend(reach.iter().map(|&r| r + s2));
+            self.search
+                .build(x, &self.reach_skin, query, member, &mut self.list);
+            complete_transpose(query, &mut self.list, &mut self.scratch);
+            self.builds += 1;
+        }
+        need
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn brute<const D: usize>(x: &[Vector<f64, D>], r: &[f64], query: &[bool]) -> Vec<Vec<u32>> {
+        let n = x.len();
+        (0..n)
+            .map(|i| {
+                (0..n)
+                    .filter(|&j| {
+                        j != i
+                            && (query[i] || query[j])
+                            && (x[i] - x[j]).norm() < 0.5 * (r[i] + r[j])
+                    })
+                    .map(|j| j as u32)
+                    .collect()
+            })
+            .collect()
+    }
+
+    fn cloud<const D: usize>(n: usize) -> (Vec<Vector<f64, D>>, Vec<f64>, Vec<bool>) {
+        // deterministic pseudo-random points (LCG)
+        let mut s: u64 = 12345;
+        let mut rnd = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let x: Vec<_> = (0..n)
+            .map(|_| Vector::<f64, D>::from_fn(|_, _| rnd()))
+            .collect();
+        let r: Vec<_> = (0..n).map(|_| 0.05 + 0.15 * rnd()).collect();
+        let q: Vec<_> = (0..n).map(|i| i % 3 != 0).collect();
+        (x, r, q)
+    }
+
+    fn check<const D: usize>(m: SearchMethod) {
+        let (x, r, q) = cloud::<D>(700);
+        let member = vec![true; x.len()];
+        let mut v = VerletList::new(make_search::<f64, D>(m), 0.0);
+        v.update(&x, &r, &q, &member);
+        let b = brute(&x, &r, &q);
+        for (i, row) in b.iter().enumerate() {
+            assert_eq!(v.list.row(i), &row[..], "row {i} differs ({m:?}, D = {D})");
+        }
+    }
+
+    #[test]
+    fn grid_and_rtree_match_brute_force_in_1d_2d_3d() {
+        for m in [SearchMethod::Grid, SearchMethod::Rtree] {
+            check::<1>(m);
+            check::<2>(m);
+            check::<3>(m);
+        }
+    }
+
+    #[test]
+    fn verlet_skin_keeps_every_pair_until_rebuild() {
+        let (mut x, r, q) = cloud::<3>(500);
+        let member = vec![true; x.len()];
+        let mut v = VerletList::new(make_search::<f64, 3>(SearchMethod::Grid), 0.02);
+        v.update(&x, &r, &q, &member);
+        let mut rebuilds = 0;
+        for step in 0..40 {
+            for (i, p) in x.iter_mut().enumerate() {
+                p[0] += 0.001 * ((i + step) % 5) as f64;
+            }
+            if v.update(&x, &r, &q, &member) {
+                rebuilds += 1;
+            }
+            let b = brute(&x, &r, &q);
+            for (i, row) in b.iter().enumerate() {
+                for j in row {
+                    assert!(
+                        v.list.row(i).contains(j),
+                        "pair {i}-{j} lost at step {step}"
+                    );
+                }
+            }
+        }
+        assert!(rebuilds > 0 && rebuilds < 40, "rebuilds = {rebuilds}");
+    }
+}

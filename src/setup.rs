@@ -1,0 +1,192 @@
+//! Turning a [`Case`] into a [`Simulation`]: the material table, particle generation from the
+//! regions in order, and the run settings.
+
+use crate::case::{Case, MaterialSpec};
+use crate::error::{Error, Result};
+use crate::geometry::Lattice;
+use crate::linalg::Vector;
+use crate::particles::{Kind, Particles};
+use crate::real::Real;
+use crate::sim::{Material, Settings, Simulation};
+use crate::sph::{IdealGas, SphParams};
+
+/// Checks the keys of material `m` for its model.
+pub fn validate_material(file: &str, m: usize, mat: &MaterialSpec) -> Result<()> {
+    let key = |k: &str| format!("material[{m}].{k}");
+    let bad = |k: &str, v: &dyn std::fmt::Display, e: &str| Err(Error::invalid(file, key(k), v, e));
+    if !(mat.density > 0.0 && mat.density.is_finite()) {
+        return bad("density", &mat.density, "must be > 0");
+    }
+    match mat.model.as_str() {
+        "ideal_gas" => {
+            let g = mat.gamma.unwrap_or(1.4);
+            if !(g > 1.0 && g < 10.0) {
+                return bad("gamma", &g, "must be in (1, 10)");
+            }
+            if mat.energy.is_some() && mat.pressure.is_some() {
+                return bad(
+                    "pressure",
+                    &mat.pressure.unwrap(),
+                    "cannot be given together with energy",
+                );
+            }
+            for (k, v) in [("energy", mat.energy), ("pressure", mat.pressure)] {
+                if let Some(v) = v {
+                    if !(v >= 0.0 && v.is_finite()) {
+                        return bad(k, &v, "must be ≥ 0");
+                    }
+                }
+            }
+            Ok(())
+        }
+        "elastic" | "drucker_prager" => crate::soil::validate_soil(file, m, mat),
+        other => bad(
+            "model",
+            &format!("{other:?}"),
+            "must be \"ideal_gas\", \"elastic\" or \"drucker_prager\"",
+        ),
+    }
+}
+
+impl<T: Real, const D: usize> Simulation<T, D> {
+    /// Builds the simulation of a validated case (`file` is used in messages).
+    pub fn from_case(case: &Case, file: &str) -> Result<Self> {
+        assert_eq!(case.dimension, D, "dimension dispatch");
+        let mut materials = Vec::new();
+        for (m, spec) in case.materials.iter().enumerate() {
+            materials.push(match spec.model.as_str() {
+                "ideal_gas" => Material::Gas {
+                    name: spec.name.clone(),
+                    eos: IdealGas {
+                        gamma: T::lit(spec.gamma.unwrap_or(1.4)),
+                    },
+                },
+                _ => Material::Soil(Box::new(crate::soil::SoilMaterial::from_spec(
+                    file, m, spec, D,
+                )?)),
+            });
+        }
+        let mut p = Particles::<T, D>::default();
+        for (r, reg) in case.regions.iter().enumerate() {
+            let shape = case.region_shape(file, r)?;
+            let mi = case
+                .materials
+                .iter()
+                .position(|m| m.name == reg.material)
+                .expect("validated");
+            let spec = &case.materials[mi];
+            let is_gas = spec.model == "ideal_gas";
+            let kind = if is_gas { Kind::Gas } else { Kind::Soil };
+            let velocity = reg
+                .velocity
+                .as_ref()
+                .map(|v| Vector::<T, D>::from_fn(|k, _| T::lit(v[k])))
+                .unwrap_or_else(Vector::<T, D>::zeros);
+            let rho0 = reg.density.unwrap_or(spec.density);
+            let gamma = spec.gamma.unwrap_or(1.4);
+            let energy_of = |e: Option<f64>, pr: Option<f64>| -> Option<f64> {
+                e.or(pr.map(|pr| pr / ((gamma - 1.0) * rho0)))
+            };
+            let e0 = if is_gas {
+                energy_of(reg.energy, reg.pressure)
+                    .or(energy_of(
+                        spec.energy,
+                        spec.pressure.map(|pr| pr * rho0 / spec.density),
+                    ))
+                    .unwrap_or(0.0)
+            } else {
+                0.0
+            };
+            let inside: Vec<bool> = (0..p.len())
+                .map(|i| {
+                    let xi: Vec<f64> = (0..D).map(|k| p.x0[i][k].to_f64()).collect();
+                    shape.contains(&xi)
+                })
+                .collect();
+            if reg.mode.as_deref() == Some("modify") {
+                let mass_in: f64 = (0..p.len())
+                    .filter(|&i| inside[i])
+                    .map(|i| p.mass[i].to_f64())
+                    .sum();
+                if mass_in == 0.0 {
+                    return Err(Error::invalid(
+                        file,
+                        format!("region[{r}].shape"),
+                        format!("{:?}", reg.shape),
+                        "contains no particle of the earlier regions (mode = \"modify\")",
+                    ));
+                }
+                for i in 0..p.len() {
+                    if !inside[i] {
+                        continue;
+                    }
+                    p.material[i] = mi as u16;
+                    p.kind[i] = kind;
+                    if reg.velocity.is_some() {
+                        p.v[i] = velocity;
+                    }
+                    if let Some(d) = reg.density {
+                        p.rho0[i] = T::lit(d);
+                        p.rho[i] = T::lit(d);
+                        p.mass[i] = T::lit(d) * p.volume0[i];
+                    }
+                    if let Some(et) = reg.total_energy {
+                        p.e[i] = T::lit(et / mass_in);
+                    } else if let Some(e) = energy_of(reg.energy, reg.pressure) {
+                        p.e[i] = T::lit(e);
+                    } else if reg.density.is_some() || p.kind[i] != kind {
+                        p.e[i] = T::lit(e0);
+                    }
+                }
+                continue;
+            }
+            // fill: carve out the earlier particles inside the shape, then add the lattice
+            let keep: Vec<bool> = inside.iter().map(|&b| !b).collect();
+            p.retain(&keep);
+            let dx = reg.spacing.expect("validated");
+            let lattice = reg.lattice.unwrap_or(Lattice::Nodes);
+            let vol = T::lit(dx.powi(D as i32));
+            for x0 in shape.lattice::<T, D>(dx, lattice) {
+                p.push(
+                    kind,
+                    mi as u16,
+                    x0,
+                    vol,
+                    T::lit(rho0),
+                    T::lit(dx),
+                    velocity,
+                    T::lit(e0),
+                );
+            }
+        }
+        if p.is_empty() {
+            return Err(Error::Case {
+                file: file.into(),
+                message: "the regions generate no particle".into(),
+            });
+        }
+        p.renumber();
+        let s = &case.sph;
+        let settings = Settings {
+            dt: T::lit(case.time.dt),
+            end: case.time.end,
+            cfl: case.time.cfl,
+            adapt_dt: case.time.adapt_dt,
+            sph: SphParams {
+                alpha: T::lit(s.alpha),
+                beta: T::lit(s.beta),
+                epsilon: T::lit(s.epsilon),
+                corrected_gradient: s.corrected_gradient,
+                guard: T::lit(s.guard),
+                eta: T::lit(s.eta),
+            },
+            variable_h: s.variable_h,
+            skin: case.neighbour.skin,
+            search: case.neighbour.method,
+        };
+        let mut sim = Simulation::new(p, materials, settings)?;
+        sim.check_initial_cfl()
+            .map_err(|msg| Error::invalid(file, "time.dt", case.time.dt, &msg))?;
+        Ok(sim)
+    }
+}

@@ -1,0 +1,466 @@
+//! The simulation: state, the velocity–Verlet step of Fig. 3, stability checks, global sums.
+
+use crate::error::{Error, Result};
+use crate::exec;
+use crate::linalg::{Matrix, Vector};
+use crate::neighbour::{make_search, SearchMethod, VerletList};
+use crate::particles::{Kind, Particles};
+use crate::real::Real;
+use crate::soil::SoilMaterial;
+use crate::sph::rates::{correction_matrices, rates, SphView};
+use crate::sph::{kernel, IdealGas, SphParams, SphRate};
+use crate::timing::{Stopwatch, Timings};
+
+/// An entry of the material table.
+#[derive(Clone, Debug)]
+pub enum Material<T: Real> {
+    /// Explosive gas (SPH) with its equation of state.
+    Gas {
+        /// Name in the case.
+        name: String,
+        /// Ideal-gas EOS (22).
+        eos: IdealGas<T>,
+    },
+    /// Soil (PD).
+    Soil(Box<SoilMaterial>),
+}
+
+impl<T: Real> Material<T> {
+    /// The material's name.
+    pub fn name(&self) -> &str {
+        match self {
+            Material::Gas { name, .. } => name,
+            Material::Soil(s) => &s.name,
+        }
+    }
+}
+
+/// Run settings.
+#[derive(Clone, Debug)]
+pub struct Settings<T: Real> {
+    /// Time step.
+    pub dt: T,
+    /// End time (s).
+    pub end: f64,
+    /// CFL number.
+    pub cfl: f64,
+    /// Adapt dt to the CFL limit instead of stopping.
+    pub adapt_dt: bool,
+    /// SPH parameters.
+    pub sph: SphParams<T>,
+    /// Variable smoothing length.
+    pub variable_h: bool,
+    /// Verlet skin as a fraction of the smallest initial h.
+    pub skin: f64,
+    /// Neighbour search structure.
+    pub search: SearchMethod,
+}
+
+/// Global sums of one state (all in f64, summed in a fixed order).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Summary {
+    /// Step number.
+    pub step: u64,
+    /// Time (s).
+    pub time: f64,
+    /// Kinetic energy Σ ½ m v².
+    pub kinetic: f64,
+    /// SPH internal energy Σ m e.
+    pub internal: f64,
+    /// Total linear momentum Σ m v (unused components 0).
+    pub momentum: [f64; 3],
+    /// Σ m |v| (scale for judging momentum round-off).
+    pub momentum_scale: f64,
+    /// Largest speed.
+    pub max_speed: f64,
+}
+
+#[derive(Clone, Copy)]
+struct Sums([f64; 7]);
+impl std::ops::Add for Sums {
+    type Output = Sums;
+    fn add(self, o: Sums) -> Sums {
+        Sums(std::array::from_fn(|k| self.0[k] + o.0[k]))
+    }
+}
+
+/// A coupled PD–SPH simulation in D dimensions and precision T.
+pub struct Simulation<T: Real, const D: usize> {
+    /// Particle state.
+    pub particles: Particles<T, D>,
+    /// Material table (indexed by `particles.material`).
+    pub materials: Vec<Material<T>>,
+    /// Settings.
+    pub settings: Settings<T>,
+    /// Steps taken.
+    pub step: u64,
+    /// Current time (s).
+    pub time: f64,
+    /// Current time step.
+    pub dt: T,
+    /// Acceleration at the current time level.
+    pub acc: Vec<Vector<T, D>>,
+    /// dρ/dt at the current time level.
+    pub drho: Vec<T>,
+    /// de/dt at the current time level.
+    pub de: Vec<T>,
+    /// Wall-clock breakdown.
+    pub timings: Timings,
+    /// Gas particles that used the plain gradient at the last rate evaluation.
+    pub guarded: usize,
+    neighbours: VerletList<T, D>,
+    x: Vec<Vector<T, D>>,
+    v_pred: Vec<Vector<T, D>>,
+    rho_pred: Vec<T>,
+    e_pred: Vec<T>,
+    rate: Vec<SphRate<T, D>>,
+    minv_t: Vec<Matrix<T, D>>,
+    reach: Vec<T>,
+    query: Vec<bool>,
+    member: Vec<bool>,
+    gas_eos: Vec<Option<IdealGas<T>>>,
+}
+
+impl<T: Real, const D: usize> Simulation<T, D> {
+    /// A simulation of the given particles, with the first rates computed (Initialize).
+    pub fn new(
+        particles: Particles<T, D>,
+        materials: Vec<Material<T>>,
+        settings: Settings<T>,
+    ) -> Result<Self> {
+        let n = particles.len();
+        let gas_eos = materials
+            .iter()
+            .map(|m| match m {
+                Material::Gas { eos, .. } => Some(*eos),
+                _ => None,
+            })
+            .collect();
+        let hmin = particles
+            .spacing
+            .iter()
+            .map(|h| h.to_f64())
+            .fold(f64::INFINITY, f64::min)
+            * settings.sph.eta.to_f64();
+        let skin = T::lit(settings.skin * hmin);
+        let query: Vec<bool> = particles.kind.iter().map(|&k| k == Kind::Gas).collect();
+        let member = query.clone();
+        let mut sim = Simulation {
+            neighbours: VerletList::new(make_search::<T, D>(settings.search), skin),
+            dt: settings.dt,
+            settings,
+            materials,
+            step: 0,
+            time: 0.0,
+            acc: vec![Vector::<T, D>::zeros(); n],
+            drho: vec![T::zero(); n],
+            de: vec![T::zero(); n],
+            timings: Timings::default(),
+            guarded: 0,
+            x: vec![Vector::<T, D>::zeros(); n],
+            v_pred: particles.v.clone(),
+            rho_pred: particles.rho.clone(),
+            e_pred: particles.e.clone(),
+            rate: vec![SphRate::default(); n],
+            minv_t: vec![Matrix::<T, D>::identity(); n],
+            reach: vec![T::zero(); n],
+            query,
+            member,
+            gas_eos,
+            particles,
+        };
+        let mut sw = Stopwatch::start();
+        sim.update_state_fields(false);
+        sim.compute_rates();
+        sim.timings = Timings::default();
+        sw.lap(&mut sim.timings.initialize);
+        Ok(sim)
+    }
+
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.particles.len()
+    }
+
+    /// `true` with no particles.
+    pub fn is_empty(&self) -> bool {
+        self.particles.is_empty()
+    }
+
+    /// The SPH neighbour list in use.
+    pub fn neighbour_list(&self) -> &crate::neighbour::NeighbourList {
+        &self.neighbours.list
+    }
+
+    /// Number of neighbour-list builds so far.
+    pub fn neighbour_builds(&self) -> usize {
+        self.neighbours.builds
+    }
+
+    /// Recomputes p, c and h from ρ and e (or from the predicted ρ*, e* when `predicted`).
+    fn update_state_fields(&mut self, predicted: bool) {
+        let p = &mut self.particles;
+        let rho: &[T] = if predicted { &self.rho_pred } else { &p.rho };
+        let e: &[T] = if predicted { &self.e_pred } else { &p.e };
+        let eta = self.settings.sph.eta;
+        let variable_h = self.settings.variable_h;
+        let inv_d = T::one() / T::count(D);
+        let eos = &self.gas_eos;
+        let (kind, mat, mass, spacing) = (&p.kind, &p.material, &p.mass, &p.spacing);
+        exec::for_each_mut2(&mut p.p, &mut p.c, |i, pi, ci| {
+            if kind[i] == Kind::Gas {
+                let g = eos[mat[i] as usize].expect("gas material");
+                *pi = g.pressure(rho[i], e[i]);
+                *ci = g.sound_speed(rho[i], *pi);
+            }
+        });
+        exec::for_each_mut(&mut p.h, |i, hi| {
+            if kind[i] == Kind::Gas {
+                *hi = if variable_h {
+                    eta * (mass[i] / rho[i]).powf(inv_d)
+                } else {
+                    eta * spacing[i]
+                };
+            }
+        });
+        let two = T::lit(kernel::SUPPORT);
+        let h = &p.h;
+        exec::for_each_mut(&mut self.reach, |i, r| *r = two * h[i]);
+    }
+
+    /// The rates at the new time level (Fig. 3): SPH link list, SPH rates, PD acceleration.
+    fn compute_rates(&mut self) {
+        let mut sw = Stopwatch::start();
+        let p = &self.particles;
+        let (x0, u) = (&p.x0, &p.u);
+        exec::for_each_mut(&mut self.x, |i, xi| *xi = x0[i] + u[i]);
+        sw.lap(&mut self.timings.solve_others);
+        self.neighbours
+            .update(&self.x, &self.reach, &self.query, &self.member);
+        sw.lap(&mut self.timings.sph_link);
+        let p = &self.particles;
+        let view = SphView {
+            x: &self.x,
+            v: &self.v_pred,
+            mass: &p.mass,
+            rho: &self.rho_pred,
+            p: &p.p,
+            c: &p.c,
+            h: &p.h,
+            kind: &p.kind,
+        };
+        self.guarded = correction_matrices(
+            &view,
+            &self.neighbours.list,
+            &self.settings.sph,
+            &mut self.minv_t,
+        );
+        rates(
+            &view,
+            &self.neighbours.list,
+            &self.minv_t,
+            &self.settings.sph,
+            &mut self.rate,
+        );
+        let rate = &self.rate;
+        exec::for_each_mut(&mut self.acc, |i, a| *a = rate[i].acc);
+        exec::for_each_mut2(&mut self.drho, &mut self.de, |i, dr, de| {
+            *dr = rate[i].drho;
+            *de = rate[i].de;
+        });
+        sw.lap(&mut self.timings.sph_rates);
+    }
+
+    /// One velocity–Verlet step (Fig. 3): half kick, drift, new rates at the predicted
+    /// state, half kick. ρ and e of the gas are kicked like v.
+    pub fn step(&mut self) -> Result<()> {
+        let mut sw = Stopwatch::start();
+        let dt = self.dt;
+        let half = T::lit(0.5) * dt;
+        {
+            let p = &mut self.particles;
+            let acc = &self.acc;
+            exec::for_each_mut2(&mut p.v, &mut self.v_pred, |i, v, vp| {
+                *v += acc[i] * half;
+                *vp = *v + acc[i] * half;
+            });
+            let v = &p.v;
+            exec::for_each_mut(&mut p.u, |i, u| *u += v[i] * dt);
+            let (drho, de) = (&self.drho, &self.de);
+            exec::for_each_mut2(&mut p.rho, &mut self.rho_pred, |i, r, rp| {
+                *r += drho[i] * half;
+                *rp = *r + drho[i] * half;
+            });
+            exec::for_each_mut2(&mut p.e, &mut self.e_pred, |i, e, ep| {
+                *e += de[i] * half;
+                *ep = *e + de[i] * half;
+            });
+        }
+        self.update_state_fields(true);
+        sw.lap(&mut self.timings.solve_others);
+        self.compute_rates();
+        let mut sw = Stopwatch::start();
+        {
+            let p = &mut self.particles;
+            let acc = &self.acc;
+            exec::for_each_mut(&mut p.v, |i, v| *v += acc[i] * half);
+            let drho = &self.drho;
+            exec::for_each_mut(&mut p.rho, |i, r| *r += drho[i] * half);
+            let de = &self.de;
+            exec::for_each_mut(&mut p.e, |i, e| *e += de[i] * half);
+        }
+        self.update_state_fields(false);
+        self.step += 1;
+        self.time += dt.to_f64();
+        let r = self.check_state();
+        sw.lap(&mut self.timings.solve_others);
+        r
+    }
+
+    /// Detects NaN/infinite or unphysical fields and CFL violations after a step.
+    fn check_state(&mut self) -> Result<()> {
+        let p = &self.particles;
+        let bad = exec::max_ordered(p.len(), |i| {
+            let ok = p.u[i].iter().all(|x| x.finite())
+                && p.v[i].iter().all(|x| x.finite())
+                && (p.kind[i] != Kind::Gas
+                    || (p.rho[i] > T::zero() && p.e[i] >= T::zero() && p.e[i].finite()));
+            if ok {
+                -1.0
+            } else {
+                i as f64
+            }
+        });
+        if bad >= 0.0 || bad.is_nan() {
+            let i = if bad.is_nan() { 0 } else { bad as usize };
+            let field = if !p.u[i].iter().all(|x| x.finite()) {
+                "displacement is not finite"
+            } else if !p.v[i].iter().all(|x| x.finite()) {
+                "velocity is not finite"
+            } else if !(p.rho[i] > T::zero()) {
+                "density is not positive"
+            } else {
+                "internal energy is negative or not finite"
+            };
+            return Err(Error::Unstable(format!(
+                "unstable at step {} (t = {:.6e} s): particle {} ({:?}) at {:?}: {field} (ρ = {}, e = {}, v = {:?})",
+                self.step,
+                self.time,
+                p.id[i],
+                p.kind[i],
+                crate::linalg::pad3(&p.x(i)),
+                p.rho[i],
+                p.e[i],
+                crate::linalg::pad3(&p.v[i]),
+            )));
+        }
+        let (limit, i) = self.cfl_limit();
+        if self.settings.adapt_dt {
+            // the case's dt is the largest step; the CFL limit may lower it
+            self.dt = T::lit(limit.min(self.settings.dt.to_f64()));
+        } else if self.dt.to_f64() > limit {
+            {
+                let p = &self.particles;
+                return Err(Error::Unstable(format!(
+                    "CFL violated at step {} (t = {:.6e} s): dt = {:.3e} s exceeds C h/(c + |v|) = {:.3e} s at particle {} ({:?}) at {:?} (h = {:.3e}, c = {:.3e}, |v| = {:.3e}); reduce time.dt or set time.adapt_dt = true",
+                    self.step,
+                    self.time,
+                    self.dt.to_f64(),
+                    limit,
+                    p.id[i],
+                    p.kind[i],
+                    crate::linalg::pad3(&p.x(i)),
+                    p.h[i].to_f64(),
+                    p.c[i].to_f64(),
+                    p.v[i].norm().to_f64()
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    /// The CFL limit C min h/(c + |v|) over the particles and the particle that sets it.
+    pub fn cfl_limit(&self) -> (f64, usize) {
+        let p = &self.particles;
+        let cfl = self.settings.cfl;
+        // max of (c + |v|)/h, then the first particle reaching it
+        let rate = |i: usize| -> f64 {
+            let s = p.c[i].to_f64() + p.v[i].norm().to_f64();
+            let h = if p.kind[i] == Kind::Gas {
+                p.h[i]
+            } else {
+                p.spacing[i]
+            };
+            s / h.to_f64()
+        };
+        let worst = exec::max_ordered(p.len(), rate);
+        let i = (0..p.len()).find(|&i| rate(i) == worst).unwrap_or(0);
+        if worst <= 0.0 {
+            (f64::INFINITY, i)
+        } else {
+            (cfl / worst, i)
+        }
+    }
+
+    /// Checks dt against the CFL limit of the initial state (a bad case is refused before
+    /// it runs); returns the message naming the limit.
+    pub fn check_initial_cfl(&mut self) -> std::result::Result<(), String> {
+        let (limit, i) = self.cfl_limit();
+        if self.dt.to_f64() > limit {
+            if self.settings.adapt_dt {
+                self.dt = T::lit(limit);
+                return Ok(());
+            }
+            return Err(format!(
+                "exceeds the CFL limit {limit:.3e} s of the initial state (particle {}: h = {:.3e} m, c = {:.3e} m/s); reduce it or set time.adapt_dt = true",
+                self.particles.id[i],
+                self.particles.h[i].to_f64(),
+                self.particles.c[i].to_f64()
+            ));
+        }
+        Ok(())
+    }
+
+    /// Global sums of the current state.
+    pub fn summary(&self) -> Summary {
+        let p = &self.particles;
+        let s = exec::sum_ordered(p.len(), Sums([0.0; 7]), |i| {
+            let m = p.mass[i].to_f64();
+            let v = crate::linalg::pad3(&p.v[i]);
+            let v2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+            let e = if p.kind[i] == Kind::Gas {
+                m * p.e[i].to_f64()
+            } else {
+                0.0
+            };
+            Sums([
+                0.5 * m * v2,
+                e,
+                m * v[0],
+                m * v[1],
+                m * v[2],
+                m * v2.sqrt(),
+                0.0,
+            ])
+        });
+        let vmax = exec::max_ordered(p.len(), |i| p.v[i].norm().to_f64());
+        Summary {
+            step: self.step,
+            time: self.time,
+            kinetic: s.0[0],
+            internal: s.0[1],
+            momentum: [s.0[2], s.0[3], s.0[4]],
+            momentum_scale: s.0[5],
+            max_speed: vmax.max(0.0),
+        }
+    }
+
+    /// Runs steps until `end` (within half a step), calling `each` after every step.
+    pub fn run_until(&mut self, end: f64, mut each: impl FnMut(&Self) -> Result<()>) -> Result<()> {
+        while self.time + 0.5 * self.dt.to_f64() < end {
+            self.step()?;
+            each(self)?;
+        }
+        Ok(())
+    }
+}

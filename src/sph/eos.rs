@@ -1,0 +1,33 @@
+//! Equation of state of the explosive gas.
+
+use crate::real::Real;
+
+/// Ideal-gas (γ-law) post-detonation gas, p = (γ − 1) ρ e (Eq. 22).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct IdealGas<T> {
+    /// Adiabatic index γ.
+    pub gamma: T,
+}
+
+impl<T: Real> IdealGas<T> {
+    /// Pressure p = (γ − 1) ρ e (Eq. 22).
+    #[inline]
+    pub fn pressure(&self, rho: T, e: T) -> T {
+        (self.gamma - T::one()) * rho * e
+    }
+
+    /// Sound speed c = √(γ p / ρ) (zero for non-positive pressure or density).
+    #[inline]
+    pub fn sound_speed(&self, rho: T, p: T) -> T {
+        if rho > T::zero() && p > T::zero() {
+            (self.gamma * p / rho).sqrt()
+        } else {
+            T::zero()
+        }
+    }
+
+    /// Specific internal energy for a given pressure and density, e = p / ((γ − 1) ρ).
+    pub fn energy_from_pressure(&self, rho: T, p: T) -> T {
+        p / ((self.gamma - T::one()) * rho)
+    }
+}

@@ -1,0 +1,8 @@
+//! Smoothed particle hydrodynamics for the explosive gas (DESIGN §4, the paper's §2.2).
+
+pub mod eos;
+pub mod kernel;
+pub mod rates;
+
+pub use eos::IdealGas;
+pub use rates::{SphParams, SphRate};
