@@ -18,6 +18,18 @@ pub enum Schedule {
 }
 
 static SCHEDULE: AtomicU8 = AtomicU8::new(1);
+static SERIAL: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Forces the serial backend (the plain loops of the `--no-default-features` build) even in
+/// a rayon build; used to check that both backends give bitwise-identical results.
+pub fn set_serial(serial: bool) {
+    SERIAL.store(serial, Ordering::Relaxed);
+}
+
+/// `true` when loops run on the serial backend.
+pub fn serial() -> bool {
+    !cfg!(feature = "rayon") || SERIAL.load(Ordering::Relaxed)
+}
 
 /// Sets the process-wide schedule (the `--schedule` option). Results do not depend on it.
 pub fn set_schedule(s: Schedule) {
@@ -60,7 +72,7 @@ where
     F: Fn(usize, &mut O) + Sync + Send,
 {
     #[cfg(feature = "rayon")]
-    {
+    if !serial() {
         use rayon::prelude::*;
         let n = out.len();
         let chunk = match schedule() {
@@ -75,12 +87,10 @@ where
                     f(base + k, o);
                 }
             });
+        return;
     }
-    #[cfg(not(feature = "rayon"))]
-    {
-        for (i, o) in out.iter_mut().enumerate() {
-            f(i, o);
-        }
+    for (i, o) in out.iter_mut().enumerate() {
+        f(i, o);
     }
 }
 
@@ -93,7 +103,7 @@ where
 {
     assert_eq!(a.len(), b.len());
     #[cfg(feature = "rayon")]
-    {
+    if !serial() {
         use rayon::prelude::*;
         let n = a.len();
         let chunk = match schedule() {
@@ -109,12 +119,10 @@ where
                     f(base + k, oa, ob);
                 }
             });
+        return;
     }
-    #[cfg(not(feature = "rayon"))]
-    {
-        for (i, (oa, ob)) in a.iter_mut().zip(b.iter_mut()).enumerate() {
-            f(i, oa, ob);
-        }
+    for (i, (oa, ob)) in a.iter_mut().zip(b.iter_mut()).enumerate() {
+        f(i, oa, ob);
     }
 }
 
@@ -134,7 +142,9 @@ where
         s
     };
     #[cfg(feature = "rayon")]
-    let partial: Vec<A> = {
+    let partial: Vec<A> = if serial() {
+        (0..nblocks).map(block_sum).collect()
+    } else {
         use rayon::prelude::*;
         (0..nblocks).into_par_iter().map(block_sum).collect()
     };
@@ -164,7 +174,9 @@ where
         s
     };
     #[cfg(feature = "rayon")]
-    let partial: Vec<f64> = {
+    let partial: Vec<f64> = if serial() {
+        (0..nblocks).map(block_max).collect()
+    } else {
         use rayon::prelude::*;
         (0..nblocks).into_par_iter().map(block_max).collect()
     };

@@ -12,8 +12,10 @@ pub mod io;
 pub mod linalg;
 pub mod material;
 pub mod neighbour;
+pub mod output;
 pub mod particles;
 pub mod real;
+pub mod run;
 pub mod setup;
 pub mod sim;
 pub mod soil;
@@ -25,3 +27,6 @@ pub use error::{Error, Result};
 pub use particles::{Kind, Particles};
 pub use real::Real;
 pub use sim::{Simulation, Summary};
+
+/// The case `pdsph run` runs without an argument (the README's main command).
+pub const DEFAULT_CASE: &str = "cases/sedov_3d.toml";

@@ -73,6 +73,16 @@ pub struct Summary {
     pub momentum_scale: f64,
     /// Largest speed.
     pub max_speed: f64,
+    /// PD stored (elastic) energy.
+    pub stored: f64,
+    /// Energy dissipated by plasticity and artificial viscosity.
+    pub dissipated: f64,
+    /// Broken bonds (undirected).
+    pub broken_bonds: u64,
+    /// PD particles set free (singular shape tensor).
+    pub free_particles: u64,
+    /// Largest distance of a soil particle from the soil's initial centroid.
+    pub soil_extent: f64,
 }
 
 #[derive(Clone, Copy)]
@@ -452,6 +462,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             momentum: [s.0[2], s.0[3], s.0[4]],
             momentum_scale: s.0[5],
             max_speed: vmax.max(0.0),
+            ..self.pd_summary()
         }
     }
 
@@ -462,5 +473,22 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             each(self)?;
         }
         Ok(())
+    }
+}
+
+impl<T: Real, const D: usize> Simulation<T, D> {
+    /// PD terms of the summary (zero without soil).
+    fn pd_summary(&self) -> Summary {
+        Summary::default()
+    }
+
+    /// Extra per-particle output fields (soil state).
+    pub fn extra_fields(&self) -> Vec<crate::io::Field> {
+        Vec::new()
+    }
+
+    /// Damage and Cauchy stress (xx, yy, zz, xy, yz, xz) of particle `i` (zero for gas).
+    pub fn soil_state_of(&self, _i: usize) -> (f64, [f64; 6]) {
+        (0.0, [0.0; 6])
     }
 }

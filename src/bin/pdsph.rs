@@ -1,1 +1,173 @@
-fn main() {}
+//! The `pdsph` command-line program.
+
+use clap::{Parser, Subcommand};
+use pdsph::run::{run_file, Progress, RunOptions};
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Peridynamics–SPH simulation of explosions in soil.
+#[derive(Parser)]
+#[command(name = "pdsph", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a case file.
+    Run {
+        /// The case file (TOML). Without it the built-in TNT-cube case runs.
+        case: Option<PathBuf>,
+        /// Output directory (frames/*.vtu, series.pvd, summary.csv, timings.csv).
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+        /// Number of threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Override a case key, e.g. --set time.end=1e-5 --set region.0.spacing=0.002.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Write one CSV row per particle of the final state.
+        #[arg(long, value_name = "FILE")]
+        final_csv: Option<PathBuf>,
+        /// Loop schedule: static or dynamic (results are identical).
+        #[arg(long)]
+        schedule: Option<String>,
+        /// Stop after this many steps.
+        #[arg(long)]
+        steps: Option<u64>,
+        /// Run every loop on the serial backend (the code of the --no-default-features build).
+        #[arg(long)]
+        serial: bool,
+    },
+}
+
+fn main() -> ExitCode {
+    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("info"))
+        .format_timestamp(None)
+        .init();
+    let cli = Cli::parse();
+    let cmd = cli.command.unwrap_or(Command::Run {
+        case: None,
+        out: PathBuf::from("out"),
+        threads: None,
+        set: Vec::new(),
+        final_csv: None,
+        schedule: None,
+        steps: None,
+        serial: false,
+    });
+    match cmd {
+        Command::Run {
+            case,
+            out,
+            threads,
+            set,
+            final_csv,
+            schedule,
+            steps,
+            serial,
+        } => {
+            pdsph::exec::set_serial(serial);
+            if let Some(s) = schedule {
+                match s.as_str() {
+                    "static" => pdsph::exec::set_schedule(pdsph::exec::Schedule::Static),
+                    "dynamic" => pdsph::exec::set_schedule(pdsph::exec::Schedule::Dynamic),
+                    other => {
+                        eprintln!("error: --schedule {other:?}: must be \"static\" or \"dynamic\"");
+                        return ExitCode::from(2);
+                    }
+                }
+            }
+            if threads == Some(0) {
+                eprintln!("error: --threads 0: must be at least 1");
+                return ExitCode::from(2);
+            }
+            let case = case.unwrap_or_else(|| PathBuf::from(pdsph::DEFAULT_CASE));
+            let opts = RunOptions {
+                out: Some(out.clone()),
+                final_csv,
+                threads,
+                max_steps: steps,
+            };
+            let bar = if std::io::stderr().is_terminal() {
+                let b = indicatif::ProgressBar::new(1);
+                b.set_style(
+                    indicatif::ProgressStyle::with_template(
+                        "{bar:40} {pos}/{len} steps  {per_sec}  ETA {eta}  {msg}",
+                    )
+                    .unwrap(),
+                );
+                Some(b)
+            } else {
+                None
+            };
+            let start = std::time::Instant::now();
+            let mut last_log = std::time::Instant::now();
+            let mut progress = |p: Progress| {
+                if let Some(b) = &bar {
+                    b.set_length(p.total_steps);
+                    b.set_position(p.step);
+                    b.set_message(format!("t = {:.3e} s", p.time));
+                } else if last_log.elapsed().as_secs_f64() > 5.0 {
+                    last_log = std::time::Instant::now();
+                    let rate = p.step as f64 / start.elapsed().as_secs_f64();
+                    eprintln!(
+                        "step {}/{}  t = {:.3e} s  {:.1} steps/s  ETA {:.0} s",
+                        p.step,
+                        p.total_steps,
+                        p.time,
+                        rate,
+                        (p.total_steps.saturating_sub(p.step)) as f64 / rate.max(1e-9)
+                    );
+                }
+            };
+            let r = run_file(&case, &set, &opts, &mut progress);
+            if let Some(b) = &bar {
+                b.finish_and_clear();
+            }
+            match r {
+                Ok(rep) => {
+                    println!(
+                        "{}: {} particles ({} gas, {} soil), {} steps on {} thread(s)",
+                        case.display(),
+                        rep.particles.0,
+                        rep.particles.1,
+                        rep.particles.2,
+                        rep.steps,
+                        rep.threads
+                    );
+                    let e0 = rep.first.kinetic + rep.first.internal + rep.first.stored + rep.first.dissipated;
+                    let e1 = rep.last.kinetic + rep.last.internal + rep.last.stored + rep.last.dissipated;
+                    println!(
+                        "energy: initial {:.6e} J, final {:.6e} J (kinetic {:.4e}, internal {:.4e}, stored {:.4e}, dissipated {:.4e}), balance {:+.3e}",
+                        e0,
+                        e1,
+                        rep.last.kinetic,
+                        rep.last.internal,
+                        rep.last.stored,
+                        rep.last.dissipated,
+                        if e0 != 0.0 { e1 / e0 - 1.0 } else { 0.0 }
+                    );
+                    println!(
+                        "momentum: [{:.3e}, {:.3e}, {:.3e}] kg m/s (Σ m|v| = {:.3e})",
+                        rep.last.momentum[0], rep.last.momentum[1], rep.last.momentum[2], rep.last.momentum_scale
+                    );
+                    println!("timing (the paper's Table 1 categories):\n{}", rep.timings.table());
+                    println!(
+                        "ParaView series: {} ({} frames); also summary.csv and timings.csv there",
+                        out.join("series.pvd").display(),
+                        rep.frames
+                    );
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,183 @@
+//! Writing a run's output directory: `frames/*.vtu`, `series.pvd`, `summary.csv`,
+//! `timings.csv` and the optional per-particle final CSV. Every file is written to a
+//! temporary name and renamed, so a crash never leaves a half-written file.
+
+use crate::error::{Error, Result};
+use crate::io::{self, Field, FieldData, Frame, PvdSeries};
+use crate::linalg::pad3;
+use crate::real::Real;
+use crate::sim::{Simulation, Summary};
+use std::path::{Path, PathBuf};
+
+fn out_err(e: io::OutputError) -> Error {
+    Error::Output(e.to_string())
+}
+
+/// The particle fields of the current state as a VTK frame.
+pub fn frame<T: Real, const D: usize>(sim: &Simulation<T, D>) -> Frame {
+    let p = &sim.particles;
+    let n = p.len();
+    let points = (0..n).map(|i| pad3(&p.x(i))).collect();
+    let scalar = |f: &dyn Fn(usize) -> f64| -> FieldData {
+        if T::NAME == "f32" {
+            FieldData::F32((0..n).map(|i| f(i) as f32).collect())
+        } else {
+            FieldData::F64((0..n).map(f).collect())
+        }
+    };
+    let vector = |f: &dyn Fn(usize) -> [f64; 3]| -> FieldData {
+        let flat = |i: usize| f(i);
+        if T::NAME == "f32" {
+            FieldData::F32((0..n).flat_map(|i| flat(i).map(|x| x as f32)).collect())
+        } else {
+            FieldData::F64((0..n).flat_map(flat).collect())
+        }
+    };
+    let mut fields = vec![
+        Field::new("id", 1, FieldData::I32(p.id.iter().map(|&i| i as i32).collect())),
+        Field::new("kind", 1, FieldData::I32(p.kind.iter().map(|k| k.code()).collect())),
+        Field::new("material", 1, FieldData::I32(p.material.iter().map(|&m| m as i32).collect())),
+        Field::new("velocity", 3, vector(&|i| pad3(&p.v[i]))),
+        Field::new("displacement", 3, vector(&|i| pad3(&p.u[i]))),
+        Field::new("speed", 1, scalar(&|i| p.v[i].norm().to_f64())),
+        Field::new("density", 1, scalar(&|i| p.rho[i].to_f64())),
+        Field::new("pressure", 1, scalar(&|i| p.p[i].to_f64())),
+        Field::new("energy", 1, scalar(&|i| p.e[i].to_f64())),
+        Field::new("smoothing_length", 1, scalar(&|i| p.h[i].to_f64())),
+        Field::new("sound_speed", 1, scalar(&|i| p.c[i].to_f64())),
+        Field::new("mass", 1, scalar(&|i| p.mass[i].to_f64())),
+    ];
+    fields.extend(sim.extra_fields());
+    Frame {
+        points,
+        fields,
+        time: sim.time,
+    }
+}
+
+/// The header of `summary.csv`.
+pub const SUMMARY_HEADER: &str = "step,time,kinetic,internal,stored,dissipated,total_energy,px,py,pz,max_speed,broken_bonds,free_particles,soil_extent";
+
+/// One `summary.csv` row.
+pub fn summary_row(s: &Summary) -> String {
+    format!(
+        "{},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{},{},{:e}",
+        s.step,
+        s.time,
+        s.kinetic,
+        s.internal,
+        s.stored,
+        s.dissipated,
+        s.kinetic + s.internal + s.stored + s.dissipated,
+        s.momentum[0],
+        s.momentum[1],
+        s.momentum[2],
+        s.max_speed,
+        s.broken_bonds,
+        s.free_particles,
+        s.soil_extent
+    )
+}
+
+/// Writes the output directory of a run frame by frame.
+pub struct OutputDir {
+    dir: PathBuf,
+    vtk: bool,
+    series: PvdSeries,
+    summary: Vec<String>,
+    /// Frames written.
+    pub frames: usize,
+}
+
+impl OutputDir {
+    /// Checks that `dir` is writable (creating it) before the run starts.
+    pub fn create(dir: &Path, vtk: bool) -> Result<Self> {
+        io::check_writable_dir(dir).map_err(out_err)?;
+        if vtk {
+            io::check_writable_dir(&dir.join("frames")).map_err(out_err)?;
+        }
+        Ok(OutputDir {
+            dir: dir.to_path_buf(),
+            vtk,
+            series: PvdSeries::new(),
+            summary: Vec::new(),
+            frames: 0,
+        })
+    }
+
+    /// The directory.
+    pub fn path(&self) -> &Path {
+        &self.dir
+    }
+
+    /// Writes a frame of the current state and rewrites `series.pvd` and `summary.csv`.
+    pub fn write_frame<T: Real, const D: usize>(&mut self, sim: &Simulation<T, D>) -> Result<()> {
+        if self.vtk {
+            let name = format!("frames/frame_{:06}.vtu", self.frames);
+            io::write_vtu(&self.dir.join(&name), &frame(sim), T::NAME == "f32").map_err(out_err)?;
+            self.series.push(sim.time, name);
+            self.series.write(&self.dir.join("series.pvd")).map_err(out_err)?;
+        }
+        self.summary.push(summary_row(&sim.summary()));
+        let rows = &self.summary;
+        io::write_atomic(&self.dir.join("summary.csv"), |w| {
+            writeln!(w, "{SUMMARY_HEADER}")?;
+            for r in rows {
+                writeln!(w, "{r}")?;
+            }
+            Ok(())
+        })
+        .map_err(out_err)?;
+        self.frames += 1;
+        Ok(())
+    }
+
+    /// Writes `timings.csv`.
+    pub fn write_timings(&self, t: &crate::timing::Timings) -> Result<()> {
+        let text = t.csv();
+        io::write_atomic(&self.dir.join("timings.csv"), |w| w.write_all(text.as_bytes())).map_err(out_err)
+    }
+}
+
+/// Writes one row per particle: `id,kind,x,y,z,vx,vy,vz,rho,p,e,h` followed by the soil
+/// columns `ux,uy,uz,damage,sxx,syy,szz,sxy,syz,sxz` (unused dimensions written as 0).
+pub fn write_final_csv<T: Real, const D: usize>(sim: &Simulation<T, D>, path: &Path) -> Result<()> {
+    let p = &sim.particles;
+    io::write_atomic(path, |w| {
+        writeln!(w, "id,kind,x,y,z,vx,vy,vz,rho,p,e,h,ux,uy,uz,damage,sxx,syy,szz,sxy,syz,sxz")?;
+        for i in 0..p.len() {
+            let x = pad3(&p.x(i));
+            let v = pad3(&p.v[i]);
+            let u = pad3(&p.u[i]);
+            let (dmg, s) = sim.soil_state_of(i);
+            writeln!(
+                w,
+                "{},{},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e}",
+                p.id[i],
+                p.kind[i].code(),
+                x[0],
+                x[1],
+                x[2],
+                v[0],
+                v[1],
+                v[2],
+                p.rho[i].to_f64(),
+                p.p[i].to_f64(),
+                p.e[i].to_f64(),
+                p.h[i].to_f64(),
+                u[0],
+                u[1],
+                u[2],
+                dmg,
+                s[0],
+                s[1],
+                s[2],
+                s[3],
+                s[4],
+                s[5]
+            )?;
+        }
+        Ok(())
+    })
+    .map_err(out_err)
+}

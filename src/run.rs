@@ -1,0 +1,182 @@
+//! Running a case end to end: set-up, the time loop with output frames, the final CSV and
+//! the timing breakdown. Dispatches the case's dimension and precision to the generic
+//! [`Simulation`].
+
+use crate::case::Case;
+use crate::error::{Error, Result};
+use crate::output::{write_final_csv, OutputDir};
+use crate::real::Real;
+use crate::sim::{Simulation, Summary};
+use crate::timing::{Stopwatch, Timings};
+use std::path::PathBuf;
+
+/// Options of a run that are not part of the case.
+#[derive(Clone, Debug, Default)]
+pub struct RunOptions {
+    /// Output directory (no output when `None`).
+    pub out: Option<PathBuf>,
+    /// Per-particle CSV of the final state.
+    pub final_csv: Option<PathBuf>,
+    /// Number of threads (rayon's default when `None`).
+    pub threads: Option<usize>,
+    /// Stop after this many steps (for benchmarks), whatever the end time.
+    pub max_steps: Option<u64>,
+}
+
+/// Progress of a running case, passed to the caller's callback after every step.
+#[derive(Clone, Copy, Debug)]
+pub struct Progress {
+    /// Steps taken.
+    pub step: u64,
+    /// Estimated total number of steps.
+    pub total_steps: u64,
+    /// Current time (s).
+    pub time: f64,
+    /// End time (s).
+    pub end: f64,
+}
+
+/// What a finished run reports.
+#[derive(Clone, Debug)]
+pub struct RunReport {
+    /// Particles (total, gas, soil).
+    pub particles: (usize, usize, usize),
+    /// Steps taken.
+    pub steps: u64,
+    /// First and last summary.
+    pub first: Summary,
+    /// Last summary.
+    pub last: Summary,
+    /// Timing breakdown.
+    pub timings: Timings,
+    /// Frames written.
+    pub frames: usize,
+    /// The output directory.
+    pub out: Option<PathBuf>,
+    /// Threads used.
+    pub threads: usize,
+}
+
+/// Runs a case (`file` names it in messages).
+pub fn run_case(case: &Case, file: &str, opts: &RunOptions, progress: &mut (dyn FnMut(Progress) + Send)) -> Result<RunReport> {
+    if let Some(s) = case.parallel.schedule {
+        crate::exec::set_schedule(s);
+    }
+    crate::exec::with_threads(opts.threads, || match (case.dimension, case.precision.as_str()) {
+        (1, "f32") => run_generic::<f32, 1>(case, file, opts, progress),
+        (1, _) => run_generic::<f64, 1>(case, file, opts, progress),
+        (2, "f32") => run_generic::<f32, 2>(case, file, opts, progress),
+        (2, _) => run_generic::<f64, 2>(case, file, opts, progress),
+        (3, "f32") => run_generic::<f32, 3>(case, file, opts, progress),
+        _ => run_generic::<f64, 3>(case, file, opts, progress),
+    })
+}
+
+fn run_generic<T: Real, const D: usize>(
+    case: &Case,
+    file: &str,
+    opts: &RunOptions,
+    progress: &mut (dyn FnMut(Progress) + Send),
+) -> Result<RunReport> {
+    let mut sw = Stopwatch::start();
+    let mut out = match &opts.out {
+        Some(d) => Some(OutputDir::create(d, case.output.vtk)?),
+        None => None,
+    };
+    let mut pre = 0.0;
+    sw.lap(&mut pre);
+    let mut sim = Simulation::<T, D>::from_case(case, file)?;
+    let mut timings = sim.timings;
+    timings.preprocess_others += pre;
+    sim.timings = timings;
+    log::info!(
+        "{}: {} particles ({} gas, {} soil), D = {}, {}, dt = {:.3e} s, end = {:.3e} s, {} threads",
+        file,
+        sim.len(),
+        sim.particles.count(crate::Kind::Gas),
+        sim.particles.count(crate::Kind::Soil),
+        D,
+        T::NAME,
+        sim.dt.to_f64(),
+        case.time.end,
+        crate::exec::num_threads()
+    );
+    let first = sim.summary();
+    let end = case.time.end;
+    let interval = case.output.interval;
+    let mut sw = Stopwatch::start();
+    let mut last_frame_step = 0;
+    if let Some(o) = out.as_mut() {
+        o.write_frame(&sim)?;
+    }
+    sw.lap(&mut sim.timings.solve_others);
+    let mut next_frame = if interval > 0.0 { interval } else { f64::INFINITY };
+    let total_steps = ((end / sim.dt.to_f64()).round() as u64).max(1);
+    let max_steps = opts.max_steps.unwrap_or(u64::MAX);
+    let result = (|| -> Result<()> {
+        while sim.time + 0.5 * sim.dt.to_f64() < end && sim.step < max_steps {
+            sim.step()?;
+            let mut sw = Stopwatch::start();
+            if sim.time + 0.5 * sim.dt.to_f64() >= next_frame {
+                if let Some(o) = out.as_mut() {
+                    o.write_frame(&sim)?;
+                    last_frame_step = sim.step;
+                }
+                while next_frame <= sim.time + 0.5 * sim.dt.to_f64() {
+                    next_frame += interval;
+                }
+            }
+            sw.lap(&mut sim.timings.solve_others);
+            progress(Progress {
+                step: sim.step,
+                total_steps,
+                time: sim.time,
+                end,
+            });
+        }
+        Ok(())
+    })();
+    if let Err(e) = result {
+        // the last good frame is already on disk; add the timing breakdown and stop
+        if let Some(o) = out.as_ref() {
+            let _ = o.write_timings(&sim.timings);
+        }
+        return Err(e);
+    }
+    let mut sw = Stopwatch::start();
+    if let Some(o) = out.as_mut() {
+        if last_frame_step != sim.step {
+            o.write_frame(&sim)?;
+        }
+    }
+    if let Some(path) = &opts.final_csv {
+        write_final_csv(&sim, path)?;
+    }
+    sw.lap(&mut sim.timings.solve_others);
+    if let Some(o) = out.as_ref() {
+        o.write_timings(&sim.timings)?;
+    }
+    let p = &sim.particles;
+    Ok(RunReport {
+        particles: (p.len(), p.count(crate::Kind::Gas), p.count(crate::Kind::Soil)),
+        steps: sim.step,
+        first,
+        last: sim.summary(),
+        timings: sim.timings,
+        frames: out.as_ref().map(|o| o.frames).unwrap_or(0),
+        out: opts.out.clone(),
+        threads: crate::exec::num_threads(),
+    })
+}
+
+/// Loads a case file with overrides and runs it.
+pub fn run_file(path: &std::path::Path, overrides: &[String], opts: &RunOptions, progress: &mut (dyn FnMut(Progress) + Send)) -> Result<RunReport> {
+    let case = Case::load(path, overrides)?;
+    run_case(&case, &path.display().to_string(), opts, progress)
+}
+
+impl From<crate::io::OutputError> for Error {
+    fn from(e: crate::io::OutputError) -> Self {
+        Error::Output(e.to_string())
+    }
+}

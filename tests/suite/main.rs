@@ -1,0 +1,8 @@
+//! The integration test suite, one binary (faster to link). Physics tests run in the
+//! optimised test profile (`[profile.test] opt-level = 3`).
+
+mod bad_input;
+mod common;
+mod determinism;
+mod sph_validation;
+mod vtk_output;

@@ -1,0 +1,196 @@
+//! SPH validation against exact solutions and conservation laws (issue: SPH solver).
+
+use crate::common::*;
+use pdsph::exact::{sedov_radius, Riemann};
+use pdsph::linalg::{Matrix, Vector};
+use pdsph::neighbour::{make_search, SearchMethod, VerletList};
+use pdsph::sph::kernel;
+use pdsph::sph::rates::{correction_matrices, SphView};
+use pdsph::{Kind, Real, Simulation};
+
+/// Mean |ρ − ρ_exact| over the particles in [−0.5, 0.5] at the end of the Sod case.
+fn sod_l1(sets: &[&str]) -> f64 {
+    let mut sim = sim::<1>("sod_1d.toml", sets);
+    sim.run_until(0.2, |_| Ok(())).unwrap();
+    let ex = Riemann::new((1.0, 0.0, 1.0), (0.125, 0.0, 0.1), 1.4);
+    let p = &sim.particles;
+    let (mut l1, mut n) = (0.0, 0);
+    for i in 0..p.len() {
+        let x = p.x(i)[0];
+        if x.abs() <= 0.5 {
+            l1 += (p.rho[i] - ex.sample(x / sim.time).0).abs();
+            n += 1;
+        }
+    }
+    l1 / n as f64
+}
+
+#[test]
+fn sod_density_l1_error_is_below_5e_3_and_falls_with_resolution() {
+    let shipped = sod_l1(&[]);
+    let coarse = sod_l1(&["region.0.spacing=0.0015625", "region.1.spacing=0.0125", "time.dt=2.5e-4"]);
+    let fine = sod_l1(&["region.0.spacing=0.000390625", "region.1.spacing=0.003125", "time.dt=6.25e-5"]);
+    eprintln!("Sod density L1: coarse {coarse:.3e}, shipped {shipped:.3e}, fine {fine:.3e}");
+    assert!(shipped <= 5e-3, "L1 = {shipped}");
+    assert!(shipped < 0.8 * coarse, "coarse {coarse} shipped {shipped}");
+    assert!(fine < 0.8 * shipped, "shipped {shipped} fine {fine}");
+}
+
+/// The shock radius: the radius of the maximum of the radially binned density (bins of
+/// Δr = 0.005).
+fn shock_radius<const D: usize>(sim: &Simulation<f64, D>) -> f64 {
+    let p = &sim.particles;
+    let (nb, rmax) = (100, 0.5);
+    let mut s = vec![0.0; nb];
+    let mut c = vec![0.0; nb];
+    for i in 0..p.len() {
+        let b = (p.x(i).norm() / rmax * nb as f64) as usize;
+        if b < nb {
+            s[b] += p.rho[i];
+            c[b] += 1.0;
+        }
+    }
+    let prof: Vec<f64> = (0..nb).map(|b| if c[b] > 0.0 { s[b] / c[b] } else { 0.0 }).collect();
+    let bp = (0..nb).max_by(|&a, &b| prof[a].partial_cmp(&prof[b]).unwrap()).unwrap();
+    (bp as f64 + 0.5) * rmax / nb as f64
+}
+
+#[test]
+fn sedov_2d_shock_radius_within_3_percent() {
+    let mut sim = sim::<2>("sedov_2d.toml", &[]);
+    sim.run_until(0.1, |_| Ok(())).unwrap();
+    let r = shock_radius(&sim);
+    let exact = sedov_radius(2, 1.0, 1.0, sim.time);
+    eprintln!("Sedov 2D: R = {r:.4}, exact {exact:.4}, error {:+.2} %", 100.0 * (r / exact - 1.0));
+    assert!((r / exact - 1.0).abs() < 0.03, "R = {r}, exact {exact}");
+}
+
+#[test]
+fn sedov_3d_shock_radius_within_3_percent() {
+    let mut sim = sim::<3>("sedov_3d.toml", &[]);
+    sim.run_until(0.05, |_| Ok(())).unwrap();
+    let r = shock_radius(&sim);
+    let exact = sedov_radius(3, 1.0, 1.0, sim.time);
+    eprintln!("Sedov 3D: R = {r:.4}, exact {exact:.4}, error {:+.2} %", 100.0 * (r / exact - 1.0));
+    assert!((r / exact - 1.0).abs() < 0.03, "R = {r}, exact {exact}");
+}
+
+#[test]
+fn isolated_gas_conserves_momentum_to_round_off_and_energy_to_1e_3() {
+    let mut sim = sim::<3>("gas_ball_3d.toml", &["time.end=5e-6"]);
+    let s0 = sim.summary();
+    let mut worst_p: f64 = 0.0;
+    sim.run_until(5e-6, |s| {
+        let su = s.summary();
+        let p = su.momentum.iter().map(|x| x.abs()).fold(0.0, f64::max);
+        worst_p = worst_p.max(p / su.momentum_scale.max(1e-300));
+        Ok(())
+    })
+    .unwrap();
+    let s1 = sim.summary();
+    let e0 = s0.kinetic + s0.internal;
+    let e1 = s1.kinetic + s1.internal;
+    eprintln!("gas ball: |Σ m v| / Σ m|v| ≤ {worst_p:.2e}, energy drift {:.3e}, KE fraction {:.3}", e1 / e0 - 1.0, s1.kinetic / e1);
+    assert!(worst_p < 1e-13, "momentum drift {worst_p}");
+    assert!((e1 / e0 - 1.0).abs() < 1e-3, "energy drift {}", e1 / e0 - 1.0);
+    // the gas really expanded: a good part of the energy is kinetic by now
+    assert!(s1.kinetic > 0.2 * e1);
+}
+
+/// Uniform compression v = −c x gives ρ̇ = D c ρ at interior particles, and the corrected
+/// gradient of a linear field is exact there.
+fn linear_fields<T: Real, const D: usize>(tol: f64) {
+    let n = [21usize, 13, 9][D - 1];
+    let dx = 0.1;
+    let mut x = Vec::new();
+    let total = n.pow(D as u32);
+    for k in 0..total {
+        let mut t = k;
+        let mut v = Vector::<T, D>::zeros();
+        for d in 0..D {
+            // a slightly irregular lattice
+            let j = t % n;
+            t /= n;
+            v[d] = T::lit((j as f64 - (n / 2) as f64) * dx + 0.013 * dx * ((k * 7 + d * 3) % 5) as f64);
+        }
+        x.push(v);
+    }
+    let m = x.len();
+    let h = vec![T::lit(1.3 * dx); m];
+    let mass = vec![T::lit(dx.powi(D as i32)); m];
+    let rho = vec![T::one(); m];
+    let kind = vec![Kind::Gas; m];
+    let reach: Vec<T> = h.iter().map(|&h| h * T::lit(2.0)).collect();
+    let all = vec![true; m];
+    let mut list = VerletList::new(make_search::<T, D>(SearchMethod::Grid), T::zero());
+    list.update(&x, &reach, &all, &all);
+    let z = vec![T::zero(); m];
+    let v0 = vec![Vector::<T, D>::zeros(); m];
+    let view = SphView { x: &x, v: &v0, mass: &mass, rho: &rho, p: &z, c: &z, h: &h, kind: &kind };
+    let params = pdsph::sph::SphParams {
+        alpha: T::one(),
+        beta: T::lit(2.0),
+        epsilon: T::lit(0.01),
+        corrected_gradient: true,
+        guard: T::lit(0.3),
+        eta: T::lit(1.3),
+    };
+    let mut minv = vec![Matrix::<T, D>::identity(); m];
+    correction_matrices(&view, &list.list, &params, &mut minv);
+    let g = Vector::<T, D>::from_fn(|d, _| T::lit([3.0, -2.0, 0.5][d]));
+    let f = |p: &Vector<T, D>| g.dot(p) + T::one();
+    let mut checked = 0;
+    for i in 0..m {
+        if x[i].iter().any(|c| c.to_f64().abs() > ((n / 2) as f64 - 2.5) * dx) {
+            continue;
+        }
+        let mut grad = Vector::<T, D>::zeros();
+        for &j in list.list.row(i) {
+            let j = j as usize;
+            let xij = x[i] - x[j];
+            let r = xij.norm();
+            let gw = kernel::grad_w::<T, D>(&xij, r, h[i]);
+            grad += minv[i] * gw * ((f(&x[j]) - f(&x[i])) * mass[j] / rho[j]);
+        }
+        let err = (grad - g).norm().to_f64() / g.norm().to_f64();
+        assert!(err < tol, "particle {i}: corrected gradient {grad:?} vs {g:?} (rel. error {err:e})");
+        checked += 1;
+    }
+    assert!(checked > 0);
+}
+
+#[test]
+fn corrected_gradient_of_linear_fields_is_exact_in_1d_2d_3d() {
+    linear_fields::<f64, 1>(1e-12);
+    linear_fields::<f64, 2>(1e-12);
+    linear_fields::<f64, 3>(1e-12);
+    linear_fields::<f32, 1>(2e-4);
+    linear_fields::<f32, 2>(2e-4);
+    linear_fields::<f32, 3>(2e-4);
+}
+
+#[test]
+fn uniform_compression_gives_d_c_rho_and_a_blob_edge_accelerates_outward() {
+    // v = −c x on the gas ball lattice: interior ρ̇ = D c ρ
+    let mut s = sim::<3>("gas_ball_3d.toml", &[]);
+    let c = 1000.0;
+    for i in 0..s.particles.len() {
+        s.particles.v[i] = -s.particles.x0[i] * c;
+    }
+    let s = Simulation::new(s.particles.clone(), s.materials.clone(), s.settings.clone()).unwrap();
+    let p = &s.particles;
+    let mut checked = 0;
+    for i in 0..p.len() {
+        let xi = p.x0[i];
+        if xi.iter().all(|v| v.abs() < 0.0015) {
+            let rate = s.drho[i] / (3.0 * c * p.rho[i]);
+            assert!((rate - 1.0).abs() < 1e-10, "ρ̇/(Dcρ) = {rate}");
+            checked += 1;
+        }
+        // a corner particle is pushed outward
+        if xi.iter().all(|v| v.abs() > 0.0049) {
+            assert!(s.acc[i].dot(&xi) > 0.0, "corner acceleration points inward");
+        }
+    }
+    assert!(checked >= 8);
+}
