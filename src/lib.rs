@@ -3,6 +3,7 @@
 //! # Crate layout
 //! See `ARCHITECTURE.md`. The library never prints; it logs through `log`.
 
+pub mod bonds;
 pub mod case;
 pub mod error;
 pub mod exact;
@@ -14,6 +15,7 @@ pub mod material;
 pub mod neighbour;
 pub mod output;
 pub mod particles;
+pub mod pd;
 pub mod real;
 pub mod run;
 pub mod setup;
@@ -29,4 +31,4 @@ pub use real::Real;
 pub use sim::{Simulation, Summary};
 
 /// The case `pdsph run` runs without an argument (the README's main command).
-pub const DEFAULT_CASE: &str = "cases/sedov_3d.toml";
+pub const DEFAULT_CASE: &str = "cases/tnt_cube.toml";

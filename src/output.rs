@@ -34,9 +34,21 @@ pub fn frame<T: Real, const D: usize>(sim: &Simulation<T, D>) -> Frame {
         }
     };
     let mut fields = vec![
-        Field::new("id", 1, FieldData::I32(p.id.iter().map(|&i| i as i32).collect())),
-        Field::new("kind", 1, FieldData::I32(p.kind.iter().map(|k| k.code()).collect())),
-        Field::new("material", 1, FieldData::I32(p.material.iter().map(|&m| m as i32).collect())),
+        Field::new(
+            "id",
+            1,
+            FieldData::I32(p.id.iter().map(|&i| i as i32).collect()),
+        ),
+        Field::new(
+            "kind",
+            1,
+            FieldData::I32(p.kind.iter().map(|k| k.code()).collect()),
+        ),
+        Field::new(
+            "material",
+            1,
+            FieldData::I32(p.material.iter().map(|&m| m as i32).collect()),
+        ),
         Field::new("velocity", 3, vector(&|i| pad3(&p.v[i]))),
         Field::new("displacement", 3, vector(&|i| pad3(&p.u[i]))),
         Field::new("speed", 1, scalar(&|i| p.v[i].norm().to_f64())),
@@ -116,7 +128,9 @@ impl OutputDir {
             let name = format!("frames/frame_{:06}.vtu", self.frames);
             io::write_vtu(&self.dir.join(&name), &frame(sim), T::NAME == "f32").map_err(out_err)?;
             self.series.push(sim.time, name);
-            self.series.write(&self.dir.join("series.pvd")).map_err(out_err)?;
+            self.series
+                .write(&self.dir.join("series.pvd"))
+                .map_err(out_err)?;
         }
         self.summary.push(summary_row(&sim.summary()));
         let rows = &self.summary;
@@ -135,7 +149,10 @@ impl OutputDir {
     /// Writes `timings.csv`.
     pub fn write_timings(&self, t: &crate::timing::Timings) -> Result<()> {
         let text = t.csv();
-        io::write_atomic(&self.dir.join("timings.csv"), |w| w.write_all(text.as_bytes())).map_err(out_err)
+        io::write_atomic(&self.dir.join("timings.csv"), |w| {
+            w.write_all(text.as_bytes())
+        })
+        .map_err(out_err)
     }
 }
 

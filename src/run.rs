@@ -58,17 +58,24 @@ pub struct RunReport {
 }
 
 /// Runs a case (`file` names it in messages).
-pub fn run_case(case: &Case, file: &str, opts: &RunOptions, progress: &mut (dyn FnMut(Progress) + Send)) -> Result<RunReport> {
+pub fn run_case(
+    case: &Case,
+    file: &str,
+    opts: &RunOptions,
+    progress: &mut (dyn FnMut(Progress) + Send),
+) -> Result<RunReport> {
     if let Some(s) = case.parallel.schedule {
         crate::exec::set_schedule(s);
     }
-    crate::exec::with_threads(opts.threads, || match (case.dimension, case.precision.as_str()) {
-        (1, "f32") => run_generic::<f32, 1>(case, file, opts, progress),
-        (1, _) => run_generic::<f64, 1>(case, file, opts, progress),
-        (2, "f32") => run_generic::<f32, 2>(case, file, opts, progress),
-        (2, _) => run_generic::<f64, 2>(case, file, opts, progress),
-        (3, "f32") => run_generic::<f32, 3>(case, file, opts, progress),
-        _ => run_generic::<f64, 3>(case, file, opts, progress),
+    crate::exec::with_threads(opts.threads, || {
+        match (case.dimension, case.precision.as_str()) {
+            (1, "f32") => run_generic::<f32, 1>(case, file, opts, progress),
+            (1, _) => run_generic::<f64, 1>(case, file, opts, progress),
+            (2, "f32") => run_generic::<f32, 2>(case, file, opts, progress),
+            (2, _) => run_generic::<f64, 2>(case, file, opts, progress),
+            (3, "f32") => run_generic::<f32, 3>(case, file, opts, progress),
+            _ => run_generic::<f64, 3>(case, file, opts, progress),
+        }
     })
 }
 
@@ -110,7 +117,11 @@ fn run_generic<T: Real, const D: usize>(
         o.write_frame(&sim)?;
     }
     sw.lap(&mut sim.timings.solve_others);
-    let mut next_frame = if interval > 0.0 { interval } else { f64::INFINITY };
+    let mut next_frame = if interval > 0.0 {
+        interval
+    } else {
+        f64::INFINITY
+    };
     let total_steps = ((end / sim.dt.to_f64()).round() as u64).max(1);
     let max_steps = opts.max_steps.unwrap_or(u64::MAX);
     let result = (|| -> Result<()> {
@@ -158,7 +169,11 @@ fn run_generic<T: Real, const D: usize>(
     }
     let p = &sim.particles;
     Ok(RunReport {
-        particles: (p.len(), p.count(crate::Kind::Gas), p.count(crate::Kind::Soil)),
+        particles: (
+            p.len(),
+            p.count(crate::Kind::Gas),
+            p.count(crate::Kind::Soil),
+        ),
         steps: sim.step,
         first,
         last: sim.summary(),
@@ -170,7 +185,12 @@ fn run_generic<T: Real, const D: usize>(
 }
 
 /// Loads a case file with overrides and runs it.
-pub fn run_file(path: &std::path::Path, overrides: &[String], opts: &RunOptions, progress: &mut (dyn FnMut(Progress) + Send)) -> Result<RunReport> {
+pub fn run_file(
+    path: &std::path::Path,
+    overrides: &[String],
+    opts: &RunOptions,
+    progress: &mut (dyn FnMut(Progress) + Send),
+) -> Result<RunReport> {
     let case = Case::load(path, overrides)?;
     run_case(&case, &path.display().to_string(), opts, progress)
 }

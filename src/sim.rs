@@ -129,6 +129,8 @@ pub struct Simulation<T: Real, const D: usize> {
     query: Vec<bool>,
     member: Vec<bool>,
     gas_eos: Vec<Option<IdealGas<T>>>,
+    /// The soil's peridynamic state (None without soil).
+    pub pd: Option<crate::pd::solver::PdState<T, D>>,
 }
 
 impl<T: Real, const D: usize> Simulation<T, D> {
@@ -154,7 +156,28 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             * settings.sph.eta.to_f64();
         let skin = T::lit(settings.skin * hmin);
         let query: Vec<bool> = particles.kind.iter().map(|&k| k == Kind::Gas).collect();
-        let member = query.clone();
+        let any_gas = query.iter().any(|&q| q);
+        let member: Vec<bool> = particles
+            .kind
+            .iter()
+            .map(|&k| k == Kind::Gas || any_gas)
+            .collect();
+        let mut sw = Stopwatch::start();
+        let mut linklist = 0.0;
+        let pd = if particles.kind.contains(&Kind::Soil) {
+            let soils: Vec<Option<&SoilMaterial>> = materials
+                .iter()
+                .map(|m| match m {
+                    Material::Soil(s) => Some(&**s),
+                    _ => None,
+                })
+                .collect();
+            let pd = crate::pd::solver::PdState::new(&particles, &soils);
+            sw.lap(&mut linklist);
+            Some(pd)
+        } else {
+            None
+        };
         let mut sim = Simulation {
             neighbours: VerletList::new(make_search::<T, D>(settings.search), skin),
             dt: settings.dt,
@@ -178,11 +201,12 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             member,
             gas_eos,
             particles,
+            pd,
         };
-        let mut sw = Stopwatch::start();
         sim.update_state_fields(false);
         sim.compute_rates();
         sim.timings = Timings::default();
+        sim.timings.linklist = linklist;
         sw.lap(&mut sim.timings.initialize);
         Ok(sim)
     }
@@ -233,9 +257,6 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                 };
             }
         });
-        let two = T::lit(kernel::SUPPORT);
-        let h = &p.h;
-        exec::for_each_mut(&mut self.reach, |i, r| *r = two * h[i]);
     }
 
     /// The rates at the new time level (Fig. 3): SPH link list, SPH rates, PD acceleration.
@@ -245,6 +266,19 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         let (x0, u) = (&p.x0, &p.u);
         exec::for_each_mut(&mut self.x, |i, xi| *xi = x0[i] + u[i]);
         sw.lap(&mut self.timings.solve_others);
+        if let Some(pd) = self.pd.as_mut() {
+            pd.update(&mut self.particles, &self.v_pred, self.settings.sph.eta);
+            // the soil's SPH view at the new level (its ρ is ρ⁰/J, Eq. 23)
+            for i in 0..self.particles.len() {
+                if self.particles.kind[i] == Kind::Soil {
+                    self.rho_pred[i] = self.particles.rho[i];
+                }
+            }
+            sw.lap(&mut self.timings.pd_acceleration);
+        }
+        let two = T::lit(kernel::SUPPORT);
+        let h = &self.particles.h;
+        exec::for_each_mut(&mut self.reach, |i, r| *r = two * h[i]);
         self.neighbours
             .update(&self.x, &self.reach, &self.query, &self.member);
         sw.lap(&mut self.timings.sph_link);
@@ -273,7 +307,13 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             &mut self.rate,
         );
         let rate = &self.rate;
-        exec::for_each_mut(&mut self.acc, |i, a| *a = rate[i].acc);
+        match self.pd.as_ref() {
+            Some(pd) => {
+                let pacc = &pd.acc;
+                exec::for_each_mut(&mut self.acc, |i, a| *a = rate[i].acc + pacc[i]);
+            }
+            None => exec::for_each_mut(&mut self.acc, |i, a| *a = rate[i].acc),
+        }
         exec::for_each_mut2(&mut self.drho, &mut self.de, |i, dr, de| {
             *dr = rate[i].drho;
             *de = rate[i].de;
@@ -287,6 +327,9 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         let mut sw = Stopwatch::start();
         let dt = self.dt;
         let half = T::lit(0.5) * dt;
+        if let Some(pd) = self.pd.as_mut() {
+            pd.begin_step(&self.particles.u);
+        }
         {
             let p = &mut self.particles;
             let acc = &self.acc;
@@ -479,16 +522,127 @@ impl<T: Real, const D: usize> Simulation<T, D> {
 impl<T: Real, const D: usize> Simulation<T, D> {
     /// PD terms of the summary (zero without soil).
     fn pd_summary(&self) -> Summary {
-        Summary::default()
+        let Some(pd) = self.pd.as_ref() else {
+            return Summary::default();
+        };
+        let p = &self.particles;
+        let plastic = pd.plastic(p);
+        let c = pd.centroid0;
+        let extent = exec::max_ordered(p.len(), |i| {
+            if p.kind[i] != Kind::Soil {
+                return 0.0;
+            }
+            let x = crate::linalg::pad3(&p.x(i));
+            ((x[0] - c[0]).powi(2) + (x[1] - c[1]).powi(2) + (x[2] - c[2]).powi(2)).sqrt()
+        });
+        Summary {
+            stored: pd.work - plastic,
+            dissipated: plastic + pd.viscous,
+            broken_bonds: pd.broken as u64,
+            free_particles: pd.shape.n_free() as u64,
+            soil_extent: extent,
+            ..Summary::default()
+        }
     }
 
     /// Extra per-particle output fields (soil state).
     pub fn extra_fields(&self) -> Vec<crate::io::Field> {
-        Vec::new()
+        use crate::io::{Field, FieldData};
+        let Some(pd) = self.pd.as_ref() else {
+            return Vec::new();
+        };
+        let n = self.particles.len();
+        let f32s = T::NAME == "f32";
+        let data = |v: Vec<f64>| {
+            if f32s {
+                FieldData::F32(v.into_iter().map(|x| x as f32).collect())
+            } else {
+                FieldData::F64(v)
+            }
+        };
+        let stress: Vec<f64> = (0..n)
+            .flat_map(|i| {
+                pd.state[i]
+                    .stress
+                    .transpose()
+                    .iter()
+                    .map(|x| x.to_f64())
+                    .collect::<Vec<_>>()
+            })
+            .collect();
+        let fgrad: Vec<f64> = (0..n)
+            .flat_map(|i| {
+                crate::linalg::embed3(&pd.point[i].f, T::one())
+                    .transpose()
+                    .iter()
+                    .map(|x| x.to_f64())
+                    .collect::<Vec<_>>()
+            })
+            .collect();
+        vec![
+            Field::new(
+                "damage",
+                1,
+                data(
+                    (0..n)
+                        .map(|i| {
+                            if pd.member[i] {
+                                pd.families.damage(i).to_f64()
+                            } else {
+                                0.0
+                            }
+                        })
+                        .collect(),
+                ),
+            ),
+            Field::new("stress", 9, data(stress)),
+            Field::new("deformation_gradient", 9, data(fgrad)),
+            Field::new(
+                "J",
+                1,
+                data((0..n).map(|i| pd.point[i].j.to_f64()).collect()),
+            ),
+            Field::new(
+                "eq_plastic_strain",
+                1,
+                data(
+                    (0..n)
+                        .map(|i| pd.state[i].eq_plastic_strain.to_f64())
+                        .collect(),
+                ),
+            ),
+            Field::new(
+                "viscous_pressure",
+                1,
+                data((0..n).map(|i| pd.point[i].q.to_f64()).collect()),
+            ),
+            Field::new(
+                "free",
+                1,
+                FieldData::I32((0..n).map(|i| pd.shape.free[i] as i32).collect()),
+            ),
+        ]
     }
 
     /// Damage and Cauchy stress (xx, yy, zz, xy, yz, xz) of particle `i` (zero for gas).
-    pub fn soil_state_of(&self, _i: usize) -> (f64, [f64; 6]) {
-        (0.0, [0.0; 6])
+    pub fn soil_state_of(&self, i: usize) -> (f64, [f64; 6]) {
+        match self.pd.as_ref() {
+            Some(pd) if pd.member[i] => {
+                let s = &pd.state[i].stress;
+                (
+                    pd.families.damage(i).to_f64(),
+                    [
+                        s[(0, 0)],
+                        s[(1, 1)],
+                        s[(2, 2)],
+                        s[(0, 1)],
+                        s[(1, 2)],
+                        s[(0, 2)],
+                    ]
+                    .map(|x| x.to_f64()),
+                )
+            }
+            _ => (0.0, [0.0; 6]),
+        }
     }
 }

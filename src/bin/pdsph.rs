@@ -139,8 +139,14 @@ fn main() -> ExitCode {
                         rep.steps,
                         rep.threads
                     );
-                    let e0 = rep.first.kinetic + rep.first.internal + rep.first.stored + rep.first.dissipated;
-                    let e1 = rep.last.kinetic + rep.last.internal + rep.last.stored + rep.last.dissipated;
+                    let e0 = rep.first.kinetic
+                        + rep.first.internal
+                        + rep.first.stored
+                        + rep.first.dissipated;
+                    let e1 = rep.last.kinetic
+                        + rep.last.internal
+                        + rep.last.stored
+                        + rep.last.dissipated;
                     println!(
                         "energy: initial {:.6e} J, final {:.6e} J (kinetic {:.4e}, internal {:.4e}, stored {:.4e}, dissipated {:.4e}), balance {:+.3e}",
                         e0,
@@ -153,9 +159,15 @@ fn main() -> ExitCode {
                     );
                     println!(
                         "momentum: [{:.3e}, {:.3e}, {:.3e}] kg m/s (Σ m|v| = {:.3e})",
-                        rep.last.momentum[0], rep.last.momentum[1], rep.last.momentum[2], rep.last.momentum_scale
+                        rep.last.momentum[0],
+                        rep.last.momentum[1],
+                        rep.last.momentum[2],
+                        rep.last.momentum_scale
                     );
-                    println!("timing (the paper's Table 1 categories):\n{}", rep.timings.table());
+                    println!(
+                        "timing (the paper's Table 1 categories):\n{}",
+                        rep.timings.table()
+                    );
                     println!(
                         "ParaView series: {} ({} frames); also summary.csv and timings.csv there",
                         out.join("series.pvd").display(),

@@ -43,8 +43,14 @@ fn run_text(name: &str, text: &str, extra: &[&str]) -> (i32, String) {
 fn expect_error(name: &str, text: &str, extra: &[&str], must_contain: &[&str]) {
     let (code, err) = run_text(name, text, extra);
     assert_ne!(code, 0, "{name}: exit code 0");
-    let line = err.lines().find(|l| l.starts_with("error:")).unwrap_or_else(|| panic!("{name}: no error line in {err}"));
-    assert!(line.contains(&format!("{name}.toml")), "{name}: file not named in {line:?}");
+    let line = err
+        .lines()
+        .find(|l| l.starts_with("error:"))
+        .unwrap_or_else(|| panic!("{name}: no error line in {err}"));
+    assert!(
+        line.contains(&format!("{name}.toml")),
+        "{name}: file not named in {line:?}"
+    );
     for m in must_contain {
         assert!(line.contains(m), "{name}: {m:?} not in {line:?}");
     }
@@ -58,29 +64,52 @@ fn the_good_case_runs() {
 
 #[test]
 fn malformed_toml_is_reported() {
-    expect_error("malformed", &GOOD.replace("dt = 1e-4", "dt = = 1e-4"), &[], &["dt"]);
+    expect_error(
+        "malformed",
+        &GOOD.replace("dt = 1e-4", "dt = = 1e-4"),
+        &[],
+        &["dt"],
+    );
 }
 
 #[test]
 fn unknown_key_is_reported() {
-    expect_error("unknown", &GOOD.replace("end = 1e-3", "end = 1e-3\nendd = 2"), &[], &["endd"]);
+    expect_error(
+        "unknown",
+        &GOOD.replace("end = 1e-3", "end = 1e-3\nendd = 2"),
+        &[],
+        &["endd"],
+    );
 }
 
 #[test]
 fn zero_spacing_is_reported() {
-    expect_error("zero_spacing", &GOOD.replace("spacing = 0.01", "spacing = 0.0"), &[], &["region[0].spacing", "> 0"]);
+    expect_error(
+        "zero_spacing",
+        &GOOD.replace("spacing = 0.01", "spacing = 0.0"),
+        &[],
+        &["region[0].spacing", "> 0"],
+    );
 }
 
 #[test]
 fn negative_spacing_is_reported() {
-    expect_error("neg_spacing", &GOOD.replace("spacing = 0.01", "spacing = -0.01"), &[], &["region[0].spacing"]);
+    expect_error(
+        "neg_spacing",
+        &GOOD.replace("spacing = 0.01", "spacing = -0.01"),
+        &[],
+        &["region[0].spacing"],
+    );
 }
 
 #[test]
 fn empty_region_is_reported() {
     expect_error(
         "empty_region",
-        &GOOD.replace("max = [0.1, 0.1]", "max = [0.005, 0.005]\nlattice = \"cells\""),
+        &GOOD.replace(
+            "max = [0.1, 0.1]",
+            "max = [0.005, 0.005]\nlattice = \"cells\"",
+        ),
         &[],
         &["region[0]", "empty"],
     );
@@ -88,15 +117,26 @@ fn empty_region_is_reported() {
 
 #[test]
 fn dt_above_the_cfl_limit_is_reported() {
-    expect_error("cfl", &GOOD.replace("dt = 1e-4", "dt = 1e-1"), &[], &["time.dt", "CFL"]);
+    expect_error(
+        "cfl",
+        &GOOD.replace("dt = 1e-4", "dt = 1e-1"),
+        &[],
+        &["time.dt", "CFL"],
+    );
 }
 
 #[test]
 fn missing_case_file_is_reported() {
-    let out = Command::new(bin()).args(["run", "no/such/case.toml"]).output().unwrap();
+    let out = Command::new(bin())
+        .args(["run", "no/such/case.toml"])
+        .output()
+        .unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
-    assert!(err.contains("no/such/case.toml") && err.contains("cannot read"), "{err}");
+    assert!(
+        err.contains("no/such/case.toml") && err.contains("cannot read"),
+        "{err}"
+    );
     assert!(!err.contains("panicked"));
 }
 
@@ -108,5 +148,10 @@ fn bad_override_is_reported() {
 
 #[test]
 fn wrong_vector_length_is_reported() {
-    expect_error("veclen", &GOOD.replace("max = [0.1, 0.1]", "max = [0.1, 0.1, 0.1]"), &[], &["region[0].max", "2 components"]);
+    expect_error(
+        "veclen",
+        &GOOD.replace("max = [0.1, 0.1]", "max = [0.1, 0.1, 0.1]"),
+        &[],
+        &["region[0].max", "2 components"],
+    );
 }

@@ -3,7 +3,13 @@ use std::path::{Path, PathBuf};
 
 pub fn case(name: &str, sets: &[&str]) -> Case {
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-    Case::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("cases").join(name), &sets).expect("case loads")
+    Case::load(
+        &Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("cases")
+            .join(name),
+        &sets,
+    )
+    .expect("case loads")
 }
 
 pub fn sim<const D: usize>(name: &str, sets: &[&str]) -> Simulation<f64, D> {

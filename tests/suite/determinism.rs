@@ -16,7 +16,11 @@ fn final_csv(case: &str, extra: &[&str], tag: &str) -> Vec<u8> {
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .output()
         .unwrap();
-    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
     std::fs::read(csv).unwrap()
 }
 
@@ -29,7 +33,11 @@ pub fn check_deterministic(case: &str, sets: &[&str]) {
     let serial = final_csv(case, &[&base[..], &["--serial"]].concat(), "serial");
     let one = final_csv(case, &[&base[..], &["--threads", "1"]].concat(), "t1");
     let two = final_csv(case, &[&base[..], &["--threads", "2"]].concat(), "t2");
-    let two_static = final_csv(case, &[&base[..], &["--threads", "2", "--schedule", "static"]].concat(), "t2s");
+    let two_static = final_csv(
+        case,
+        &[&base[..], &["--threads", "2", "--schedule", "static"]].concat(),
+        "t2s",
+    );
     let three = final_csv(case, &[&base[..], &["--threads", "3"]].concat(), "t3");
     assert!(serial.len() > 100);
     assert!(serial == one, "serial and 1 thread differ");

@@ -28,8 +28,16 @@ fn sod_l1(sets: &[&str]) -> f64 {
 #[test]
 fn sod_density_l1_error_is_below_5e_3_and_falls_with_resolution() {
     let shipped = sod_l1(&[]);
-    let coarse = sod_l1(&["region.0.spacing=0.0015625", "region.1.spacing=0.0125", "time.dt=2.5e-4"]);
-    let fine = sod_l1(&["region.0.spacing=0.000390625", "region.1.spacing=0.003125", "time.dt=6.25e-5"]);
+    let coarse = sod_l1(&[
+        "region.0.spacing=0.0015625",
+        "region.1.spacing=0.0125",
+        "time.dt=2.5e-4",
+    ]);
+    let fine = sod_l1(&[
+        "region.0.spacing=0.000390625",
+        "region.1.spacing=0.003125",
+        "time.dt=6.25e-5",
+    ]);
     eprintln!("Sod density L1: coarse {coarse:.3e}, shipped {shipped:.3e}, fine {fine:.3e}");
     assert!(shipped <= 5e-3, "L1 = {shipped}");
     assert!(shipped < 0.8 * coarse, "coarse {coarse} shipped {shipped}");
@@ -50,8 +58,12 @@ fn shock_radius<const D: usize>(sim: &Simulation<f64, D>) -> f64 {
             c[b] += 1.0;
         }
     }
-    let prof: Vec<f64> = (0..nb).map(|b| if c[b] > 0.0 { s[b] / c[b] } else { 0.0 }).collect();
-    let bp = (0..nb).max_by(|&a, &b| prof[a].partial_cmp(&prof[b]).unwrap()).unwrap();
+    let prof: Vec<f64> = (0..nb)
+        .map(|b| if c[b] > 0.0 { s[b] / c[b] } else { 0.0 })
+        .collect();
+    let bp = (0..nb)
+        .max_by(|&a, &b| prof[a].partial_cmp(&prof[b]).unwrap())
+        .unwrap();
     (bp as f64 + 0.5) * rmax / nb as f64
 }
 
@@ -61,7 +73,10 @@ fn sedov_2d_shock_radius_within_3_percent() {
     sim.run_until(0.1, |_| Ok(())).unwrap();
     let r = shock_radius(&sim);
     let exact = sedov_radius(2, 1.0, 1.0, sim.time);
-    eprintln!("Sedov 2D: R = {r:.4}, exact {exact:.4}, error {:+.2} %", 100.0 * (r / exact - 1.0));
+    eprintln!(
+        "Sedov 2D: R = {r:.4}, exact {exact:.4}, error {:+.2} %",
+        100.0 * (r / exact - 1.0)
+    );
     assert!((r / exact - 1.0).abs() < 0.03, "R = {r}, exact {exact}");
 }
 
@@ -71,7 +86,10 @@ fn sedov_3d_shock_radius_within_3_percent() {
     sim.run_until(0.05, |_| Ok(())).unwrap();
     let r = shock_radius(&sim);
     let exact = sedov_radius(3, 1.0, 1.0, sim.time);
-    eprintln!("Sedov 3D: R = {r:.4}, exact {exact:.4}, error {:+.2} %", 100.0 * (r / exact - 1.0));
+    eprintln!(
+        "Sedov 3D: R = {r:.4}, exact {exact:.4}, error {:+.2} %",
+        100.0 * (r / exact - 1.0)
+    );
     assert!((r / exact - 1.0).abs() < 0.03, "R = {r}, exact {exact}");
 }
 
@@ -90,9 +108,17 @@ fn isolated_gas_conserves_momentum_to_round_off_and_energy_to_1e_3() {
     let s1 = sim.summary();
     let e0 = s0.kinetic + s0.internal;
     let e1 = s1.kinetic + s1.internal;
-    eprintln!("gas ball: |Σ m v| / Σ m|v| ≤ {worst_p:.2e}, energy drift {:.3e}, KE fraction {:.3}", e1 / e0 - 1.0, s1.kinetic / e1);
+    eprintln!(
+        "gas ball: |Σ m v| / Σ m|v| ≤ {worst_p:.2e}, energy drift {:.3e}, KE fraction {:.3}",
+        e1 / e0 - 1.0,
+        s1.kinetic / e1
+    );
     assert!(worst_p < 1e-13, "momentum drift {worst_p}");
-    assert!((e1 / e0 - 1.0).abs() < 1e-3, "energy drift {}", e1 / e0 - 1.0);
+    assert!(
+        (e1 / e0 - 1.0).abs() < 1e-3,
+        "energy drift {}",
+        e1 / e0 - 1.0
+    );
     // the gas really expanded: a good part of the energy is kinetic by now
     assert!(s1.kinetic > 0.2 * e1);
 }
@@ -111,7 +137,9 @@ fn linear_fields<T: Real, const D: usize>(tol: f64) {
             // a slightly irregular lattice
             let j = t % n;
             t /= n;
-            v[d] = T::lit((j as f64 - (n / 2) as f64) * dx + 0.013 * dx * ((k * 7 + d * 3) % 5) as f64);
+            v[d] = T::lit(
+                (j as f64 - (n / 2) as f64) * dx + 0.013 * dx * ((k * 7 + d * 3) % 5) as f64,
+            );
         }
         x.push(v);
     }
@@ -126,7 +154,16 @@ fn linear_fields<T: Real, const D: usize>(tol: f64) {
     list.update(&x, &reach, &all, &all);
     let z = vec![T::zero(); m];
     let v0 = vec![Vector::<T, D>::zeros(); m];
-    let view = SphView { x: &x, v: &v0, mass: &mass, rho: &rho, p: &z, c: &z, h: &h, kind: &kind };
+    let view = SphView {
+        x: &x,
+        v: &v0,
+        mass: &mass,
+        rho: &rho,
+        p: &z,
+        c: &z,
+        h: &h,
+        kind: &kind,
+    };
     let params = pdsph::sph::SphParams {
         alpha: T::one(),
         beta: T::lit(2.0),
@@ -141,7 +178,10 @@ fn linear_fields<T: Real, const D: usize>(tol: f64) {
     let f = |p: &Vector<T, D>| g.dot(p) + T::one();
     let mut checked = 0;
     for i in 0..m {
-        if x[i].iter().any(|c| c.to_f64().abs() > ((n / 2) as f64 - 2.5) * dx) {
+        if x[i]
+            .iter()
+            .any(|c| c.to_f64().abs() > ((n / 2) as f64 - 2.5) * dx)
+        {
             continue;
         }
         let mut grad = Vector::<T, D>::zeros();
@@ -153,7 +193,10 @@ fn linear_fields<T: Real, const D: usize>(tol: f64) {
             grad += minv[i] * gw * ((f(&x[j]) - f(&x[i])) * mass[j] / rho[j]);
         }
         let err = (grad - g).norm().to_f64() / g.norm().to_f64();
-        assert!(err < tol, "particle {i}: corrected gradient {grad:?} vs {g:?} (rel. error {err:e})");
+        assert!(
+            err < tol,
+            "particle {i}: corrected gradient {grad:?} vs {g:?} (rel. error {err:e})"
+        );
         checked += 1;
     }
     assert!(checked > 0);

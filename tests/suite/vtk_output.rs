@@ -9,29 +9,61 @@ use std::process::Command;
 fn frames_read_back_with_all_fields_and_series_lists_them() {
     let dir = scratch("vtk-sod");
     let st = Command::new(bin())
-        .args(["run", "cases/sod_1d.toml", "--set", "time.end=0.01", "--set", "output.interval=0.005", "--out"])
+        .args([
+            "run",
+            "cases/sod_1d.toml",
+            "--set",
+            "time.end=0.01",
+            "--set",
+            "output.interval=0.005",
+            "--out",
+        ])
         .arg(&dir)
         .arg("--final-csv")
         .arg(dir.join("final.csv"))
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .output()
         .unwrap();
-    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
-    let frames: Vec<_> = std::fs::read_dir(dir.join("frames")).unwrap().map(|e| e.unwrap().path()).collect();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let frames: Vec<_> = std::fs::read_dir(dir.join("frames"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
     assert_eq!(frames.len(), 3, "frames at t = 0, 0.005, 0.01");
     let f = read_vtu(&dir.join("frames/frame_000002.vtu")).unwrap();
     assert_eq!(f.points.len(), 1440);
-    for name in ["id", "kind", "velocity", "displacement", "density", "pressure", "energy", "smoothing_length"] {
-        assert!(f.fields.iter().any(|x| x.name == name), "field {name} missing");
+    for name in [
+        "id",
+        "kind",
+        "velocity",
+        "displacement",
+        "density",
+        "pressure",
+        "energy",
+        "smoothing_length",
+    ] {
+        assert!(
+            f.fields.iter().any(|x| x.name == name),
+            "field {name} missing"
+        );
     }
     let rho = f.fields.iter().find(|x| x.name == "density").unwrap();
-    let FieldData::F64(r) = &rho.data else { panic!("density is f64") };
+    let FieldData::F64(r) = &rho.data else {
+        panic!("density is f64")
+    };
     assert!(r.iter().all(|&x| x > 0.0 && x < 1.1));
     assert!((f.time - 0.01).abs() < 1e-9);
     // the final CSV has one row per particle with the same densities
     let csv = std::fs::read_to_string(dir.join("final.csv")).unwrap();
     let mut lines = csv.lines();
-    assert!(lines.next().unwrap().starts_with("id,kind,x,y,z,vx,vy,vz,rho,p,e,h"));
+    assert!(lines
+        .next()
+        .unwrap()
+        .starts_with("id,kind,x,y,z,vx,vy,vz,rho,p,e,h"));
     let rows: Vec<_> = lines.collect();
     assert_eq!(rows.len(), 1440);
     let rho0: f64 = rows[0].split(',').nth(8).unwrap().parse().unwrap();

@@ -1,0 +1,21 @@
+//! State-based correspondence peridynamics for the soil (Fan & Li 2016, §2.1, §3.2, §4.1).
+//!
+//! - [`kinematics`](mod@kinematics): shape tensor (5), deformation gradient (8)–(9), Hughes–Winget midpoint
+//!   kinematics (42)–(47), free-particle detection;
+//! - [`force`]: the force gather (10)/(25), zero-energy-mode stabilisation, bond failure.
+//!
+//! Families (bonds) live in [`crate::bonds`].
+
+pub mod force;
+pub mod kinematics;
+pub mod solver;
+
+pub use force::{
+    bond_stretch, break_bonds, critical_stretch_from_energy_release, micro_modulus,
+    pd_acceleration, pd_acceleration_stabilised, pd_accelerations, pd_accelerations_stabilised,
+    stabilisation_coefficient, Stabilisation,
+};
+pub use kinematics::{
+    deformation_gradient, deformation_gradients, shape_inverse, shape_tensor, step_kinematics,
+    step_kinematics_all, Kinematics, ShapeState, FREE_THRESHOLD,
+};

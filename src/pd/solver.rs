@@ -1,0 +1,354 @@
+//! The per-step peridynamic update of the soil (Fig. 3, "PD stress and viscosity" and "PD
+//! acceleration"): bond failure, kinematics, objective stress update, artificial viscosity,
+//! Cauchy → PK1, and the force gather, plus the energy bookkeeping.
+
+use crate::bonds::{build_families, Families, Influence};
+use crate::exec;
+use crate::linalg::{det, embed3, project, Matrix, Vector};
+use crate::material::{
+    update_stress, Compaction, DruckerPragerInput, DruckerPragerParams, ElasticParams, SoilModel,
+    SoilState,
+};
+use crate::particles::{Kind, Particles};
+use crate::pd::{
+    break_bonds, critical_stretch_from_energy_release, pd_accelerations,
+    pd_accelerations_stabilised, stabilisation_coefficient, step_kinematics, ShapeState,
+    Stabilisation,
+};
+use crate::real::Real;
+use crate::soil::SoilMaterial;
+use nalgebra::Matrix3;
+
+/// Per-particle results of the kinematics + stress pass.
+#[derive(Clone, Copy, Debug)]
+pub struct PdPoint<T: Real, const D: usize> {
+    /// Deformation gradient F_{n+1}.
+    pub f: Matrix<T, D>,
+    /// J = det F (with F_zz = 1 in plane strain).
+    pub j: T,
+    /// Viscous pressure q ≥ 0.
+    pub q: T,
+    /// P K⁻¹ (D×D block), the force-state factor.
+    pub pk_inv: Matrix<T, D>,
+    /// Internal work increment of this step (J), V⁰ J σ̄ : γ.
+    pub work: f64,
+    /// Viscous dissipation increment (J).
+    pub viscous: f64,
+}
+
+/// The soil's peridynamic state.
+pub struct PdState<T: Real, const D: usize> {
+    /// Bond families (reference configuration, soil–soil bonds only).
+    pub families: Families<T, D>,
+    /// K⁻¹ and free flags.
+    pub shape: ShapeState<T, D>,
+    /// Constitutive state per particle (gas particles carry an unused default).
+    pub state: Vec<SoilState<T>>,
+    /// Per-particle kinematic results.
+    pub point: Vec<PdPoint<T, D>>,
+    /// Constitutive model per material (None for gas).
+    pub models: Vec<Option<SoilModel<T>>>,
+    /// Per-material (C_q, C_l, stabilisation coefficient).
+    pub viscosity: Vec<(T, T, T)>,
+    /// Critical stretch per particle.
+    pub critical_stretch: Vec<T>,
+    /// Soil membership.
+    pub member: Vec<bool>,
+    /// Displacement at the start of the step (u_n).
+    pub u_prev: Vec<Vector<T, D>>,
+    /// Stabilisation coefficient per particle (0: off).
+    pub stab: Vec<T>,
+    /// Accumulated internal work (J): stored + plastic.
+    pub work: f64,
+    /// Accumulated plastic dissipation is Σ V⁰ J wᵖ (read from the state); viscous (J):
+    pub viscous: f64,
+    /// Total broken (undirected) bonds.
+    pub broken: usize,
+    /// PD accelerations (before the SPH reaction is added).
+    pub acc: Vec<Vector<T, D>>,
+    /// Soil centroid at set-up.
+    pub centroid0: [f64; 3],
+    fs: Vec<Matrix<T, D>>,
+    fcur: Vec<Matrix<T, D>>,
+    any_stab: bool,
+}
+
+/// The constitutive model of a soil material.
+pub fn soil_model<T: Real>(s: &SoilMaterial) -> SoilModel<T> {
+    let el = ElasticParams::<T>::from_young_poisson(s.youngs_modulus, s.poisson_ratio)
+        .expect("validated");
+    let comp = if s.compaction_exponent > 0.0 {
+        Compaction::<T>::new(s.compaction_exponent, s.compaction_j_min).expect("validated")
+    } else {
+        Compaction::<T>::off()
+    };
+    if s.model == "drucker_prager" {
+        let input = DruckerPragerInput {
+            cohesion: s.cohesion,
+            friction_angle: s.friction_angle,
+            dilation_angle: s.dilation_angle,
+            beta: s.beta,
+            hardening_cohesion: s.hardening[0],
+            hardening_friction: s.hardening[1],
+            hardening_dilation: s.hardening[2],
+        };
+        SoilModel::DruckerPrager(DruckerPragerParams::new(el, &input, comp).expect("validated"))
+    } else {
+        SoilModel::Elastic {
+            elastic: el,
+            compaction: comp,
+        }
+    }
+}
+
+impl<T: Real, const D: usize> PdState<T, D> {
+    /// Builds the families (the paper's "Linklist") and the initial shape tensors.
+    pub fn new(p: &Particles<T, D>, soils: &[Option<&SoilMaterial>]) -> Self {
+        let n = p.len();
+        let member: Vec<bool> = p.kind.iter().map(|&k| k == Kind::Soil).collect();
+        let mat = |i: usize| soils[p.material[i] as usize];
+        let horizon: Vec<T> = (0..n)
+            .map(|i| match mat(i) {
+                Some(s) => T::lit(s.horizon_factor) * p.spacing[i],
+                None => T::zero(),
+            })
+            .collect();
+        let influence = soils
+            .iter()
+            .flatten()
+            .next()
+            .map(|s| match s.influence.as_str() {
+                "linear" => Influence::Linear,
+                "inverse" => Influence::Inverse,
+                _ => Influence::Constant,
+            })
+            .unwrap_or(Influence::Constant);
+        let families = build_families(&p.x0, &p.volume0, &horizon, &member, influence);
+        let shape = ShapeState::new(&families, &member);
+        let models: Vec<Option<SoilModel<T>>> =
+            soils.iter().map(|s| s.map(soil_model::<T>)).collect();
+        let viscosity = soils
+            .iter()
+            .map(|s| match s {
+                Some(s) => (
+                    T::lit(s.viscosity_quadratic),
+                    T::lit(s.viscosity_linear),
+                    T::lit(s.stabilisation),
+                ),
+                None => (T::zero(), T::zero(), T::zero()),
+            })
+            .collect::<Vec<_>>();
+        let default_model =
+            SoilModel::elastic(ElasticParams::<T>::from_young_poisson(1.0, 0.0).unwrap());
+        let state = (0..n)
+            .map(|i| {
+                SoilState::new(
+                    models[p.material[i] as usize]
+                        .as_ref()
+                        .unwrap_or(&default_model),
+                )
+            })
+            .collect();
+        let critical_stretch = (0..n)
+            .map(|i| match mat(i) {
+                Some(s) => match s.energy_release_rate {
+                    Some(g) => critical_stretch_from_energy_release(
+                        T::lit(g),
+                        T::lit(s.bulk()),
+                        T::lit(s.shear()),
+                        horizon[i],
+                        D,
+                    ),
+                    None => T::lit(s.critical_stretch.min(1e30)),
+                },
+                None => T::lit(1e30),
+            })
+            .collect();
+        let stab: Vec<T> = (0..n)
+            .map(|i| match mat(i) {
+                Some(s) if s.stabilisation > 0.0 => stabilisation_coefficient(
+                    T::lit(s.stabilisation),
+                    T::lit(s.bulk()),
+                    T::lit(s.shear()),
+                    horizon[i],
+                    D,
+                ),
+                _ => T::zero(),
+            })
+            .collect();
+        let any_stab = stab.iter().any(|&s| s > T::zero());
+        let (mut c, mut m) = ([0.0; 3], 0.0);
+        for i in 0..n {
+            if member[i] {
+                let x = crate::linalg::pad3(&p.x0[i]);
+                let w = p.mass[i].to_f64();
+                for k in 0..3 {
+                    c[k] += w * x[k];
+                }
+                m += w;
+            }
+        }
+        if m > 0.0 {
+            c = c.map(|x| x / m);
+        }
+        let point = PdPoint {
+            f: Matrix::<T, D>::identity(),
+            j: T::one(),
+            q: T::zero(),
+            pk_inv: Matrix::<T, D>::zeros(),
+            work: 0.0,
+            viscous: 0.0,
+        };
+        PdState {
+            families,
+            shape,
+            state,
+            point: vec![point; n],
+            models,
+            viscosity,
+            critical_stretch,
+            member,
+            u_prev: p.u.clone(),
+            stab,
+            work: 0.0,
+            viscous: 0.0,
+            broken: 0,
+            acc: vec![Vector::<T, D>::zeros(); n],
+            centroid0: c,
+            fs: vec![Matrix::<T, D>::identity(); n],
+            fcur: vec![Matrix::<T, D>::identity(); n],
+            any_stab,
+        }
+    }
+
+    /// Bond failure, kinematics, stress and viscosity for the step u_prev → p.u, velocities
+    /// `v` (the predicted v at the new level); then updates the soil's SPH view
+    /// (ρ = ρ⁰/J (23), p = −tr σ/3 (24), c, h) and computes the PD accelerations.
+    pub fn update(&mut self, p: &mut Particles<T, D>, v: &[Vector<T, D>], eta: T) {
+        // bond failure on the new configuration, then K⁻¹ of the touched particles
+        let newly = break_bonds(&mut self.families, &p.u, &self.critical_stretch);
+        if newly > 0 {
+            self.broken += newly;
+            self.shape.compute_shape(&self.families, &self.member);
+        }
+        let fam = &self.families;
+        let shape = &self.shape;
+        let member = &self.member;
+        let (u_prev, u) = (&self.u_prev, &p.u);
+        let (models, visc) = (&self.models, &self.viscosity);
+        let (mat, rho0, vol0, spacing) = (&p.material, &p.rho0, &p.volume0, &p.spacing);
+        let half = T::lit(0.5);
+        exec::for_each_mut2(&mut self.point, &mut self.state, |i, pt, st| {
+            pt.work = 0.0;
+            pt.viscous = 0.0;
+            if !member[i] {
+                return;
+            }
+            if shape.free[i] {
+                st.stress = Matrix3::zeros();
+                pt.pk_inv = Matrix::<T, D>::zeros();
+                pt.q = T::zero();
+                return;
+            }
+            let model = models[mat[i] as usize].as_ref().expect("soil model");
+            let k = step_kinematics(fam, i, &shape.k_inv[i], u_prev, u, v);
+            let f3 = embed3(&k.f, T::one());
+            let j = det(&k.f);
+            let g3 = embed3(&k.g, T::zero());
+            let sigma_n = st.stress;
+            let j_half = det(&k.f_half);
+            update_stress(model, st, &g3, j);
+            let gamma = (g3 + g3.transpose()) * half;
+            let sbar = (sigma_n + st.stress) * half;
+            pt.work = (vol0[i] * j_half).to_f64() * sbar.dot(&gamma).to_f64();
+            // artificial bulk viscosity (DESIGN §3): q = ρ (C_q² l² trD² − C_l l c trD), trD < 0
+            let trd = k.l.trace();
+            let (cq, cl, _) = visc[mat[i] as usize];
+            let rho = rho0[i] / j;
+            let l = spacing[i];
+            pt.q = if trd < T::zero() && j > T::zero() {
+                let c = model.sound_speed(rho, j);
+                rho * (cq * cq * l * l * trd * trd - cl * l * c * trd)
+            } else {
+                T::zero()
+            };
+            // Cauchy → PK1: P = J (σ − q I) F⁻ᵀ, force factor P K⁻¹ (D×D block)
+            let total = st.stress - Matrix3::identity() * pt.q;
+            let finv_t = f3
+                .try_inverse()
+                .map(|m| m.transpose())
+                .unwrap_or_else(Matrix3::zeros);
+            let pk1 = total * finv_t * j;
+            pt.pk_inv = project::<T, D>(&pk1) * shape.k_inv[i];
+            pt.viscous = -(vol0[i] * j_half).to_f64() * pt.q.to_f64() * gamma.trace().to_f64();
+            pt.f = k.f;
+            pt.j = j;
+        });
+        self.work += exec::sum_ordered(p.len(), 0.0, |i| self.point[i].work);
+        self.viscous += exec::sum_ordered(p.len(), 0.0, |i| self.point[i].viscous);
+        // the soil seen as SPH (pair coupling)
+        let point = &self.point;
+        let state = &self.state;
+        let models = &self.models;
+        let inv_d = T::one() / T::count(D);
+        let kind = &p.kind;
+        for i in 0..p.len() {
+            if kind[i] != Kind::Soil {
+                continue;
+            }
+            let j = if point[i].j > T::zero() {
+                point[i].j
+            } else {
+                T::lit(1e-3)
+            };
+            p.rho[i] = p.rho0[i] / j;
+            p.p[i] = -(state[i].stress.trace() / T::lit(3.0)) + point[i].q;
+            p.c[i] = models[p.material[i] as usize]
+                .as_ref()
+                .map(|m| m.sound_speed(p.rho[i], j))
+                .unwrap_or(T::zero());
+            p.h[i] = eta * (p.volume0[i] * j).powf(inv_d);
+        }
+        // PD accelerations
+        let pk_inv = &mut self.fs;
+        for (i, pt) in self.point.iter().enumerate() {
+            pk_inv[i] = pt.pk_inv;
+        }
+        if self.any_stab {
+            for (i, pt) in self.point.iter().enumerate() {
+                self.fcur[i] = pt.f;
+            }
+            let stab = Stabilisation {
+                u: &p.u,
+                f: &self.fcur,
+                coef: &self.stab,
+            };
+            pd_accelerations_stabilised(
+                &self.families,
+                pk_inv,
+                &stab,
+                &p.rho0,
+                &self.member,
+                &mut self.acc,
+            );
+        } else {
+            pd_accelerations(&self.families, pk_inv, &p.rho0, &self.member, &mut self.acc);
+        }
+    }
+
+    /// Called at the start of each step: remember u_n.
+    pub fn begin_step(&mut self, u: &[Vector<T, D>]) {
+        self.u_prev.copy_from_slice(u);
+    }
+
+    /// Σ V⁰ J wᵖ: plastic dissipation (J).
+    pub fn plastic(&self, p: &Particles<T, D>) -> f64 {
+        exec::sum_ordered(p.len(), 0.0, |i| {
+            if self.member[i] {
+                (p.volume0[i] * self.point[i].j).to_f64() * self.state[i].plastic_work.to_f64()
+            } else {
+                0.0
+            }
+        })
+    }
+}
