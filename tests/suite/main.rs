@@ -3,6 +3,7 @@
 
 mod bad_input;
 mod common;
+mod coupled;
 mod determinism;
 mod sph_validation;
 mod vtk_output;

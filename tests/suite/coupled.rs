@@ -1,0 +1,137 @@
+//! PD soil and PD–SPH coupling: conservation, determinism and the paper's TNT cube.
+
+use crate::common::*;
+use pdsph::{Kind, Simulation};
+
+/// The TNT cube charge sizes of the paper: 343, 1331, 3375 SPH particles.
+fn charge(half: f64) -> [String; 2] {
+    [
+        format!("region.1.min=[{0},{0},{0}]", -half),
+        format!("region.1.max=[{0},{0},{0}]", half),
+    ]
+}
+
+#[test]
+fn tnt_cube_three_charges_run_100_steps_with_finite_fields() {
+    for (half, n_gas) in [(0.003, 343), (0.005, 1331), (0.007, 3375)] {
+        let c = charge(half);
+        let mut sim = sim::<3>("tnt_cube.toml", &[&c[0], &c[1]]);
+        assert_eq!(sim.len(), 29_791);
+        assert_eq!(sim.particles.count(Kind::Gas), n_gas);
+        assert_eq!(
+            sim.pd.as_ref().unwrap().families.n_bonds() > 3_000_000,
+            true
+        );
+        for _ in 0..100 {
+            sim.step().unwrap();
+        }
+        let p = &sim.particles;
+        assert!(p
+            .u
+            .iter()
+            .chain(p.v.iter())
+            .all(|v| v.iter().all(|x| x.is_finite())));
+        assert!(p.rho.iter().all(|r| *r > 0.0 && r.is_finite()));
+        let s = sim.summary();
+        let mom = s.momentum.iter().map(|x| x.abs()).fold(0.0, f64::max);
+        assert!(
+            mom < 1e-12 * s.momentum_scale,
+            "momentum {mom:e} vs {:e}",
+            s.momentum_scale
+        );
+    }
+}
+
+/// A small charge in a soil block: outward radial momentum, momentum at round-off, energy
+/// balance within 0.5 % to 60 µs, centred and off-centre.
+fn small_block(offset: f64) {
+    let sets = [
+        "region.0.min=[-0.007,-0.007,-0.007]".to_string(),
+        "region.0.max=[0.007,0.007,0.007]".to_string(),
+        format!("region.1.min=[{},-0.001,-0.001]", offset - 0.001),
+        format!("region.1.max=[{},0.001,0.001]", offset + 0.001),
+    ];
+    let sets: Vec<&str> = sets.iter().map(|s| s.as_str()).collect();
+    let mut sim: Simulation<f64, 3> = sim("tnt_cube.toml", &sets);
+    assert_eq!(sim.particles.count(Kind::Gas), 27);
+    let s0 = sim.summary();
+    let e0 = s0.kinetic + s0.internal + s0.stored + s0.dissipated;
+    let mut worst_e: f64 = 0.0;
+    let mut worst_p: f64 = 0.0;
+    sim.run_until(6e-5, |s| {
+        let su = s.summary();
+        let e = su.kinetic + su.internal + su.stored + su.dissipated;
+        worst_e = worst_e.max((e / e0 - 1.0).abs());
+        let p = su.momentum.iter().map(|x| x.abs()).fold(0.0, f64::max);
+        worst_p = worst_p.max(p / su.momentum_scale.max(1e-300));
+        Ok(())
+    })
+    .unwrap();
+    // radial momentum of the soil about the charge centre
+    let p = &sim.particles;
+    let mut radial = 0.0;
+    for i in 0..p.len() {
+        if p.kind[i] == Kind::Soil {
+            let mut r = p.x0[i];
+            r[0] -= offset;
+            if r.norm() > 0.0 {
+                radial += p.mass[i] * p.v[i].dot(&r) / r.norm();
+            }
+        }
+    }
+    eprintln!("small block (offset {offset}): energy balance ≤ {worst_e:.3e}, momentum ≤ {worst_p:.2e}, soil radial momentum {radial:.3e}");
+    assert!(radial > 0.0);
+    assert!(worst_p < 1e-12, "momentum drift {worst_p:e}");
+    assert!(worst_e < 5e-3, "energy balance {worst_e:e}");
+}
+
+#[test]
+fn small_charge_centred_balances_energy_and_momentum() {
+    small_block(0.0);
+}
+
+#[test]
+fn small_charge_off_centre_balances_energy_and_momentum() {
+    small_block(0.003);
+}
+
+#[test]
+fn coupled_run_is_bitwise_identical_serial_1_2_3_threads() {
+    crate::determinism::check_deterministic("cases/buried_charge_2d.toml", &["time.end=2e-6"]);
+}
+
+#[test]
+fn pd_only_block_conserves_momentum_and_viscosity_dissipates() {
+    // a soil block with a non-uniform initial velocity: PD forces only
+    let sets = [
+        "region.1.material=\"sand\"",
+        "region.1.mode=\"modify\"",
+        "region.1.velocity=[5.0,-3.0]",
+        "time.end=5e-5",
+    ];
+    let mut sim = sim::<2>("buried_charge_2d.toml", &sets);
+    assert_eq!(sim.particles.count(Kind::Gas), 0);
+    let s0 = sim.summary();
+    let mut last_mech = f64::INFINITY;
+    let mut monotone = true;
+    sim.run_until(5e-5, |s| {
+        let su = s.summary();
+        let mech = su.kinetic + su.stored;
+        if mech > last_mech * (1.0 + 1e-9) {
+            monotone = false;
+        }
+        last_mech = mech;
+        for k in 0..2 {
+            assert!((su.momentum[k] - s0.momentum[k]).abs() < 1e-12 * s0.momentum_scale);
+        }
+        Ok(())
+    })
+    .unwrap();
+    let s1 = sim.summary();
+    assert!(s1.dissipated > 0.0);
+    assert!(s1.kinetic < s0.kinetic);
+    assert!(
+        monotone,
+        "mechanical energy grew in a freely vibrating block"
+    );
+}
