@@ -23,12 +23,8 @@ pub fn validate_material(file: &str, m: usize, mat: &MaterialSpec) -> Result<()>
             if !(g > 1.0 && g < 10.0) {
                 return bad("gamma", &g, "must be in (1, 10)");
             }
-            if mat.energy.is_some() && mat.pressure.is_some() {
-                return bad(
-                    "pressure",
-                    &mat.pressure.unwrap(),
-                    "cannot be given together with energy",
-                );
+            if let (Some(_), Some(pr)) = (mat.energy, mat.pressure) {
+                return bad("pressure", &pr, "cannot be given together with energy");
             }
             for (k, v) in [("energy", mat.energy), ("pressure", mat.pressure)] {
                 if let Some(v) = v {

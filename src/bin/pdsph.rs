@@ -42,6 +42,15 @@ enum Command {
         #[arg(long)]
         serial: bool,
     },
+    /// Render PNGs of the mid-plane cross-section coloured by |v| (like the paper's Fig. 8)
+    /// from the frames of a finished run, into OUT_DIR/render/.
+    Render {
+        /// The run's output directory.
+        out_dir: PathBuf,
+        /// Only the frames at these times (s), e.g. --times 5e-6,2e-5.
+        #[arg(long, value_delimiter = ',')]
+        times: Vec<f64>,
+    },
 }
 
 fn main() -> ExitCode {
@@ -60,6 +69,18 @@ fn main() -> ExitCode {
         serial: false,
     });
     match cmd {
+        Command::Render { out_dir, times } => match pdsph::render::render_run(&out_dir, &times) {
+            Ok(files) => {
+                for f in &files {
+                    println!("{}", f.display());
+                }
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::FAILURE
+            }
+        },
         Command::Run {
             case,
             out,
@@ -85,6 +106,7 @@ fn main() -> ExitCode {
                 eprintln!("error: --threads 0: must be at least 1");
                 return ExitCode::from(2);
             }
+            let builtin = case.is_none();
             let case = case.unwrap_or_else(|| PathBuf::from(pdsph::DEFAULT_CASE));
             let opts = RunOptions {
                 out: Some(out.clone()),
@@ -124,7 +146,19 @@ fn main() -> ExitCode {
                     );
                 }
             };
-            let r = run_file(&case, &set, &opts, &mut progress);
+            let r = if builtin {
+                // the TNT cube is built in, so the main command works from any directory
+                pdsph::Case::from_str_with(
+                    "tnt_cube.toml (built-in)",
+                    pdsph::DEFAULT_CASE_TEXT,
+                    &set,
+                )
+                .and_then(|c| {
+                    pdsph::run::run_case(&c, "tnt_cube.toml (built-in)", &opts, &mut progress)
+                })
+            } else {
+                run_file(&case, &set, &opts, &mut progress)
+            };
             if let Some(b) = &bar {
                 b.finish_and_clear();
             }

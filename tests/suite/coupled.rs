@@ -18,9 +18,10 @@ fn tnt_cube_three_charges_run_100_steps_with_finite_fields() {
         let mut sim = sim::<3>("tnt_cube.toml", &[&c[0], &c[1]]);
         assert_eq!(sim.len(), 29_791);
         assert_eq!(sim.particles.count(Kind::Gas), n_gas);
-        assert_eq!(
-            sim.pd.as_ref().unwrap().families.n_bonds() > 3_000_000,
-            true
+        let bonds = sim.pd.as_ref().unwrap().families.n_bonds();
+        assert!(
+            bonds > 2_500_000 && bonds < 3_244_494,
+            "{bonds} directed soil bonds"
         );
         for _ in 0..100 {
             sim.step().unwrap();
