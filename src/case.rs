@@ -14,7 +14,7 @@ use serde::Deserialize;
 pub const VERSION: u32 = 1;
 
 /// A whole case.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct Case {
     /// Format version (must be 1).
@@ -54,7 +54,7 @@ fn default_precision() -> String {
 }
 
 /// `[time]`.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct TimeControl {
     /// Time step (s).
@@ -190,7 +190,7 @@ pub struct ParallelControl {
 }
 
 /// `[[material]]`: one flat table; `model` says which keys apply.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct MaterialSpec {
     /// Name regions refer to.
@@ -265,7 +265,7 @@ pub struct MaterialSpec {
 }
 
 /// `[[region]]`.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct RegionSpec {
     /// Material name.
@@ -278,9 +278,14 @@ pub struct RegionSpec {
     /// Box corner.
     #[serde(default)]
     pub max: Option<Vec<f64>>,
-    /// Sphere/cylinder centre.
+    /// Sphere/cylinder centre (and box centre with `count`).
     #[serde(default)]
     pub center: Option<Vec<f64>>,
+    /// Box only, instead of `min`/`max`: the number of lattice points per axis of a box
+    /// centred at `center` (default the origin) on a node lattice of `spacing`, e.g. 7, 11 or
+    /// 15 for the paper's TNT charges of 343, 1331 and 3375 particles.
+    #[serde(default)]
+    pub count: Option<usize>,
     /// Sphere/cylinder radius.
     #[serde(default)]
     pub radius: Option<f64>,
@@ -318,7 +323,89 @@ pub struct RegionSpec {
     pub density: Option<f64>,
 }
 
+impl MaterialSpec {
+    /// The sand of DESIGN §9: ρ⁰ = 1900 kg/m³, E = 150 MPa, ν = 0.3, c′ = 5 kPa, φ′ = 30°,
+    /// ψ′ = 5°, β = 0, H = 0, s_c = 0.02, Drucker–Prager with compaction.
+    pub fn sand(name: &str) -> Self {
+        MaterialSpec {
+            name: name.into(),
+            model: "drucker_prager".into(),
+            density: 1900.0,
+            youngs_modulus: Some(150e6),
+            poisson_ratio: Some(0.3),
+            cohesion: Some(5e3),
+            friction_angle: Some(30.0),
+            dilation_angle: Some(5.0),
+            beta: Some(0.0),
+            critical_stretch: Some(0.02),
+            ..Default::default()
+        }
+    }
+
+    /// TNT detonation products as an ideal gas: ρ⁰ = 1630 kg/m³, γ = 1.4, e₀ = 4.69 MJ/kg.
+    pub fn tnt(name: &str) -> Self {
+        MaterialSpec {
+            name: name.into(),
+            model: "ideal_gas".into(),
+            density: 1630.0,
+            gamma: Some(1.4),
+            energy: Some(4.69e6),
+            ..Default::default()
+        }
+    }
+}
+
+impl RegionSpec {
+    /// An axis-aligned box [min, max] filled on a node lattice of spacing `dx`.
+    pub fn boxed(material: &str, min: &[f64], max: &[f64], dx: f64) -> Self {
+        RegionSpec {
+            material: material.into(),
+            shape: "box".into(),
+            min: Some(min.to_vec()),
+            max: Some(max.to_vec()),
+            spacing: Some(dx),
+            ..Default::default()
+        }
+    }
+
+    /// A box of `count` node-lattice points per axis centred at `center`.
+    pub fn centred_cube(material: &str, center: &[f64], count: usize, dx: f64) -> Self {
+        RegionSpec {
+            material: material.into(),
+            shape: "box".into(),
+            center: Some(center.to_vec()),
+            count: Some(count),
+            spacing: Some(dx),
+            ..Default::default()
+        }
+    }
+}
+
 impl Case {
+    /// A case in code (no file): version 1, f64, the given dimension and time control, the
+    /// default SPH, neighbour and output settings; add materials and regions, then build a
+    /// [`crate::Simulation`] with `Simulation::from_case`.
+    pub fn new(dimension: usize, dt: f64, end: f64) -> Self {
+        Case {
+            version: VERSION,
+            name: None,
+            dimension,
+            precision: default_precision(),
+            time: TimeControl {
+                dt,
+                end,
+                cfl: default_cfl(),
+                adapt_dt: false,
+            },
+            output: OutputControl::default(),
+            sph: SphControl::default(),
+            neighbour: NeighbourControl::default(),
+            parallel: ParallelControl::default(),
+            materials: Vec::new(),
+            regions: Vec::new(),
+        }
+    }
+
     /// Parses a case from TOML text, applying `--set` overrides first. `file` is used in
     /// messages.
     pub fn from_str_with(file: &str, text: &str, overrides: &[String]) -> Result<Case> {
@@ -555,6 +642,37 @@ impl Case {
             Ok(x)
         };
         match reg.shape.as_str() {
+            "box" if reg.count.is_some() => {
+                let n = reg.count.unwrap_or(0);
+                if n == 0 || n > 100_000 {
+                    return Err(Error::invalid(
+                        file,
+                        key("count"),
+                        n,
+                        "must be in [1, 100000]",
+                    ));
+                }
+                if reg.min.is_some() || reg.max.is_some() {
+                    return Err(Error::invalid(
+                        file,
+                        key("count"),
+                        n,
+                        "cannot be given together with min/max",
+                    ));
+                }
+                let dx = reg.spacing.ok_or_else(|| {
+                    Error::invalid(file, key("spacing"), "(missing)", "is required with count")
+                })?;
+                let c = reg
+                    .center
+                    .clone()
+                    .unwrap_or_else(|| vec![0.0; self.dimension]);
+                let half = 0.5 * (n as f64 - 1.0) * dx;
+                Ok(Shape::Box {
+                    min: c.iter().map(|x| x - half).collect(),
+                    max: c.iter().map(|x| x + half).collect(),
+                })
+            }
             "box" => {
                 let min = need_v("min", &reg.min)?;
                 let max = need_v("max", &reg.max)?;

@@ -13,9 +13,9 @@ fn charge(half: f64) -> [String; 2] {
 
 #[test]
 fn tnt_cube_three_charges_run_100_steps_with_finite_fields() {
-    for (half, n_gas) in [(0.003, 343), (0.005, 1331), (0.007, 3375)] {
-        let c = charge(half);
-        let mut sim = sim::<3>("tnt_cube.toml", &[&c[0], &c[1]]);
+    for (count, n_gas) in [(7, 343), (11, 1331), (15, 3375)] {
+        let c = format!("region.1.count={count}");
+        let mut sim = sim::<3>("tnt_cube.toml", &[&c]);
         assert_eq!(sim.len(), 29_791);
         assert_eq!(sim.particles.count(Kind::Gas), n_gas);
         let bonds = sim.pd.as_ref().unwrap().families.n_bonds();
@@ -49,8 +49,8 @@ fn small_block(offset: f64) {
     let sets = [
         "region.0.min=[-0.007,-0.007,-0.007]".to_string(),
         "region.0.max=[0.007,0.007,0.007]".to_string(),
-        format!("region.1.min=[{},-0.001,-0.001]", offset - 0.001),
-        format!("region.1.max=[{},0.001,0.001]", offset + 0.001),
+        "region.1.count=3".to_string(),
+        format!("region.1.center=[{offset},0.0,0.0]"),
     ];
     let sets: Vec<&str> = sets.iter().map(|s| s.as_str()).collect();
     let mut sim: Simulation<f64, 3> = sim("tnt_cube.toml", &sets);
@@ -84,6 +84,29 @@ fn small_block(offset: f64) {
     assert!(radial > 0.0);
     assert!(worst_p < 1e-12, "momentum drift {worst_p:e}");
     assert!(worst_e < 5e-3, "energy balance {worst_e:e}");
+}
+
+#[test]
+fn tnt_cube_runs_in_f32() {
+    let mut sim: Simulation<f32, 3> = {
+        let c = case("tnt_cube.toml", &["precision=\"f32\""]);
+        Simulation::from_case(&c, "tnt_cube.toml").unwrap()
+    };
+    for _ in 0..100 {
+        sim.step().unwrap();
+    }
+    let p = &sim.particles;
+    assert!(p
+        .u
+        .iter()
+        .chain(p.v.iter())
+        .all(|v| v.iter().all(|x| x.is_finite())));
+    let s = sim.summary();
+    assert!(
+        s.max_speed > 10.0,
+        "the charge pushed the soil: max speed {}",
+        s.max_speed
+    );
 }
 
 #[test]
