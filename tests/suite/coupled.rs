@@ -3,14 +3,6 @@
 use crate::common::*;
 use pdsph::{Kind, Simulation};
 
-/// The TNT cube charge sizes of the paper: 343, 1331, 3375 SPH particles.
-fn charge(half: f64) -> [String; 2] {
-    [
-        format!("region.1.min=[{0},{0},{0}]", -half),
-        format!("region.1.max=[{0},{0},{0}]", half),
-    ]
-}
-
 #[test]
 fn tnt_cube_three_charges_run_100_steps_with_finite_fields() {
     for (count, n_gas) in [(7, 343), (11, 1331), (15, 3375)] {
