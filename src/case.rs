@@ -27,6 +27,9 @@ pub struct Case {
     /// `"f64"` (default) or `"f32"`.
     #[serde(default = "default_precision")]
     pub precision: String,
+    /// PD–SPH coupling: `"pair"` (default, DESIGN §5) or `"paper"` (the literal scheme).
+    #[serde(default = "default_coupling")]
+    pub coupling: String,
     /// Time control.
     pub time: TimeControl,
     /// Output control.
@@ -51,6 +54,10 @@ pub struct Case {
 
 fn default_precision() -> String {
     "f64".into()
+}
+
+fn default_coupling() -> String {
+    "pair".into()
 }
 
 /// `[time]`.
@@ -391,6 +398,7 @@ impl Case {
             name: None,
             dimension,
             precision: default_precision(),
+            coupling: default_coupling(),
             time: TimeControl {
                 dt,
                 end,
@@ -456,6 +464,13 @@ impl Case {
                 "precision",
                 &format!("{:?}", self.precision),
                 "must be \"f32\" or \"f64\"",
+            );
+        }
+        if self.coupling != "pair" && self.coupling != "paper" {
+            return bad(
+                "coupling",
+                &format!("{:?}", self.coupling),
+                "must be \"pair\" or \"paper\"",
             );
         }
         let t = &self.time;

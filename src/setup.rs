@@ -179,6 +179,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             variable_h: s.variable_h,
             skin: case.neighbour.skin,
             search: case.neighbour.method,
+            paper_coupling: case.coupling == "paper",
         };
         let mut sim = Simulation::new(p, materials, settings)?;
         sim.check_initial_cfl()

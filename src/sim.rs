@@ -54,6 +54,8 @@ pub struct Settings<T: Real> {
     pub skin: f64,
     /// Neighbour search structure.
     pub search: SearchMethod,
+    /// The paper's literal coupling (`coupling = "paper"`) instead of the pair coupling.
+    pub paper_coupling: bool,
 }
 
 /// Global sums of one state (all in f64, summed in a fixed order).
@@ -172,7 +174,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                     _ => None,
                 })
                 .collect();
-            let pd = crate::pd::solver::PdState::new(&particles, &soils);
+            let pd = crate::pd::solver::PdState::new(&particles, &soils, settings.paper_coupling);
             sw.lap(&mut linklist);
             Some(pd)
         } else {
@@ -304,10 +306,23 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             &self.neighbours.list,
             &self.minv_t,
             &self.settings.sph,
+            self.settings.paper_coupling,
             &mut self.rate,
         );
         let rate = &self.rate;
         match self.pd.as_ref() {
+            Some(pd) if pd.paper_coupling => {
+                // the soil's force comes from its PD bonds only (gas particles in its family)
+                let pacc = &pd.acc;
+                let kind = &self.particles.kind;
+                exec::for_each_mut(&mut self.acc, |i, a| {
+                    *a = if kind[i] == Kind::Soil {
+                        pacc[i]
+                    } else {
+                        rate[i].acc
+                    }
+                });
+            }
             Some(pd) => {
                 let pacc = &pd.acc;
                 exec::for_each_mut(&mut self.acc, |i, a| *a = rate[i].acc + pacc[i]);

@@ -52,8 +52,12 @@ pub struct PdState<T: Real, const D: usize> {
     pub viscosity: Vec<(T, T, T)>,
     /// Critical stretch per particle.
     pub critical_stretch: Vec<T>,
-    /// Soil membership.
+    /// Soil membership (the particles that get PD forces and a stress state).
     pub member: Vec<bool>,
+    /// Family membership: the soil, plus the gas under the paper's literal coupling.
+    pub family_member: Vec<bool>,
+    /// The paper's literal coupling: gas particles in PD families with P = −J p F⁻ᵀ (11).
+    pub paper_coupling: bool,
     /// Displacement at the start of the step (u_n).
     pub u_prev: Vec<Vector<T, D>>,
     /// Stabilisation coefficient per particle (0: off).
@@ -103,13 +107,27 @@ pub fn soil_model<T: Real>(s: &SoilMaterial) -> SoilModel<T> {
 
 impl<T: Real, const D: usize> PdState<T, D> {
     /// Builds the families (the paper's "Linklist") and the initial shape tensors.
-    pub fn new(p: &Particles<T, D>, soils: &[Option<&SoilMaterial>]) -> Self {
+    /// With `paper_coupling` the gas particles join the families (the paper's literal
+    /// scheme, DESIGN §5), with the horizon factor of the first soil material.
+    pub fn new(p: &Particles<T, D>, soils: &[Option<&SoilMaterial>], paper_coupling: bool) -> Self {
         let n = p.len();
         let member: Vec<bool> = p.kind.iter().map(|&k| k == Kind::Soil).collect();
+        let family_member: Vec<bool> = p
+            .kind
+            .iter()
+            .map(|&k| k == Kind::Soil || paper_coupling)
+            .collect();
         let mat = |i: usize| soils[p.material[i] as usize];
+        let gas_factor = soils
+            .iter()
+            .flatten()
+            .next()
+            .map(|s| s.horizon_factor)
+            .unwrap_or(3.015);
         let horizon: Vec<T> = (0..n)
             .map(|i| match mat(i) {
                 Some(s) => T::lit(s.horizon_factor) * p.spacing[i],
+                None if paper_coupling => T::lit(gas_factor) * p.spacing[i],
                 None => T::zero(),
             })
             .collect();
@@ -123,8 +141,8 @@ impl<T: Real, const D: usize> PdState<T, D> {
                 _ => Influence::Constant,
             })
             .unwrap_or(Influence::Constant);
-        let families = build_families(&p.x0, &p.volume0, &horizon, &member, influence);
-        let shape = ShapeState::new(&families, &member);
+        let families = build_families(&p.x0, &p.volume0, &horizon, &family_member, influence);
+        let shape = ShapeState::new(&families, &family_member);
         let models: Vec<Option<SoilModel<T>>> =
             soils.iter().map(|s| s.map(soil_model::<T>)).collect();
         let viscosity = soils
@@ -208,6 +226,8 @@ impl<T: Real, const D: usize> PdState<T, D> {
             viscosity,
             critical_stretch,
             member,
+            family_member,
+            paper_coupling,
             u_prev: p.u.clone(),
             stab,
             work: 0.0,
@@ -229,11 +249,14 @@ impl<T: Real, const D: usize> PdState<T, D> {
         let newly = break_bonds(&mut self.families, &p.u, &self.critical_stretch);
         if newly > 0 {
             self.broken += newly;
-            self.shape.compute_shape(&self.families, &self.member);
+            self.shape
+                .compute_shape(&self.families, &self.family_member);
         }
         let fam = &self.families;
         let shape = &self.shape;
         let member = &self.member;
+        let family_member = &self.family_member;
+        let gas_p = &p.p;
         let (u_prev, u) = (&self.u_prev, &p.u);
         let (models, visc) = (&self.models, &self.viscosity);
         let (mat, rho0, vol0, spacing) = (&p.material, &p.rho0, &p.volume0, &p.spacing);
@@ -241,7 +264,27 @@ impl<T: Real, const D: usize> PdState<T, D> {
         exec::for_each_mut2(&mut self.point, &mut self.state, |i, pt, st| {
             pt.work = 0.0;
             pt.viscous = 0.0;
+            if !family_member[i] {
+                return;
+            }
             if !member[i] {
+                // a gas particle seen as PD (paper coupling): its own F from its reference
+                // family and P = −J p F⁻ᵀ (11)
+                if shape.free[i] {
+                    pt.pk_inv = Matrix::<T, D>::zeros();
+                    return;
+                }
+                let k = step_kinematics(fam, i, &shape.k_inv[i], u_prev, u, v);
+                let j = det(&k.f);
+                let f3 = embed3(&k.f, T::one());
+                let finv_t = f3
+                    .try_inverse()
+                    .map(|m| m.transpose())
+                    .unwrap_or_else(Matrix3::zeros);
+                let pk1 = finv_t * (-(j * gas_p[i]));
+                pt.pk_inv = project::<T, D>(&pk1) * shape.k_inv[i];
+                pt.f = k.f;
+                pt.j = j;
                 return;
             }
             if shape.free[i] {

@@ -118,7 +118,8 @@ pub fn correction_matrices<T: Real, const D: usize>(
 /// - energy ė_A = Σ_B m_B (p_A/ρ_A² + ½Π_AB)(v_A − v_B)·Ĝ_AB for gas–gas pairs (the pair
 ///   sum of this is the symmetric (20), so Σ m (e + ½v²) is conserved exactly by the
 ///   semi-discrete equations, and an expanding particle's e falls as −p dV/m); for a gas–soil
-///   pair the gas takes the whole pair work m_B S_AB (v_A − v_B)·Ĝ_AB (DESIGN §5).
+///   pair the gas takes the whole pair work m_B S_AB (v_A − v_B)·Ĝ_AB (DESIGN §5; half of it
+///   under the paper's literal coupling, where the soil does not receive the reaction).
 ///
 /// Monaghan viscosity: Π_AB = (−α c̄ μ + β μ²)/ρ̄ for v_AB·x_AB < 0, μ = h v_AB·x_AB/(r² + εh²).
 pub fn rates<T: Real, const D: usize>(
@@ -126,9 +127,13 @@ pub fn rates<T: Real, const D: usize>(
     list: &NeighbourList,
     minv_t: &[Matrix<T, D>],
     params: &SphParams<T>,
+    paper_coupling: bool,
     out: &mut [SphRate<T, D>],
 ) {
     let half = T::lit(0.5);
+    // share of a gas–soil pair's work the gas takes: all of it (pair coupling, DESIGN §5) or
+    // half, as the symmetric (20) reads (the paper's literal coupling)
+    let soil_share = if paper_coupling { half } else { T::one() };
     let two = T::lit(kernel::SUPPORT);
     crate::exec::for_each_mut(out, |i, o| {
         *o = SphRate::default();
@@ -177,7 +182,7 @@ pub fn rates<T: Real, const D: usize>(
                 if s.kind[j] == Kind::Gas {
                     de += mj * (pi_r2 + half * visc) * w;
                 } else {
-                    de += mj * spair * w;
+                    de += soil_share * mj * spair * w;
                 }
             }
         }

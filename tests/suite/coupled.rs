@@ -151,3 +151,32 @@ fn pd_only_block_conserves_momentum_and_viscosity_dissipates() {
         "mechanical energy grew in a freely vibrating block"
     );
 }
+
+/// The paper's literal coupling (gas in PD families, P = −J p F⁻ᵀ) is available for
+/// comparison; unlike the pair coupling its interface forces are not action–reaction, so the
+/// total momentum drifts and the energy balance does not close (measured and documented in
+/// ARCHITECTURE.md).
+#[test]
+fn paper_coupling_runs_but_does_not_conserve_like_the_pair_coupling() {
+    let run = |scheme: &str| {
+        let set = format!("coupling=\"{scheme}\"");
+        let mut s = sim::<2>("buried_charge_2d.toml", &[&set, "time.end=5e-6"]);
+        let s0 = s.summary();
+        s.run_until(5e-6, |_| Ok(())).unwrap();
+        let s1 = s.summary();
+        let e0 = s0.kinetic + s0.internal + s0.stored + s0.dissipated;
+        let e1 = s1.kinetic + s1.internal + s1.stored + s1.dissipated;
+        let p = s1.momentum.iter().map(|x| x.abs()).fold(0.0, f64::max) / s1.momentum_scale;
+        (p, (e1 / e0 - 1.0).abs())
+    };
+    let (p_pair, e_pair) = run("pair");
+    let (p_paper, e_paper) = run("paper");
+    eprintln!("5 µs: pair |Σmv|/Σm|v| = {p_pair:.1e}, |ΔE/E| = {e_pair:.2e}; paper {p_paper:.1e}, {e_paper:.2e}");
+    assert!(p_pair < 1e-12);
+    assert!(e_pair < 5e-3);
+    assert!(
+        p_paper > 1e-8,
+        "the literal coupling is not action–reaction"
+    );
+    assert!(e_paper > e_pair);
+}
