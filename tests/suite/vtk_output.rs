@@ -79,3 +79,50 @@ fn frames_read_back_with_all_fields_and_series_lists_them() {
         assert!(!n.contains(".tmp-"), "temporary file {n} left");
     }
 }
+
+#[test]
+fn render_writes_one_png_per_selected_frame() {
+    let dir = scratch("render-2d");
+    let st = Command::new(bin())
+        .args([
+            "run",
+            "cases/buried_charge_2d.toml",
+            "--set",
+            "time.end=2e-6",
+            "--set",
+            "output.interval=1e-6",
+            "--out",
+        ])
+        .arg(&dir)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let st = Command::new(bin())
+        .arg("render")
+        .arg(&dir)
+        .args(["--times", "1e-6,2e-6"])
+        .output()
+        .unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let listed: Vec<String> = String::from_utf8_lossy(&st.stdout)
+        .lines()
+        .map(|l| l.to_string())
+        .collect();
+    assert_eq!(listed.len(), 2, "{listed:?}");
+    for f in &listed {
+        let bytes = std::fs::read(f).unwrap();
+        assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+        // IHDR width and height: 1000 × 800
+        assert_eq!(u32::from_be_bytes(bytes[16..20].try_into().unwrap()), 1000);
+        assert_eq!(u32::from_be_bytes(bytes[20..24].try_into().unwrap()), 800);
+    }
+}
