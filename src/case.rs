@@ -262,6 +262,10 @@ pub struct MaterialSpec {
     /// Soil: zero-energy-mode stabilisation coefficient (0: off).
     #[serde(default)]
     pub stabilisation: Option<f64>,
+    /// Soil: initial Cauchy stress (Pa, tension positive), six components
+    /// `[xx, yy, zz, xy, yz, xz]` (the `--final-csv` order).
+    #[serde(default)]
+    pub initial_stress: Option<Vec<f64>>,
 }
 
 /// `[[region]]`.
@@ -303,6 +307,10 @@ pub struct RegionSpec {
     /// Initial velocity.
     #[serde(default)]
     pub velocity: Option<Vec<f64>>,
+    /// Initial rigid rotation rate ω (rad/s) about the z axis through `center` (default: the
+    /// shape's centre), added to `velocity`: v = velocity + ω ẑ × (X − c). Dimension ≥ 2.
+    #[serde(default)]
+    pub angular_velocity: Option<f64>,
     /// Gas: initial specific internal energy (J/kg), overriding the material's.
     #[serde(default)]
     pub energy: Option<f64>,
@@ -475,6 +483,18 @@ impl Case {
         vec_ok("max", &reg.max)?;
         vec_ok("center", &reg.center)?;
         vec_ok("velocity", &reg.velocity)?;
+        if let Some(w) = reg.angular_velocity {
+            if !w.is_finite() {
+                return bad("angular_velocity", &w, "must be finite");
+            }
+            if d < 2 {
+                return bad(
+                    "angular_velocity",
+                    &w,
+                    "needs dimension 2 or 3 (a rotation about z)",
+                );
+            }
+        }
         let shape = self.region_shape(file, r)?;
         if mode == "fill" {
             let Some(dx) = reg.spacing else {

@@ -78,6 +78,27 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                 .as_ref()
                 .map(|v| Vector::<T, D>::from_fn(|k, _| T::lit(v[k])))
                 .unwrap_or_else(Vector::<T, D>::zeros);
+            // v = velocity + ω ẑ × (X − c): the rigid rotation field of `angular_velocity`
+            let axis: Vec<f64> = match (&reg.center, &shape) {
+                (Some(c), _) => c.clone(),
+                (None, crate::geometry::Shape::Box { min, max }) => {
+                    min.iter().zip(max).map(|(a, b)| 0.5 * (a + b)).collect()
+                }
+                (None, crate::geometry::Shape::Sphere { center, .. })
+                | (None, crate::geometry::Shape::Cylinder { center, .. }) => center.clone(),
+            };
+            let omega = reg.angular_velocity.unwrap_or(0.0);
+            let velocity_at = |x0: &Vector<T, D>| -> Vector<T, D> {
+                let mut v = velocity;
+                if omega != 0.0 && D >= 2 {
+                    let dx = x0[0].to_f64() - axis[0];
+                    let dy = x0[1].to_f64() - axis[1];
+                    v[0] += T::lit(-omega * dy);
+                    v[1] += T::lit(omega * dx);
+                }
+                v
+            };
+            let has_velocity = reg.velocity.is_some() || reg.angular_velocity.is_some();
             let rho0 = reg.density.unwrap_or(spec.density);
             let gamma = spec.gamma.unwrap_or(1.4);
             let energy_of = |e: Option<f64>, pr: Option<f64>| -> Option<f64> {
@@ -118,8 +139,8 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                     }
                     p.material[i] = mi as u16;
                     p.kind[i] = kind;
-                    if reg.velocity.is_some() {
-                        p.v[i] = velocity;
+                    if has_velocity {
+                        p.v[i] = velocity_at(&p.x0[i]);
                     }
                     if let Some(d) = reg.density {
                         p.rho0[i] = T::lit(d);
@@ -150,7 +171,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                     vol,
                     T::lit(rho0),
                     T::lit(dx),
-                    velocity,
+                    velocity_at(&x0),
                     T::lit(e0),
                 );
             }

@@ -45,6 +45,8 @@ pub struct SoilMaterial {
     pub stabilisation: f64,
     /// Energy release rate G_c, when s_c is derived from it.
     pub energy_release_rate: Option<f64>,
+    /// Initial Cauchy stress `[xx, yy, zz, xy, yz, xz]` (Pa, tension positive).
+    pub initial_stress: [f64; 6],
 }
 
 impl SoilMaterial {
@@ -62,8 +64,20 @@ impl SoilMaterial {
     }
 
     /// Reads and checks material `m` of a case.
-    pub fn from_spec(file: &str, m: usize, s: &MaterialSpec, _dim: usize) -> Result<Self> {
+    pub fn from_spec(file: &str, m: usize, s: &MaterialSpec, dim: usize) -> Result<Self> {
         validate_soil(file, m, s)?;
+        let mut initial_stress = [0.0; 6];
+        if let Some(v) = &s.initial_stress {
+            initial_stress.copy_from_slice(v);
+            if dim < 3 && (initial_stress[4] != 0.0 || initial_stress[5] != 0.0) {
+                return Err(Error::invalid(
+                    file,
+                    format!("material[{m}].initial_stress"),
+                    format!("{v:?}"),
+                    "must have yz = xz = 0 in plane strain (dimension 2)",
+                ));
+            }
+        }
         let dp = s.model == "drucker_prager";
         Ok(SoilMaterial {
             name: s.name.clone(),
@@ -89,6 +103,7 @@ impl SoilMaterial {
             viscosity_linear: s.viscosity_linear.unwrap_or(0.06),
             stabilisation: s.stabilisation.unwrap_or(0.0),
             energy_release_rate: s.energy_release_rate,
+            initial_stress,
         })
     }
 }
@@ -208,6 +223,16 @@ pub fn validate_soil(file: &str, m: usize, s: &MaterialSpec) -> Result<()> {
             if !(v >= 0.0 && v.is_finite()) {
                 return bad(k, v, "must be ≥ 0");
             }
+        }
+    }
+    if let Some(v) = &s.initial_stress {
+        if v.len() != 6 || v.iter().any(|x| !x.is_finite()) {
+            return Err(Error::invalid(
+                file,
+                key("initial_stress"),
+                format!("{v:?}"),
+                "must be 6 finite components [xx, yy, zz, xy, yz, xz] (Pa)",
+            ));
         }
     }
     for (k, v) in [

@@ -142,11 +142,19 @@ impl<T: Real, const D: usize> PdState<T, D> {
             SoilModel::elastic(ElasticParams::<T>::from_young_poisson(1.0, 0.0).unwrap());
         let state = (0..n)
             .map(|i| {
-                SoilState::new(
-                    models[p.material[i] as usize]
-                        .as_ref()
-                        .unwrap_or(&default_model),
-                )
+                let model = models[p.material[i] as usize]
+                    .as_ref()
+                    .unwrap_or(&default_model);
+                match mat(i) {
+                    Some(s) if member[i] => {
+                        let [xx, yy, zz, xy, yz, xz] = s.initial_stress.map(T::lit);
+                        SoilState::with_stress(
+                            model,
+                            Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz),
+                        )
+                    }
+                    _ => SoilState::new(model),
+                }
             })
             .collect();
         let critical_stretch = (0..n)
