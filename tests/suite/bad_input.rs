@@ -23,7 +23,7 @@ spacing = 0.01
 "#;
 
 /// Runs `pdsph run` on the given text; returns (exit code, stderr).
-fn run_text(name: &str, text: &str, extra: &[&str]) -> (i32, String) {
+pub(crate) fn run_text(name: &str, text: &str, extra: &[&str]) -> (i32, String) {
     let dir = scratch(&format!("bad-{name}"));
     let path = dir.join(format!("{name}.toml"));
     std::fs::write(&path, text).unwrap();
@@ -40,7 +40,7 @@ fn run_text(name: &str, text: &str, extra: &[&str]) -> (i32, String) {
     (out.status.code().unwrap_or(-1), err)
 }
 
-fn expect_error(name: &str, text: &str, extra: &[&str], must_contain: &[&str]) {
+pub(crate) fn expect_error(name: &str, text: &str, extra: &[&str], must_contain: &[&str]) {
     let (code, err) = run_text(name, text, extra);
     assert_ne!(code, 0, "{name}: exit code 0");
     let line = err

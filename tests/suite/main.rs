@@ -5,5 +5,6 @@ mod bad_input;
 mod common;
 mod coupled;
 mod determinism;
+mod pd_validation;
 mod sph_validation;
 mod vtk_output;
