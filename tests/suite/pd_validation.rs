@@ -55,7 +55,10 @@ fn front_speed<const D: usize>(mut sim: Simulation<f64, D>, xs: &[f64], end: f64
     let arrival: Vec<f64> = hist
         .iter()
         .map(|h| {
-            let k = h.iter().position(|&(_, v)| v >= half).expect("the front arrives");
+            let k = h
+                .iter()
+                .position(|&(_, v)| v >= half)
+                .expect("the front arrives");
             let ((t0, v0), (t1, v1)) = (h[k - 1], h[k]);
             t0 + (t1 - t0) * (half - v0) / (v1 - v0)
         })
