@@ -180,3 +180,64 @@ fn paper_coupling_runs_but_does_not_conserve_like_the_pair_coupling() {
     );
     assert!(e_paper > e_pair);
 }
+
+/// A soil block pre-stressed to σ = −p₀ I inside a gas at pressure p₀: the interface should
+/// be at rest. Measures the largest initial acceleration of soil particles next to the gas
+/// relative to the scale p₀/(ρ Δx).
+#[test]
+#[ignore = "open: measured max |a| = 0.48 p0/(rho dx) at soil interface particles and 0.018 at gas ones; the pair coupling (SPH pair forces against the PD surface force) is not in exact discrete equilibrium"]
+fn coupled_interface_at_rest() {
+    let text = r#"
+version = 1
+dimension = 2
+[time]
+dt = 1e-8
+end = 1e-8
+[[material]]
+name = "sand"
+model = "elastic"
+density = 1900.0
+youngs_modulus = 150e6
+poisson_ratio = 0.3
+compaction_exponent = 0.0
+initial_stress = [-1e6, -1e6, -1e6, 0.0, 0.0, 0.0]
+[[material]]
+name = "gas"
+model = "ideal_gas"
+density = 1630.0
+pressure = 1e6
+[[region]]
+material = "gas"
+shape = "box"
+min = [-0.02, -0.02]
+max = [0.02, 0.02]
+spacing = 0.001
+[[region]]
+material = "sand"
+shape = "box"
+min = [-0.01, -0.01]
+max = [0.01, 0.01]
+spacing = 0.001
+"#;
+    let c = pdsph::Case::from_str_with("interface", text, &[]).unwrap();
+    let sim: Simulation<f64, 2> = Simulation::from_case(&c, "interface").unwrap();
+    let p = &sim.particles;
+    let scale = 1e6 / (1900.0 * 0.001);
+    let (mut worst_soil, mut worst_gas) = (0.0f64, 0.0f64);
+    for i in 0..p.len() {
+        let x = p.x0[i];
+        let inner = x.iter().all(|v| v.abs() <= 0.0145);
+        if !inner {
+            continue; // away from the outer free edge of the gas
+        }
+        let a = sim.acc[i].norm() / scale;
+        match p.kind[i] {
+            Kind::Soil => worst_soil = worst_soil.max(a),
+            Kind::Gas => worst_gas = worst_gas.max(a),
+        }
+    }
+    eprintln!(
+        "interface at rest: max |a| / (p₀/(ρΔx)): soil {worst_soil:.3e}, gas {worst_gas:.3e}"
+    );
+    assert!(worst_soil < 1e-10 && worst_gas < 1e-10);
+}
