@@ -617,10 +617,16 @@ impl Case {
                 );
             }
             let lat = reg.lattice.unwrap_or(Lattice::Nodes);
-            let n = match d {
-                1 => shape.lattice::<f64, 1>(dx, lat).len(),
-                2 => shape.lattice::<f64, 2>(dx, lat).len(),
-                _ => shape.lattice::<f64, 3>(dx, lat).len(),
+            // the exact emptiness check only where the bounding-box estimate is small (a
+            // large estimate cannot be empty, and generating it here would be wasted work)
+            let n = if est > 1e6 {
+                est as usize
+            } else {
+                match d {
+                    1 => shape.lattice::<f64, 1>(dx, lat).len(),
+                    2 => shape.lattice::<f64, 2>(dx, lat).len(),
+                    _ => shape.lattice::<f64, 3>(dx, lat).len(),
+                }
             };
             if n == 0 {
                 return bad(

@@ -13,6 +13,7 @@
 
 pub mod bonds;
 pub mod case;
+pub mod checkpoint;
 pub mod error;
 pub mod exact;
 pub mod exec;

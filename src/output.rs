@@ -117,6 +117,39 @@ impl OutputDir {
         })
     }
 
+    /// The bookkeeping a checkpoint carries (frames and summary rows so far).
+    pub fn state(&self, next_frame: f64, last_frame_step: u64) -> crate::checkpoint::OutputState {
+        crate::checkpoint::OutputState {
+            frames: self.series.entries().to_vec(),
+            summary: self.summary.clone(),
+            next_frame,
+            last_frame_step,
+        }
+    }
+
+    /// Continues the series and summary of a checkpointed run.
+    pub fn resume(&mut self, st: &crate::checkpoint::OutputState) {
+        self.series = PvdSeries::new();
+        for (t, f) in &st.frames {
+            self.series.push(*t, f.clone());
+        }
+        self.summary = st.summary.clone();
+        self.frames = st.frames.len().max(st.summary.len());
+    }
+
+    /// Writes the state of a failed step as `frames/failed.vtu` (not added to the series).
+    pub fn write_failed<T: Real, const D: usize>(&self, sim: &Simulation<T, D>) -> Result<()> {
+        if !self.vtk {
+            return Ok(());
+        }
+        io::write_vtu(
+            &self.dir.join("frames/failed.vtu"),
+            &frame(sim),
+            T::NAME == "f32",
+        )
+        .map_err(out_err)
+    }
+
     /// The directory.
     pub fn path(&self) -> &Path {
         &self.dir

@@ -21,6 +21,12 @@ pub struct RunOptions {
     pub threads: Option<usize>,
     /// Stop after this many steps (for benchmarks), whatever the end time.
     pub max_steps: Option<u64>,
+    /// Write `checkpoint.ckpt` in the output directory every this many steps.
+    pub checkpoint_every: Option<u64>,
+    /// Continue from this checkpoint.
+    pub restart: Option<PathBuf>,
+    /// Set from outside (Ctrl-C) to finish the current step, write a checkpoint and stop.
+    pub stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
 }
 
 /// Progress of a running case, passed to the caller's callback after every step.
@@ -55,6 +61,8 @@ pub struct RunReport {
     pub out: Option<PathBuf>,
     /// Threads used.
     pub threads: usize,
+    /// The run was interrupted (stop flag) and checkpointed before its end time.
+    pub interrupted: bool,
 }
 
 /// Runs a case (`file` names it in messages).
@@ -113,15 +121,35 @@ fn run_generic<T: Real, const D: usize>(
     let interval = case.output.interval;
     let mut sw = Stopwatch::start();
     let mut last_frame_step = 0;
-    if let Some(o) = out.as_mut() {
-        o.write_frame(&sim)?;
-    }
-    sw.lap(&mut sim.timings.solve_others);
     let mut next_frame = if interval > 0.0 {
         interval
     } else {
         f64::INFINITY
     };
+    if let Some(ck) = &opts.restart {
+        let st = sim.restore_checkpoint(ck)?;
+        if let Some(o) = out.as_mut() {
+            o.resume(&st);
+        }
+        next_frame = st.next_frame;
+        last_frame_step = st.last_frame_step;
+        log::info!(
+            "{}: restarted at step {} (t = {:.6e} s)",
+            ck.display(),
+            sim.step,
+            sim.time
+        );
+    } else if let Some(o) = out.as_mut() {
+        o.write_frame(&sim)?;
+    }
+    let first = if opts.restart.is_some() {
+        sim.summary()
+    } else {
+        first
+    };
+    sw.lap(&mut sim.timings.solve_others);
+    let ckpt_path = opts.out.as_ref().map(|d| d.join("checkpoint.ckpt"));
+    let mut interrupted = false;
     let total_steps = ((end / sim.dt.to_f64()).round() as u64).max(1);
     let max_steps = opts.max_steps.unwrap_or(u64::MAX);
     let result = (|| -> Result<()> {
@@ -137,7 +165,28 @@ fn run_generic<T: Real, const D: usize>(
                     next_frame += interval;
                 }
             }
+            let stop = opts
+                .stop
+                .as_ref()
+                .is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed));
+            let due = opts
+                .checkpoint_every
+                .is_some_and(|k| k > 0 && sim.step % k == 0);
+            if due || stop {
+                if let (Some(path), Some(o)) = (&ckpt_path, out.as_ref()) {
+                    sim.write_checkpoint(path, &o.state(next_frame, last_frame_step))?;
+                }
+            }
             sw.lap(&mut sim.timings.solve_others);
+            if stop {
+                interrupted = true;
+                log::info!(
+                    "interrupted at step {} (t = {:.6e} s): checkpoint written",
+                    sim.step,
+                    sim.time
+                );
+                break;
+            }
             progress(Progress {
                 step: sim.step,
                 total_steps,
@@ -148,15 +197,19 @@ fn run_generic<T: Real, const D: usize>(
         Ok(())
     })();
     if let Err(e) = result {
-        // the last good frame is already on disk; add the timing breakdown and stop
+        // the last good frame (and checkpoint, if any) is already on disk; add the failed
+        // state for diagnosis and the timing breakdown, and stop
         if let Some(o) = out.as_ref() {
+            if matches!(e, Error::Unstable(_)) {
+                let _ = o.write_failed(&sim);
+            }
             let _ = o.write_timings(&sim.timings);
         }
         return Err(e);
     }
     let mut sw = Stopwatch::start();
     if let Some(o) = out.as_mut() {
-        if last_frame_step != sim.step {
+        if last_frame_step != sim.step && !interrupted {
             o.write_frame(&sim)?;
         }
     }
@@ -181,6 +234,7 @@ fn run_generic<T: Real, const D: usize>(
         frames: out.as_ref().map(|o| o.frames).unwrap_or(0),
         out: opts.out.clone(),
         threads: crate::exec::num_threads(),
+        interrupted,
     })
 }
 

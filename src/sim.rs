@@ -364,6 +364,8 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                 *ep = *e + de[i] * half;
             });
         }
+        // catch a bad state before the rates spread it to the neighbours
+        self.check_fields(self.step + 1, self.time + dt.to_f64())?;
         self.update_state_fields(true);
         sw.lap(&mut self.timings.solve_others);
         self.compute_rates();
@@ -387,41 +389,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
 
     /// Detects NaN/infinite or unphysical fields and CFL violations after a step.
     fn check_state(&mut self) -> Result<()> {
-        let p = &self.particles;
-        let bad = exec::max_ordered(p.len(), |i| {
-            let ok = p.u[i].iter().all(|x| x.finite())
-                && p.v[i].iter().all(|x| x.finite())
-                && (p.kind[i] != Kind::Gas
-                    || (p.rho[i] > T::zero() && p.e[i] >= T::zero() && p.e[i].finite()));
-            if ok {
-                -1.0
-            } else {
-                i as f64
-            }
-        });
-        if bad >= 0.0 || bad.is_nan() {
-            let i = if bad.is_nan() { 0 } else { bad as usize };
-            let field = if !p.u[i].iter().all(|x| x.finite()) {
-                "displacement is not finite"
-            } else if !p.v[i].iter().all(|x| x.finite()) {
-                "velocity is not finite"
-            } else if !(p.rho[i] > T::zero()) {
-                "density is not positive"
-            } else {
-                "internal energy is negative or not finite"
-            };
-            return Err(Error::Unstable(format!(
-                "unstable at step {} (t = {:.6e} s): particle {} ({:?}) at {:?}: {field} (ρ = {}, e = {}, v = {:?})",
-                self.step,
-                self.time,
-                p.id[i],
-                p.kind[i],
-                crate::linalg::pad3(&p.x(i)),
-                p.rho[i],
-                p.e[i],
-                crate::linalg::pad3(&p.v[i]),
-            )));
-        }
+        self.check_fields(self.step, self.time)?;
         let (limit, i) = self.cfl_limit();
         if self.settings.adapt_dt {
             // the case's dt is the largest step; the CFL limit may lower it
@@ -445,6 +413,45 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             }
         }
         Ok(())
+    }
+
+    /// Detects NaN or infinite motion and non-positive density or negative internal energy
+    /// of the gas; names the lowest-index offending particle, its field and the number of
+    /// bad particles. `step` is the step the state belongs to.
+    fn check_fields(&self, step: u64, time: f64) -> Result<()> {
+        let p = &self.particles;
+        let n = p.len();
+        let is_bad = |i: usize| {
+            !(p.u[i].iter().all(|x| x.finite())
+                && p.v[i].iter().all(|x| x.finite())
+                && (p.kind[i] != Kind::Gas
+                    || (p.rho[i] > T::zero() && p.e[i] >= T::zero() && p.e[i].finite())))
+        };
+        // the largest (n − i) over bad particles gives the lowest bad index
+        let worst = exec::max_ordered(n, |i| if is_bad(i) { (n - i) as f64 } else { -1.0 });
+        if worst < 0.0 {
+            return Ok(());
+        }
+        let i = n - worst as usize;
+        let count = exec::sum_ordered(n, 0usize, |i| is_bad(i) as usize);
+        let field = if !p.v[i].iter().all(|x| x.finite()) {
+            "velocity is not finite"
+        } else if !p.u[i].iter().all(|x| x.finite()) {
+            "displacement is not finite"
+        } else if !(p.rho[i] > T::zero()) {
+            "density is not positive"
+        } else {
+            "internal energy is negative or not finite"
+        };
+        Err(Error::Unstable(format!(
+            "unstable at step {step} (t = {time:.6e} s): particle {} ({:?}) at {:?}: {field} (ρ = {}, e = {}, v = {:?}); {count} particle(s) affected",
+            p.id[i],
+            p.kind[i],
+            crate::linalg::pad3(&p.x(i)),
+            p.rho[i],
+            p.e[i],
+            crate::linalg::pad3(&p.v[i]),
+        )))
     }
 
     /// The CFL limit C min h/(c + |v|) over the particles and the particle that sets it.

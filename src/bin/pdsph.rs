@@ -41,6 +41,12 @@ enum Command {
         /// Run every loop on the serial backend (the code of the --no-default-features build).
         #[arg(long)]
         serial: bool,
+        /// Write OUT/checkpoint.ckpt every this many steps (and at Ctrl-C).
+        #[arg(long, value_name = "STEPS")]
+        checkpoint_every: Option<u64>,
+        /// Continue a run from a checkpoint (give the same case and overrides).
+        #[arg(long, value_name = "FILE")]
+        restart: Option<PathBuf>,
     },
     /// Render PNGs of the mid-plane cross-section coloured by |v| (like the paper's Fig. 8)
     /// from the frames of a finished run, into OUT_DIR/render/.
@@ -67,6 +73,8 @@ fn main() -> ExitCode {
         schedule: None,
         steps: None,
         serial: false,
+        checkpoint_every: None,
+        restart: None,
     });
     match cmd {
         Command::Render { out_dir, times } => match pdsph::render::render_run(&out_dir, &times) {
@@ -90,6 +98,8 @@ fn main() -> ExitCode {
             schedule,
             steps,
             serial,
+            checkpoint_every,
+            restart,
         } => {
             pdsph::exec::set_serial(serial);
             if let Some(s) = schedule {
@@ -106,6 +116,14 @@ fn main() -> ExitCode {
                 eprintln!("error: --threads 0: must be at least 1");
                 return ExitCode::from(2);
             }
+            // Ctrl-C: finish the step, write a checkpoint, exit cleanly
+            let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+            {
+                let stop = stop.clone();
+                let _ = ctrlc::set_handler(move || {
+                    stop.store(true, std::sync::atomic::Ordering::Relaxed)
+                });
+            }
             let builtin = case.is_none();
             let case = case.unwrap_or_else(|| PathBuf::from(pdsph::DEFAULT_CASE));
             let opts = RunOptions {
@@ -113,6 +131,9 @@ fn main() -> ExitCode {
                 final_csv,
                 threads,
                 max_steps: steps,
+                checkpoint_every,
+                restart,
+                stop: Some(stop.clone()),
             };
             let bar = if std::io::stderr().is_terminal() {
                 let b = indicatif::ProgressBar::new(1);
@@ -164,6 +185,14 @@ fn main() -> ExitCode {
             }
             match r {
                 Ok(rep) => {
+                    if rep.interrupted {
+                        println!(
+                            "interrupted at step {} (t = {:.6e} s); continue with --restart {}",
+                            rep.steps,
+                            rep.last.time,
+                            out.join("checkpoint.ckpt").display()
+                        );
+                    }
                     println!(
                         "{}: {} particles ({} gas, {} soil), {} steps on {} thread(s)",
                         case.display(),

@@ -387,6 +387,12 @@ impl<T: Real, const D: usize> PdState<T, D> {
         }
     }
 
+    /// Recomputes K⁻¹ and the free flags from the broken-bond flags (after a restart).
+    pub fn refresh_shape(&mut self) {
+        self.shape
+            .compute_shape(&self.families, &self.family_member);
+    }
+
     /// Called at the start of each step: remember u_n.
     pub fn begin_step(&mut self, u: &[Vector<T, D>]) {
         self.u_prev.copy_from_slice(u);

@@ -6,5 +6,6 @@ mod common;
 mod coupled;
 mod determinism;
 mod pd_validation;
+mod robustness;
 mod sph_validation;
 mod vtk_output;

@@ -1,0 +1,356 @@
+//! Checkpoints: the complete state of a run in a versioned binary file with a checksum, so
+//! that a run stopped and restarted continues bit for bit as if it had not stopped.
+//!
+//! Layout (little-endian): magic `PDSPHCK\0`, format version (u32), dimension (u32),
+//! precision name length + bytes, particle count (u64), then the sections below, then the
+//! FNV-1a 64 checksum (u64) of everything before it. Every real number is stored as f64
+//! (exact for both precisions). What is not stored is recomputed identically on restart: the
+//! neighbour list (rebuilt from positions; its extra entries never change a sum), K⁻¹ and
+//! the free flags (from the broken-bond flags), and all per-step work arrays.
+
+use crate::error::{Error, Result};
+use crate::linalg::{Matrix, Vector};
+use crate::particles::Kind;
+use crate::real::Real;
+use crate::sim::Simulation;
+use nalgebra::Matrix3;
+use std::path::Path;
+
+/// The checkpoint format version this build writes and reads.
+pub const FORMAT_VERSION: u32 = 1;
+const MAGIC: &[u8; 8] = b"PDSPHCK\0";
+
+/// Output bookkeeping carried through a checkpoint so that a restarted run continues the
+/// same `series.pvd` and `summary.csv`.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct OutputState {
+    /// (time, relative file) of every frame written so far.
+    pub frames: Vec<(f64, String)>,
+    /// The `summary.csv` rows written so far.
+    pub summary: Vec<String>,
+    /// Time of the next frame.
+    pub next_frame: f64,
+    /// Step of the last frame.
+    pub last_frame_step: u64,
+}
+
+fn fnv1a(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf29ce484222325;
+    for &b in bytes {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x100000001b3);
+    }
+    h
+}
+
+struct W(Vec<u8>);
+impl W {
+    fn u64(&mut self, x: u64) {
+        self.0.extend_from_slice(&x.to_le_bytes());
+    }
+    fn f64(&mut self, x: f64) {
+        self.0.extend_from_slice(&x.to_le_bytes());
+    }
+    fn str(&mut self, s: &str) {
+        self.u64(s.len() as u64);
+        self.0.extend_from_slice(s.as_bytes());
+    }
+    fn reals<T: Real>(&mut self, v: &[T]) {
+        for x in v {
+            self.f64(x.to_f64());
+        }
+    }
+    fn vecs<T: Real, const D: usize>(&mut self, v: &[Vector<T, D>]) {
+        for x in v {
+            for k in 0..D {
+                self.f64(x[k].to_f64());
+            }
+        }
+    }
+}
+
+struct R<'a> {
+    b: &'a [u8],
+    at: usize,
+    file: &'a str,
+}
+impl R<'_> {
+    fn take(&mut self, n: usize) -> Result<&[u8]> {
+        if self.at + n > self.b.len() {
+            return Err(Error::Case {
+                file: self.file.into(),
+                message: format!(
+                    "checkpoint is truncated (needs {} bytes at offset {}, has {})",
+                    n,
+                    self.at,
+                    self.b.len()
+                ),
+            });
+        }
+        let s = &self.b[self.at..self.at + n];
+        self.at += n;
+        Ok(s)
+    }
+    fn u64(&mut self) -> Result<u64> {
+        Ok(u64::from_le_bytes(self.take(8)?.try_into().unwrap()))
+    }
+    fn f64(&mut self) -> Result<f64> {
+        Ok(f64::from_le_bytes(self.take(8)?.try_into().unwrap()))
+    }
+    fn str(&mut self) -> Result<String> {
+        let n = self.u64()? as usize;
+        if n > self.b.len() {
+            return Err(self.bad("string length out of range"));
+        }
+        String::from_utf8(self.take(n)?.to_vec()).map_err(|_| self.bad("invalid UTF-8 string"))
+    }
+    fn reals<T: Real>(&mut self, v: &mut [T]) -> Result<()> {
+        for x in v.iter_mut() {
+            *x = T::lit(self.f64()?);
+        }
+        Ok(())
+    }
+    fn vecs<T: Real, const D: usize>(&mut self, v: &mut [Vector<T, D>]) -> Result<()> {
+        for x in v.iter_mut() {
+            for k in 0..D {
+                x[k] = T::lit(self.f64()?);
+            }
+        }
+        Ok(())
+    }
+    fn bad(&self, what: &str) -> Error {
+        Error::Case {
+            file: self.file.into(),
+            message: format!("not a valid checkpoint: {what}"),
+        }
+    }
+}
+
+impl<T: Real, const D: usize> Simulation<T, D> {
+    /// Serialises the complete state (and the output bookkeeping) to checkpoint bytes.
+    pub fn checkpoint_bytes(&self, out: &OutputState) -> Vec<u8> {
+        let mut w = W(Vec::new());
+        w.0.extend_from_slice(MAGIC);
+        w.0.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+        w.0.extend_from_slice(&(D as u32).to_le_bytes());
+        w.str(T::NAME);
+        let p = &self.particles;
+        w.u64(p.len() as u64);
+        w.u64(self.step);
+        w.f64(self.time);
+        w.f64(self.dt.to_f64());
+        for i in 0..p.len() {
+            w.u64(p.id[i] as u64);
+            w.u64(p.kind[i].code() as u64);
+            w.u64(p.material[i] as u64);
+        }
+        w.vecs(&p.x0);
+        w.vecs(&p.u);
+        w.vecs(&p.v);
+        for a in [
+            &p.volume0, &p.rho0, &p.mass, &p.rho, &p.e, &p.p, &p.c, &p.h, &p.spacing,
+        ] {
+            w.reals(a);
+        }
+        w.vecs(&self.acc);
+        w.reals(&self.drho);
+        w.reals(&self.de);
+        match &self.pd {
+            None => w.u64(0),
+            Some(pd) => {
+                w.u64(1);
+                w.u64(pd.families.broken.len() as u64);
+                for chunk in pd.families.broken.chunks(8) {
+                    let mut byte = 0u8;
+                    for (k, &b) in chunk.iter().enumerate() {
+                        byte |= (b as u8) << k;
+                    }
+                    w.0.push(byte);
+                }
+                for s in &pd.state {
+                    for x in s.stress.iter() {
+                        w.f64(x.to_f64());
+                    }
+                    for x in [
+                        s.cohesion,
+                        s.friction,
+                        s.dilation,
+                        s.eq_plastic_strain,
+                        s.plastic_work,
+                    ] {
+                        w.f64(x.to_f64());
+                    }
+                }
+                for pt in &pd.point {
+                    for x in pt.f.iter() {
+                        w.f64(x.to_f64());
+                    }
+                    w.f64(pt.j.to_f64());
+                    w.f64(pt.q.to_f64());
+                }
+                w.f64(pd.work);
+                w.f64(pd.viscous);
+                w.u64(pd.broken as u64);
+            }
+        }
+        w.u64(out.frames.len() as u64);
+        for (t, f) in &out.frames {
+            w.f64(*t);
+            w.str(f);
+        }
+        w.u64(out.summary.len() as u64);
+        for r in &out.summary {
+            w.str(r);
+        }
+        w.f64(out.next_frame);
+        w.u64(out.last_frame_step);
+        let sum = fnv1a(&w.0);
+        w.u64(sum);
+        w.0
+    }
+
+    /// Writes a checkpoint file atomically.
+    pub fn write_checkpoint(&self, path: &Path, out: &OutputState) -> Result<()> {
+        let bytes = self.checkpoint_bytes(out);
+        crate::io::write_atomic(path, |w| w.write_all(&bytes))
+            .map_err(|e| Error::Output(e.to_string()))
+    }
+
+    /// Restores the state saved in a checkpoint into this simulation, which must have been
+    /// set up from the same case (same particles, materials and dimension).
+    pub fn restore_checkpoint(&mut self, path: &Path) -> Result<OutputState> {
+        let file = path.display().to_string();
+        let bytes = std::fs::read(path).map_err(|e| Error::Case {
+            file: file.clone(),
+            message: format!("cannot read the checkpoint: {e}"),
+        })?;
+        let bad = |m: String| Error::Case {
+            file: file.clone(),
+            message: m,
+        };
+        if bytes.len() < 8 + 4 + 4 + 8 || &bytes[..8] != MAGIC {
+            return Err(bad("not a pdsph checkpoint (wrong magic number)".into()));
+        }
+        let (body, tail) = bytes.split_at(bytes.len() - 8);
+        if fnv1a(body) != u64::from_le_bytes(tail.try_into().unwrap()) {
+            return Err(bad(
+                "checkpoint checksum does not match (the file is truncated or corrupted)".into(),
+            ));
+        }
+        let version = u32::from_le_bytes(bytes[8..12].try_into().unwrap());
+        if version != FORMAT_VERSION {
+            return Err(bad(format!("checkpoint format version {version} is not supported (this build reads {FORMAT_VERSION})")));
+        }
+        let dim = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
+        let mut r = R {
+            b: body,
+            at: 16,
+            file: &file,
+        };
+        let prec = r.str()?;
+        if dim != D || prec != T::NAME {
+            return Err(bad(format!(
+                "checkpoint is {dim}D {prec}, the case is {D}D {}",
+                T::NAME
+            )));
+        }
+        let n = r.u64()? as usize;
+        if n != self.particles.len() {
+            return Err(bad(format!(
+                "checkpoint has {n} particles, the case generates {}",
+                self.particles.len()
+            )));
+        }
+        self.step = r.u64()?;
+        self.time = r.f64()?;
+        self.dt = T::lit(r.f64()?);
+        let p = &mut self.particles;
+        for i in 0..n {
+            p.id[i] = r.u64()? as u32;
+            p.kind[i] = if r.u64()? == 0 { Kind::Gas } else { Kind::Soil };
+            p.material[i] = r.u64()? as u16;
+        }
+        r.vecs(&mut p.x0)?;
+        r.vecs(&mut p.u)?;
+        r.vecs(&mut p.v)?;
+        for a in [
+            &mut p.volume0,
+            &mut p.rho0,
+            &mut p.mass,
+            &mut p.rho,
+            &mut p.e,
+            &mut p.p,
+            &mut p.c,
+            &mut p.h,
+            &mut p.spacing,
+        ] {
+            r.reals(a)?;
+        }
+        r.vecs(&mut self.acc)?;
+        r.reals(&mut self.drho)?;
+        r.reals(&mut self.de)?;
+        let has_pd = r.u64()?;
+        match (&mut self.pd, has_pd) {
+            (None, 0) => {}
+            (Some(pd), 1) => {
+                let nb = r.u64()? as usize;
+                if nb != pd.families.broken.len() {
+                    return Err(bad(format!(
+                        "checkpoint has {nb} bonds, the case has {}",
+                        pd.families.broken.len()
+                    )));
+                }
+                let packed = r.take(nb.div_ceil(8))?.to_vec();
+                for (b, flag) in pd.families.broken.iter_mut().enumerate() {
+                    *flag = packed[b / 8] >> (b % 8) & 1 == 1;
+                }
+                for s in pd.state.iter_mut() {
+                    let mut m = Matrix3::<T>::zeros();
+                    for x in m.iter_mut() {
+                        *x = T::lit(r.f64()?);
+                    }
+                    s.stress = m;
+                    s.cohesion = T::lit(r.f64()?);
+                    s.friction = T::lit(r.f64()?);
+                    s.dilation = T::lit(r.f64()?);
+                    s.eq_plastic_strain = T::lit(r.f64()?);
+                    s.plastic_work = T::lit(r.f64()?);
+                }
+                for pt in pd.point.iter_mut() {
+                    let mut f = Matrix::<T, D>::zeros();
+                    for x in f.iter_mut() {
+                        *x = T::lit(r.f64()?);
+                    }
+                    pt.f = f;
+                    pt.j = T::lit(r.f64()?);
+                    pt.q = T::lit(r.f64()?);
+                }
+                pd.work = r.f64()?;
+                pd.viscous = r.f64()?;
+                pd.broken = r.u64()? as usize;
+                pd.refresh_shape();
+            }
+            _ => {
+                return Err(bad(
+                    "checkpoint and case disagree on whether there is soil".into()
+                ))
+            }
+        }
+        let nf = r.u64()? as usize;
+        let mut out = OutputState::default();
+        for _ in 0..nf.min(body.len()) {
+            let t = r.f64()?;
+            out.frames.push((t, r.str()?));
+        }
+        let ns = r.u64()? as usize;
+        for _ in 0..ns.min(body.len()) {
+            out.summary.push(r.str()?);
+        }
+        out.next_frame = r.f64()?;
+        out.last_frame_step = r.u64()?;
+        if r.at != body.len() {
+            return Err(bad("trailing bytes after the checkpoint data".into()));
+        }
+        Ok(out)
+    }
+}
