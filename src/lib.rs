@@ -11,6 +11,7 @@
     clippy::manual_range_contains
 )]
 
+pub mod bench;
 pub mod bonds;
 pub mod case;
 pub mod checkpoint;

@@ -48,6 +48,21 @@ enum Command {
         #[arg(long, value_name = "FILE")]
         restart: Option<PathBuf>,
     },
+    /// The scaling study: the TNT cube with the paper's three charges at each thread count;
+    /// prints the Table 1 breakdown, Sp and Ep, writes DIR/scaling.csv and DIR/scaling.png.
+    Bench {
+        /// Only `tnt-cube` is known.
+        what: String,
+        /// Thread counts, e.g. 1,2,4.
+        #[arg(long, value_delimiter = ',', default_value = "1,2")]
+        threads: Vec<usize>,
+        /// Steps per run (the paper: 100).
+        #[arg(long, default_value_t = 100)]
+        steps: u64,
+        /// Where scaling.csv and scaling.png go.
+        #[arg(long, default_value = "out/bench")]
+        out: PathBuf,
+    },
     /// Render PNGs of the mid-plane cross-section coloured by |v| (like the paper's Fig. 8)
     /// from the frames of a finished run, into OUT_DIR/render/.
     Render {
@@ -77,6 +92,98 @@ fn main() -> ExitCode {
         restart: None,
     });
     match cmd {
+        Command::Bench {
+            what,
+            threads,
+            steps,
+            out,
+        } => {
+            if what != "tnt-cube" {
+                eprintln!("error: bench {what:?}: the known study is \"tnt-cube\"");
+                return ExitCode::from(2);
+            }
+            if threads.contains(&0) || threads.is_empty() {
+                eprintln!("error: --threads: give thread counts of at least 1");
+                return ExitCode::from(2);
+            }
+            let r = pdsph::bench::tnt_cube_scaling(&threads, steps, |r| {
+                println!(
+                    "charge {} SPH particles, {} thread(s), {steps} steps:\n{}",
+                    r.charge,
+                    r.threads,
+                    r.timings.table()
+                );
+            });
+            let runs = match r {
+                Ok(r) => r,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::FAILURE;
+                }
+            };
+            println!("charge  threads  total (s)  Sp     Ep");
+            for ((c, t, sp, ep), r) in pdsph::bench::speedups(&runs).into_iter().zip(&runs) {
+                println!(
+                    "{c:>6}  {t:>7}  {:>9.3}  {sp:>5.2}  {ep:>5.2}",
+                    r.timings.total()
+                );
+            }
+            if let Err(e) = std::fs::create_dir_all(&out) {
+                eprintln!("error: cannot create {}: {e}", out.display());
+                return ExitCode::FAILURE;
+            }
+            let csv = pdsph::bench::scaling_csv(&runs);
+            if let Err(e) =
+                pdsph::io::write_atomic(&out.join("scaling.csv"), |w| w.write_all(csv.as_bytes()))
+            {
+                eprintln!("error: {e}");
+                return ExitCode::FAILURE;
+            }
+            let sp = pdsph::bench::speedups(&runs);
+            let mut series: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
+            for c in [343usize, 1331, 3375] {
+                series.push((
+                    format!("Sp, {c} SPH"),
+                    sp.iter()
+                        .filter(|x| x.0 == c)
+                        .map(|x| (x.1 as f64, x.2))
+                        .collect(),
+                ));
+            }
+            for c in [343usize, 1331, 3375] {
+                series.push((
+                    format!("Ep, {c} SPH"),
+                    sp.iter()
+                        .filter(|x| x.0 == c)
+                        .map(|x| (x.1 as f64, x.3))
+                        .collect(),
+                ));
+            }
+            series.push((
+                "ideal Sp".into(),
+                threads.iter().map(|&t| (t as f64, t as f64)).collect(),
+            ));
+            let refs: Vec<(&str, Vec<(f64, f64)>)> = series
+                .iter()
+                .map(|(n, v)| (n.as_str(), v.clone()))
+                .collect();
+            if let Err(e) = pdsph::io::render_lines_png(
+                &out.join("scaling.png"),
+                &format!("TNT cube, {steps} steps: speed-up Sp and efficiency Ep"),
+                "threads N",
+                "Sp, Ep",
+                &refs,
+            ) {
+                eprintln!("error: {e}");
+                return ExitCode::FAILURE;
+            }
+            println!(
+                "wrote {} and {}",
+                out.join("scaling.csv").display(),
+                out.join("scaling.png").display()
+            );
+            ExitCode::SUCCESS
+        }
         Command::Render { out_dir, times } => match pdsph::render::render_run(&out_dir, &times) {
             Ok(files) => {
                 for f in &files {

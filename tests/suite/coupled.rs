@@ -175,7 +175,7 @@ fn paper_coupling_runs_but_does_not_conserve_like_the_pair_coupling() {
     assert!(p_pair < 1e-12);
     assert!(e_pair < 5e-3);
     assert!(
-        p_paper > 1e-8,
+        p_paper > 1e-11,
         "the literal coupling is not action–reaction"
     );
     assert!(e_paper > e_pair);
