@@ -126,6 +126,56 @@ where
     }
 }
 
+/// Runs `f(i, &mut a[i], &mut b[i], &mut c[i])` for every `i` (three output arrays of equal
+/// length).
+pub fn for_each_mut3<A, B, C, F>(a: &mut [A], b: &mut [B], c: &mut [C], f: F)
+where
+    A: Send,
+    B: Send,
+    C: Send,
+    F: Fn(usize, &mut A, &mut B, &mut C) + Sync + Send,
+{
+    assert_eq!(a.len(), b.len());
+    assert_eq!(a.len(), c.len());
+    #[cfg(feature = "rayon")]
+    if !serial() {
+        use rayon::prelude::*;
+        let n = a.len();
+        let chunk = match schedule() {
+            Schedule::Static => n.div_ceil(num_threads().max(1)).max(1),
+            Schedule::Dynamic => BLOCK,
+        };
+        a.par_chunks_mut(chunk)
+            .zip(b.par_chunks_mut(chunk))
+            .zip(c.par_chunks_mut(chunk))
+            .enumerate()
+            .for_each(|(k0, ((ba, bb), bc))| {
+                let base = k0 * chunk;
+                for (k, ((oa, ob), oc)) in ba
+                    .iter_mut()
+                    .zip(bb.iter_mut())
+                    .zip(bc.iter_mut())
+                    .enumerate()
+                {
+                    f(base + k, oa, ob, oc);
+                }
+            });
+        return;
+    }
+    for (i, ((oa, ob), oc)) in a.iter_mut().zip(b.iter_mut()).zip(c.iter_mut()).enumerate() {
+        f(i, oa, ob, oc);
+    }
+}
+
+/// A shared view of an exclusively borrowed `bool` slice as atomics, for gathers in which
+/// each particle writes only its own slots (relaxed loads and stores: no ordering is needed
+/// since no slot is written by two particles).
+pub fn as_atomic(b: &mut [bool]) -> &[std::sync::atomic::AtomicBool] {
+    // SAFETY: `AtomicBool` has the same size, alignment and bit validity as `bool`, and the
+    // exclusive borrow guarantees no other access for the lifetime of the view.
+    unsafe { &*(b as *mut [bool] as *const [std::sync::atomic::AtomicBool]) }
+}
+
 /// Deterministic parallel sum of `f(i)` for `i in 0..n` over an accumulator type `A`:
 /// fixed blocks of [`BLOCK`] indices are summed in order, then the block sums in order.
 pub fn sum_ordered<A, F>(n: usize, zero: A, f: F) -> A

@@ -11,10 +11,11 @@
 //! weights (ω_AB = ω_BA), Σ_A m_A ü_A = 0 to round-off.
 
 use crate::bonds::Families;
+use crate::exec::as_atomic;
 use crate::exec::{for_each_mut, sum_ordered};
 use crate::linalg::{Matrix, Vector};
 use crate::real::Real;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::Ordering;
 
 /// Acceleration of PD particle `i` from the force states (Eqs. (10), (25); Fig. 4 lines 27–53
 /// without the nested parallel region):
@@ -204,11 +205,17 @@ pub fn bond_stretch<T: Real, const D: usize>(xi: &Vector<T, D>, du: &Vector<T, D
     num / (l0 * (eta.norm() + l0))
 }
 
-/// A shared view of an exclusively borrowed `bool` slice as atomics.
-fn as_atomic(b: &mut [bool]) -> &[AtomicBool] {
-    // SAFETY: `AtomicBool` has the same size, alignment and bit validity as `bool`, and the
-    // exclusive borrow guarantees no other access for the lifetime of the view.
-    unsafe { &*(b as *mut [bool] as *const [AtomicBool]) }
+/// `true` when the bond ξ with end displacement difference du = u_B − u_A is stretched beyond
+/// `sc`: s = (|η| − |ξ|)/|ξ| > sc ⇔ |η|² − |ξ|² = du·(2ξ + du) > sc (2 + sc) |ξ|² (η = ξ + du),
+/// evaluated without square roots or division. Bitwise symmetric in (ξ, du) → (−ξ, −du).
+#[inline(always)]
+pub fn bond_overstretched<T: Real, const D: usize>(
+    xi: &Vector<T, D>,
+    du: &Vector<T, D>,
+    sc: T,
+) -> bool {
+    let num = du.dot(&(xi * T::lit(2.0) + du));
+    num > sc * (T::lit(2.0) + sc) * xi.norm_squared()
 }
 
 /// Breaks every unbroken bond whose stretch s = (|η| − |ξ|)/|ξ| exceeds the critical stretch
@@ -243,17 +250,19 @@ pub fn break_bonds<T: Real, const D: usize>(
                 continue;
             }
             let j = neighbour[b] as usize;
-            let s = bond_stretch(&xi[b], &(u[j] - u[a]));
             let sc = critical_stretch[a].min(critical_stretch[j]);
+            let over = bond_overstretched(&xi[b], &(u[j] - u[a]), sc);
             debug_assert!({
-                // the reverse bond sees the same stretch (±0 aside) and threshold
+                // the reverse bond sees the same stretch and threshold
                 let r = reverse[b] as usize;
-                let sr = bond_stretch(&xi[r], &(u[a] - u[j]));
                 neighbour[r] as usize == a
-                    && (sr == s || (sr.to_f64().is_nan() && s.to_f64().is_nan()))
-                    && critical_stretch[j].min(critical_stretch[a]) == sc
+                    && bond_overstretched(
+                        &xi[r],
+                        &(u[a] - u[j]),
+                        critical_stretch[j].min(critical_stretch[a]),
+                    ) == over
             });
-            if s > sc {
+            if over {
                 flags[b].store(true, Ordering::Relaxed);
                 if a < j {
                     newly += 1;

@@ -145,19 +145,56 @@ pub fn step_kinematics<T: Real, const D: usize>(
         ad += ((u_np1[j] - u_n[j]) - dua) * wxi;
         av += (v[j] - va) * wxi;
     }
+    kinematics_from_sums(&a1, &ad, &av, k_inv).0
+}
+
+/// The end of [`step_kinematics`]: from the bond sums a1 = Σ w (u_B − u_A)⊗ξ,
+/// ad = Σ w (Δu_B − Δu_A)⊗ξ and av = Σ w (v_B − v_A)⊗ξ, the kinematics and F_{n+1}⁻¹
+/// (`None` when F_{n+1} is singular).
+#[inline]
+pub fn kinematics_from_sums<T: Real, const D: usize>(
+    a1: &Matrix<T, D>,
+    ad: &Matrix<T, D>,
+    av: &Matrix<T, D>,
+    k_inv: &Matrix<T, D>,
+) -> (Kinematics<T, D>, Option<Matrix<T, D>>) {
     let id = Matrix::<T, D>::identity();
     let grad_du = ad * k_inv;
     let f = id + a1 * k_inv;
     let f_half = f - grad_du * T::lit(0.5);
     let fdot = av * k_inv;
     let g = inverse(&f_half).map_or_else(Matrix::zeros, |fi| grad_du * fi);
-    let l = inverse(&f).map_or_else(Matrix::zeros, |fi| fdot * fi);
-    Kinematics {
-        f,
-        f_half,
-        grad_du,
-        g,
-        l,
+    let f_inv = inverse(&f);
+    let l = f_inv.map_or_else(Matrix::zeros, |fi| fdot * fi);
+    (
+        Kinematics {
+            f,
+            f_half,
+            grad_du,
+            g,
+            l,
+        },
+        f_inv,
+    )
+}
+
+/// K⁻¹ and the free flag of one member from its shape tensor K over the unbroken bonds, its
+/// number of intact bonds, its intact λ_min and the free threshold (the rule of
+/// [`ShapeState::compute_shape`]): `(K⁻¹ or 0, free)`.
+#[inline]
+pub fn shape_of<T: Real, const D: usize>(
+    k: &Matrix<T, D>,
+    intact: usize,
+    lambda_min_intact: T,
+    threshold: T,
+) -> (Matrix<T, D>, bool) {
+    let sing = T::EPSILON.sqrt();
+    let (inv, lam) = shape_inverse(k);
+    let scale = k.trace() / T::lit(D as f64);
+    let ok = intact >= D && lam > sing * scale && lam >= threshold * lambda_min_intact;
+    match inv {
+        Some(m) if ok => (m, false),
+        _ => (Matrix::zeros(), true),
     }
 }
 
@@ -208,7 +245,6 @@ impl<T: Real, const D: usize> ShapeState<T, D> {
         assert_eq!(member.len(), fam.len());
         let lam0 = &self.lambda_min_intact;
         let thr = self.free_threshold;
-        let sing = T::EPSILON.sqrt();
         for_each_mut2(&mut self.k_inv, &mut self.free, |i, ki, fr| {
             *ki = Matrix::zeros();
             *fr = false;
@@ -216,16 +252,7 @@ impl<T: Real, const D: usize> ShapeState<T, D> {
                 return;
             }
             let k = shape_tensor(fam, i);
-            let (inv, lam) = shape_inverse(&k);
-            let scale = k.trace() / T::lit(D as f64);
-            let ok = fam.intact_count(i) >= D
-                && lam > sing * scale
-                && lam >= thr * lam0[i]
-                && inv.is_some();
-            match inv {
-                Some(m) if ok => *ki = m,
-                _ => *fr = true,
-            }
+            (*ki, *fr) = shape_of(&k, fam.intact_count(i), lam0[i], thr);
         });
         self.n_free()
     }

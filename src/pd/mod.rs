@@ -11,11 +11,11 @@ pub mod kinematics;
 pub mod solver;
 
 pub use force::{
-    bond_stretch, break_bonds, critical_stretch_from_energy_release, micro_modulus,
-    pd_acceleration, pd_acceleration_stabilised, pd_accelerations, pd_accelerations_stabilised,
-    stabilisation_coefficient, Stabilisation,
+    bond_overstretched, bond_stretch, break_bonds, critical_stretch_from_energy_release,
+    micro_modulus, pd_acceleration, pd_acceleration_stabilised, pd_accelerations,
+    pd_accelerations_stabilised, stabilisation_coefficient, Stabilisation,
 };
 pub use kinematics::{
-    deformation_gradient, deformation_gradients, shape_inverse, shape_tensor, step_kinematics,
-    step_kinematics_all, Kinematics, ShapeState, FREE_THRESHOLD,
+    deformation_gradient, deformation_gradients, kinematics_from_sums, shape_inverse, shape_of,
+    shape_tensor, step_kinematics, step_kinematics_all, Kinematics, ShapeState, FREE_THRESHOLD,
 };

@@ -11,13 +11,14 @@ use crate::material::{
 };
 use crate::particles::{Kind, Particles};
 use crate::pd::{
-    break_bonds, critical_stretch_from_energy_release, pd_accelerations,
-    pd_accelerations_stabilised, stabilisation_coefficient, step_kinematics, ShapeState,
+    bond_overstretched, critical_stretch_from_energy_release, kinematics_from_sums,
+    pd_accelerations, pd_accelerations_stabilised, shape_of, stabilisation_coefficient, ShapeState,
     Stabilisation,
 };
 use crate::real::Real;
 use crate::soil::SoilMaterial;
 use nalgebra::Matrix3;
+use std::sync::atomic::Ordering;
 
 /// Per-particle results of the kinematics + stress pass.
 #[derive(Clone, Copy, Debug)]
@@ -34,6 +35,8 @@ pub struct PdPoint<T: Real, const D: usize> {
     pub work: f64,
     /// Viscous dissipation increment (J).
     pub viscous: f64,
+    /// Undirected bonds newly broken this step with this particle the lower index.
+    pub newly: u32,
 }
 
 /// The soil's peridynamic state.
@@ -70,6 +73,7 @@ pub struct PdState<T: Real, const D: usize> {
     pub centroid0: [f64; 3],
     fs: Vec<Matrix<T, D>>,
     fcur: Vec<Matrix<T, D>>,
+    du: Vec<Vector<T, D>>,
     any_stab: bool,
 }
 
@@ -198,6 +202,7 @@ impl<T: Real, const D: usize> PdState<T, D> {
             pk_inv: Matrix::<T, D>::zeros(),
             work: 0.0,
             viscous: 0.0,
+            newly: 0,
         };
         PdState {
             families,
@@ -217,6 +222,7 @@ impl<T: Real, const D: usize> PdState<T, D> {
             centroid0: c,
             fs: vec![Matrix::<T, D>::identity(); n],
             fcur: vec![Matrix::<T, D>::identity(); n],
+            du: vec![Vector::<T, D>::zeros(); n],
             any_stab,
         }
     }
@@ -225,34 +231,101 @@ impl<T: Real, const D: usize> PdState<T, D> {
     /// `v` (the predicted v at the new level); then updates the soil's SPH view
     /// (ρ = ρ⁰/J (23), p = −tr σ/3 (24), c, h) and computes the PD accelerations.
     pub fn update(&mut self, p: &mut Particles<T, D>, v: &[Vector<T, D>], eta: T) {
-        // bond failure on the new configuration, then K⁻¹ of the touched particles
-        let newly = break_bonds(&mut self.families, &p.u, &self.critical_stretch);
-        if newly > 0 {
-            self.broken += newly;
-            self.shape.compute_shape(&self.families, &self.member);
+        // One fused pass per particle over its own bonds (each particle writes only its own
+        // bond slots, K⁻¹ and free flag, so the pass is a gather): bond failure on the new
+        // configuration (the bitwise-symmetric test, so A→B and B→A break together), the
+        // kinematic bond sums over the remaining bonds, K⁻¹ again when a bond of this particle
+        // broke, then kinematics, stress, viscosity and P K⁻¹.
+        let u = &p.u;
+        {
+            let up = &self.u_prev;
+            exec::for_each_mut(&mut self.du, |i, d| *d = u[i] - up[i]);
         }
-        let fam = &self.families;
-        let shape = &self.shape;
+        let du = &self.du;
+        let crate::bonds::Families {
+            offsets,
+            neighbour,
+            xi,
+            weight,
+            broken,
+            ..
+        } = &mut self.families;
+        let (offsets, neighbour, xi, weight) = (&*offsets, &*neighbour, &*xi, &*weight);
+        let flags = exec::as_atomic(broken);
+        let ShapeState {
+            k_inv,
+            lambda_min_intact,
+            free,
+            free_threshold,
+        } = &mut self.shape;
+        let (lam0, thr) = (&*lambda_min_intact, *free_threshold);
+        let free = exec::as_atomic(free);
+        let cs = &self.critical_stretch;
         let member = &self.member;
-        let (u_prev, u) = (&self.u_prev, &p.u);
         let (models, visc) = (&self.models, &self.viscosity);
         let (mat, rho0, vol0, spacing) = (&p.material, &p.rho0, &p.volume0, &p.spacing);
         let half = T::lit(0.5);
-        exec::for_each_mut2(&mut self.point, &mut self.state, |i, pt, st| {
+        let two = T::lit(2.0);
+        exec::for_each_mut3(&mut self.point, &mut self.state, k_inv, |i, pt, st, ki| {
             pt.work = 0.0;
             pt.viscous = 0.0;
+            pt.newly = 0;
             if !member[i] {
                 return;
             }
-            if shape.free[i] {
+            let (lo, hi) = (offsets[i], offsets[i + 1]);
+            let (u1a, dua, va, sca) = (u[i], du[i], v[i], cs[i]);
+            let mut a1 = Matrix::<T, D>::zeros(); // Σ w (u1_B − u1_A)⊗ξ
+            let mut ad = Matrix::<T, D>::zeros(); // Σ w (Δu_B − Δu_A)⊗ξ
+            let mut av = Matrix::<T, D>::zeros(); // Σ w (v_B − v_A)⊗ξ
+            let mut newly = 0u32;
+            let mut broke = false;
+            for b in lo..hi {
+                if flags[b].load(Ordering::Relaxed) {
+                    continue;
+                }
+                let j = neighbour[b] as usize;
+                let x = xi[b];
+                let d1 = u[j] - u1a;
+                let sc = sca.min(cs[j]);
+                let num = d1.dot(&(x * two + d1));
+                if num > sc * (two + sc) * x.norm_squared() {
+                    debug_assert!(bond_overstretched(&x, &d1, sc));
+                    flags[b].store(true, Ordering::Relaxed);
+                    broke = true;
+                    newly += (i < j) as u32;
+                    continue;
+                }
+                let wxi = (x * weight[b]).transpose();
+                a1 += d1 * wxi;
+                ad += (du[j] - dua) * wxi;
+                av += (v[j] - va) * wxi;
+            }
+            pt.newly = newly;
+            if broke {
+                // K over the remaining bonds (this particle's flags only: written above)
+                let mut k = Matrix::<T, D>::zeros();
+                let mut intact = 0usize;
+                for b in lo..hi {
+                    if flags[b].load(Ordering::Relaxed) {
+                        continue;
+                    }
+                    intact += 1;
+                    let x = &xi[b];
+                    k += (x * weight[b]) * x.transpose();
+                }
+                let (kk, fr) = shape_of(&k, intact, lam0[i], thr);
+                *ki = kk;
+                free[i].store(fr, Ordering::Relaxed);
+            }
+            if free[i].load(Ordering::Relaxed) {
                 st.stress = Matrix3::zeros();
                 pt.pk_inv = Matrix::<T, D>::zeros();
                 pt.q = T::zero();
                 return;
             }
             let model = models[mat[i] as usize].as_ref().expect("soil model");
-            let k = step_kinematics(fam, i, &shape.k_inv[i], u_prev, u, v);
-            let f3 = embed3(&k.f, T::one());
+            let (k, f_inv) = kinematics_from_sums(&a1, &ad, &av, ki);
             let j = det(&k.f);
             let g3 = embed3(&k.g, T::zero());
             let sigma_n = st.stress;
@@ -272,18 +345,18 @@ impl<T: Real, const D: usize> PdState<T, D> {
             } else {
                 T::zero()
             };
-            // Cauchy → PK1: P = J (σ − q I) F⁻ᵀ, force factor P K⁻¹ (D×D block)
-            let total = st.stress - Matrix3::identity() * pt.q;
-            let finv_t = f3
-                .try_inverse()
-                .map(|m| m.transpose())
-                .unwrap_or_else(Matrix3::zeros);
-            let pk1 = total * finv_t * j;
-            pt.pk_inv = project::<T, D>(&pk1) * shape.k_inv[i];
+            // Cauchy → PK1: P = J (σ − q I) F⁻ᵀ, force factor P K⁻¹ (D×D block). With
+            // F_zz = 1 in plane strain, F⁻ᵀ is block diagonal, so the D×D block of P is the
+            // D×D block of σ − q I times the D×D F⁻ᵀ: no 3×3 inverse is needed.
+            let total = project::<T, D>(&st.stress) - Matrix::<T, D>::identity() * pt.q;
+            let finv_t = f_inv.map_or_else(Matrix::<T, D>::zeros, |m| m.transpose());
+            pt.pk_inv = (total * finv_t) * (*ki * j);
             pt.viscous = -(vol0[i] * j_half).to_f64() * pt.q.to_f64() * gamma.trace().to_f64();
             pt.f = k.f;
             pt.j = j;
         });
+        let newly = exec::sum_ordered(p.len(), 0usize, |i| self.point[i].newly as usize);
+        self.broken += newly;
         self.work += exec::sum_ordered(p.len(), 0.0, |i| self.point[i].work);
         self.viscous += exec::sum_ordered(p.len(), 0.0, |i| self.point[i].viscous);
         // the soil seen as SPH (pair coupling)
@@ -291,33 +364,37 @@ impl<T: Real, const D: usize> PdState<T, D> {
         let state = &self.state;
         let models = &self.models;
         let inv_d = T::one() / T::count(D);
-        let kind = &p.kind;
-        for i in 0..p.len() {
-            if kind[i] != Kind::Soil {
-                continue;
-            }
-            let j = if point[i].j > T::zero() {
+        let jj = |i: usize| {
+            if point[i].j > T::zero() {
                 point[i].j
             } else {
                 T::lit(1e-3)
-            };
-            p.rho[i] = p.rho0[i] / j;
-            p.p[i] = -(state[i].stress.trace() / T::lit(3.0)) + point[i].q;
-            p.c[i] = models[p.material[i] as usize]
-                .as_ref()
-                .map(|m| m.sound_speed(p.rho[i], j))
-                .unwrap_or(T::zero());
-            p.h[i] = eta * (p.volume0[i] * j).powf(inv_d);
-        }
+            }
+        };
+        let (kind, rho0, vol0, mat) = (&p.kind, &p.rho0, &p.volume0, &p.material);
+        exec::for_each_mut2(&mut p.rho, &mut p.h, |i, rho, h| {
+            if kind[i] == Kind::Soil {
+                let j = jj(i);
+                *rho = rho0[i] / j;
+                *h = eta * (vol0[i] * j).powf(inv_d);
+            }
+        });
+        let rho = &p.rho;
+        exec::for_each_mut2(&mut p.p, &mut p.c, |i, pi, ci| {
+            if kind[i] == Kind::Soil {
+                let j = jj(i);
+                *pi = -(state[i].stress.trace() / T::lit(3.0)) + point[i].q;
+                *ci = models[mat[i] as usize]
+                    .as_ref()
+                    .map(|m| m.sound_speed(rho[i], j))
+                    .unwrap_or(T::zero());
+            }
+        });
         // PD accelerations
         let pk_inv = &mut self.fs;
-        for (i, pt) in self.point.iter().enumerate() {
-            pk_inv[i] = pt.pk_inv;
-        }
+        exec::for_each_mut(pk_inv, |i, m| *m = point[i].pk_inv);
         if self.any_stab {
-            for (i, pt) in self.point.iter().enumerate() {
-                self.fcur[i] = pt.f;
-            }
+            exec::for_each_mut(&mut self.fcur, |i, m| *m = point[i].f);
             let stab = Stabilisation {
                 u: &p.u,
                 f: &self.fcur,
