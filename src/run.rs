@@ -55,6 +55,8 @@ pub struct RunReport {
     pub out: Option<PathBuf>,
     /// Threads used.
     pub threads: usize,
+    /// SPH neighbour statistics of the run.
+    pub neighbours: crate::sim::NeighbourStats,
 }
 
 /// Runs a case (`file` names it in messages).
@@ -181,6 +183,7 @@ fn run_generic<T: Real, const D: usize>(
         frames: out.as_ref().map(|o| o.frames).unwrap_or(0),
         out: opts.out.clone(),
         threads: crate::exec::num_threads(),
+        neighbours: sim.neighbour_stats,
     })
 }
 

@@ -131,6 +131,21 @@ pub struct Simulation<T: Real, const D: usize> {
     gas_eos: Vec<Option<IdealGas<T>>>,
     /// The soil's peridynamic state (None without soil).
     pub pd: Option<crate::pd::solver::PdState<T, D>>,
+    /// Neighbour statistics summed over every rate evaluation (for ns per neighbour-step).
+    pub neighbour_stats: NeighbourStats,
+}
+
+/// Neighbour-list statistics summed over the rate evaluations of a run.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct NeighbourStats {
+    /// Rate evaluations counted.
+    pub evaluations: u64,
+    /// Σ directed neighbour entries (each pair counts twice).
+    pub entries: u64,
+    /// Σ members entered in the search structure at the builds.
+    pub members: u64,
+    /// Largest row seen.
+    pub max_row: usize,
 }
 
 impl<T: Real, const D: usize> Simulation<T, D> {
@@ -202,10 +217,12 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             gas_eos,
             particles,
             pd,
+            neighbour_stats: NeighbourStats::default(),
         };
         sim.update_state_fields(false);
         sim.compute_rates();
         sim.timings = Timings::default();
+        sim.neighbour_stats = NeighbourStats::default();
         sim.timings.linklist = linklist;
         sw.lap(&mut sim.timings.initialize);
         Ok(sim)
@@ -282,6 +299,18 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         self.neighbours
             .update(&self.x, &self.reach, &self.query, &self.member);
         sw.lap(&mut self.timings.sph_link);
+        {
+            let l = &self.neighbours.list;
+            let st = &mut self.neighbour_stats;
+            st.evaluations += 1;
+            st.entries += l.len() as u64;
+            st.members += self.neighbours.active_members as u64;
+            let max_row = (0..l.rows())
+                .map(|i| l.offsets[i + 1] - l.offsets[i])
+                .max()
+                .unwrap_or(0);
+            st.max_row = st.max_row.max(max_row);
+        }
         let p = &self.particles;
         let view = SphView {
             x: &self.x,

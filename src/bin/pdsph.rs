@@ -198,6 +198,17 @@ fn main() -> ExitCode {
                         rep.last.momentum[2],
                         rep.last.momentum_scale
                     );
+                    let nb = rep.neighbours;
+                    if nb.evaluations > 0 {
+                        let ev = nb.evaluations as f64;
+                        println!(
+                            "SPH neighbours: {:.0} directed entries per step (largest row {}), {:.0} search members per step, {} evaluations",
+                            nb.entries as f64 / ev,
+                            nb.max_row,
+                            nb.members as f64 / ev,
+                            nb.evaluations
+                        );
+                    }
                     println!(
                         "timing (the paper's Table 1 categories):\n{}",
                         rep.timings.table()

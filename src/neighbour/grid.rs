@@ -20,6 +20,7 @@ pub struct CellGrid {
     cursor: Vec<usize>,
     counts: Vec<usize>,
     reaches: Vec<f64>,
+    lo_cell: Vec<[u32; 3]>,
 }
 
 struct Grid<const D: usize> {
@@ -34,9 +35,23 @@ impl<const D: usize> Grid<D> {
         let f = ((v - self.lo[k]) / self.cell).floor();
         (f.max(0.0) as usize).min(self.dims[k] - 1)
     }
+    /// Cell coordinates of a point.
+    #[inline]
+    fn coords(&self, p: &[f64; D]) -> [u32; 3] {
+        let mut c = [0u32; 3];
+        for k in 0..D {
+            c[k] = self.coord(k, p[k]) as u32;
+        }
+        c
+    }
     /// Calls `f(flat cell)` for each cell overlapped by the box [a, b].
     #[inline]
     fn for_cells(&self, a: &[f64; D], b: &[f64; D], mut f: impl FnMut(usize)) {
+        self.for_cells_idx(a, b, |c, _| f(c));
+    }
+    /// Calls `f(flat cell, cell coordinates)` for each cell overlapped by the box [a, b].
+    #[inline]
+    fn for_cells_idx(&self, a: &[f64; D], b: &[f64; D], mut f: impl FnMut(usize, &[usize; D])) {
         let mut c0 = [0usize; D];
         let mut c1 = [0usize; D];
         for k in 0..D {
@@ -49,7 +64,7 @@ impl<const D: usize> Grid<D> {
             for k in 0..D {
                 flat = flat * self.dims[k] + idx[k];
             }
-            f(flat);
+            f(flat, &idx);
             let mut k = D;
             loop {
                 if k == 0 {
@@ -63,14 +78,6 @@ impl<const D: usize> Grid<D> {
                 idx[k] = c0[k];
             }
         }
-    }
-    #[inline]
-    fn flat_of(&self, p: &[f64; D]) -> usize {
-        let mut flat = 0;
-        for k in 0..D {
-            flat = flat * self.dims[k] + self.coord(k, p[k]);
-        }
-        flat
     }
 }
 
@@ -163,27 +170,39 @@ impl<T: Real, const D: usize> NeighbourSearch<T, D> for CellGrid {
                 });
             }
         }
+        // cell coordinates of each member's lower box corner: the coordinate map is
+        // monotone, so the cell of the lower corner of the intersection of two boxes is the
+        // per-axis maximum of the two corners' cells (integer work in the queries)
+        let mut lo_cell = std::mem::take(&mut self.lo_cell);
+        lo_cell.clear();
+        lo_cell.resize(n, [0; 3]);
+        crate::exec::for_each_mut(&mut lo_cell, |i, c| {
+            if member[i] {
+                *c = g.coords(&bx(i).0);
+            }
+        });
         let cell_start = &self.cell_start;
         let entries = &self.entries;
         let g = &g;
+        let lo_cell_ref = &lo_cell;
         let visit = |i: usize, f: &mut dyn FnMut(u32)| {
             let (a, b) = bx(i);
             let xi = x[i];
             let ri = reach[i];
-            g.for_cells(&a, &b, |c| {
+            let ci = g.coords(&a);
+            g.for_cells_idx(&a, &b, |c, idx| {
                 for &j in &entries[cell_start[c]..cell_start[c + 1]] {
                     let ju = j as usize;
                     if ju == i {
                         continue;
                     }
-                    let lim = T::lit(0.5) * (ri + reach[ju]);
-                    if (x[ju] - xi).norm_squared() >= lim * lim {
+                    // keep the pair only in the cell of the intersection's lower corner
+                    let cj = &lo_cell_ref[ju];
+                    if (0..D).any(|k| ci[k].max(cj[k]) as usize != idx[k]) {
                         continue;
                     }
-                    // keep the pair only in the cell of the intersection's lower corner
-                    let (aj, _) = bx(ju);
-                    let corner: [f64; D] = std::array::from_fn(|k| a[k].max(aj[k]));
-                    if g.flat_of(&corner) == c {
+                    let lim = T::lit(0.5) * (ri + reach[ju]);
+                    if (x[ju] - xi).norm_squared() < lim * lim {
                         f(j);
                     }
                 }
@@ -223,5 +242,7 @@ impl<T: Real, const D: usize> NeighbourSearch<T, D> for CellGrid {
             });
             row.sort_unstable();
         });
+        drop(rows);
+        self.lo_cell = lo_cell;
     }
 }

@@ -155,8 +155,11 @@ pub struct VerletList<T: Real, const D: usize> {
     reach_built: Vec<T>,
     reach_skin: Vec<T>,
     scratch: Vec<usize>,
+    active: Vec<bool>,
     /// Number of builds so far.
     pub builds: usize,
+    /// Members entered in the search structure at the last build (see [`Self::update`]).
+    pub active_members: usize,
 }
 
 impl<T: Real, const D: usize> VerletList<T, D> {
@@ -170,7 +173,9 @@ impl<T: Real, const D: usize> VerletList<T, D> {
             reach_built: Vec::new(),
             reach_skin: Vec::new(),
             scratch: Vec::new(),
+            active: Vec::new(),
             builds: 0,
+            active_members: 0,
         }
     }
 
@@ -181,6 +186,12 @@ impl<T: Real, const D: usize> VerletList<T, D> {
 
     /// Brings the list up to date for positions `x` and reaches `reach`; returns `true` when
     /// it was rebuilt.
+    ///
+    /// Only pairs with at least one query particle are wanted, so at a build the non-query
+    /// members whose half-reach box [x ± r/2] (r with the skin) misses the bounding box of the
+    /// query particles' half-reach boxes cannot be in any pair and are left out of the search
+    /// structure (in a blast case: the soil far from the charge). The list is the same; the
+    /// rebuild test still watches every member.
     pub fn update(
         &mut self,
         x: &[Vector<T, D>],
@@ -213,8 +224,44 @@ impl<T: Real, const D: usize> VerletList<T, D> {
             self.reach_skin.clear();
             let s2 = self.skin + self.skin;
             self.reach_skin.extend(reach.iter().map(|&r| r + s2));
+            // bounding box of the query particles' half-reach boxes (min/max: exact, any order)
+            let rs = &self.reach_skin;
+            let mut lo = [f64::INFINITY; D];
+            let mut hi = [f64::NEG_INFINITY; D];
+            let mut hmax = 0.0f64;
+            for i in 0..n {
+                if query[i] && member[i] {
+                    let h = 0.5 * rs[i].to_f64();
+                    hmax = hmax.max(h);
+                    for k in 0..D {
+                        let v = x[i][k].to_f64();
+                        lo[k] = lo[k].min(v - h);
+                        hi[k] = hi[k].max(v + h);
+                    }
+                }
+            }
+            // a margin for the pair test's round-off in T (f32)
+            let margin = 1e-4 * hmax;
+            for k in 0..D {
+                lo[k] -= margin;
+                hi[k] += margin;
+            }
+            self.active.clear();
+            self.active.resize(n, false);
+            crate::exec::for_each_mut(&mut self.active, |i, a| {
+                *a = member[i]
+                    && (query[i] || {
+                        let h = 0.5 * rs[i].to_f64();
+                        (0..D).all(|k| {
+                            let v = x[i][k].to_f64();
+                            // ≤ / ≥ keep touching boxes: the pair test itself is strict
+                            v - h <= hi[k] && v + h >= lo[k]
+                        })
+                    });
+            });
+            self.active_members = self.active.iter().filter(|&&a| a).count();
             self.search
-                .build(x, &self.reach_skin, query, member, &mut self.list);
+                .build(x, &self.reach_skin, query, &self.active, &mut self.list);
             complete_transpose(query, &mut self.list, &mut self.scratch);
             self.builds += 1;
         }
@@ -276,6 +323,23 @@ mod tests {
             check::<1>(m);
             check::<2>(m);
             check::<3>(m);
+        }
+    }
+
+    #[test]
+    fn far_members_are_pruned_without_changing_the_list() {
+        // query particles in one corner of the cloud: most members cannot pair with them
+        for m in [SearchMethod::Grid, SearchMethod::Rtree] {
+            let (x, r, _) = cloud::<3>(900);
+            let q: Vec<bool> = x.iter().map(|p| p[0] < 0.2 && p[1] < 0.3).collect();
+            let member = vec![true; x.len()];
+            let mut v = VerletList::new(make_search::<f64, 3>(m), 0.0);
+            v.update(&x, &r, &q, &member);
+            assert!(v.active_members < x.len() / 2, "{}", v.active_members);
+            let b = brute(&x, &r, &q);
+            for (i, row) in b.iter().enumerate() {
+                assert_eq!(v.list.row(i), &row[..], "row {i} differs ({m:?})");
+            }
         }
     }
 
