@@ -18,9 +18,9 @@ pub struct CellGrid {
     cell_start: Vec<usize>,
     entries: Vec<u32>,
     cursor: Vec<usize>,
-    counts: Vec<usize>,
     reaches: Vec<f64>,
     lo_cell: Vec<[u32; 3]>,
+    rows: Vec<Vec<u32>>,
 }
 
 struct Grid<const D: usize> {
@@ -208,20 +208,19 @@ impl<T: Real, const D: usize> NeighbourSearch<T, D> for CellGrid {
                 }
             });
         };
-        let mut counts = std::mem::take(&mut self.counts);
-        counts.clear();
-        counts.resize(n, 0);
-        crate::exec::for_each_mut(&mut counts, |i, c| {
+        // one visit per query into its own reusable row buffer, then a prefix sum and copy
+        let mut bufs = std::mem::take(&mut self.rows);
+        bufs.resize_with(n, Vec::new);
+        crate::exec::for_each_mut(&mut bufs, |i, row| {
+            row.clear();
             if query[i] && member[i] {
-                let mut k = 0;
-                visit(i, &mut |_| k += 1);
-                *c = k;
+                visit(i, &mut |j| row.push(j));
+                row.sort_unstable();
             }
         });
         for i in 0..n {
-            out.offsets[i + 1] = out.offsets[i] + counts[i];
+            out.offsets[i + 1] = out.offsets[i] + bufs[i].len();
         }
-        self.counts = counts;
         out.index.resize(out.offsets[n], 0);
         let offsets = &out.offsets;
         let mut rows: Vec<&mut [u32]> = Vec::with_capacity(n);
@@ -231,18 +230,10 @@ impl<T: Real, const D: usize> NeighbourSearch<T, D> for CellGrid {
             rows.push(a);
             rest = b;
         }
-        crate::exec::for_each_mut(&mut rows, |i, row| {
-            if row.is_empty() {
-                return;
-            }
-            let mut k = 0;
-            visit(i, &mut |j| {
-                row[k] = j;
-                k += 1;
-            });
-            row.sort_unstable();
-        });
+        let bufs_ref = &bufs;
+        crate::exec::for_each_mut(&mut rows, |i, row| row.copy_from_slice(&bufs_ref[i]));
         drop(rows);
+        self.rows = bufs;
         self.lo_cell = lo_cell;
     }
 }
