@@ -61,6 +61,12 @@ pub struct Families<T: Real, const D: usize> {
     pub broken: Vec<bool>,
     /// Family size at construction, per particle (for the damage).
     pub initial_count: Vec<u32>,
+    /// The distinct (ξ, ω V_B) pairs of the bonds (bitwise), in order of first appearance,
+    /// when there are at most 65,536 of them (a lattice: a few per lattice offset); empty
+    /// otherwise. The bond loops then stream a 2-byte index per bond instead of 4–8 values.
+    pub geo_table: Vec<(Vector<T, D>, T)>,
+    /// Per bond, the index of its (ξ, ω V_B) in `geo_table` (empty when the table is unused).
+    pub geo: Vec<u16>,
 }
 
 impl<T: Real, const D: usize> Families<T, D> {
@@ -80,6 +86,60 @@ impl<T: Real, const D: usize> Families<T, D> {
     #[inline]
     pub fn n_bonds(&self) -> usize {
         self.neighbour.len()
+    }
+
+    /// (ξ, ω V_B) of bond `b`, bitwise equal to `(xi[b], weight[b])`.
+    #[inline(always)]
+    pub fn xw(&self, b: usize) -> (Vector<T, D>, T) {
+        if self.geo.is_empty() {
+            (self.xi[b], self.weight[b])
+        } else {
+            self.geo_table[self.geo[b] as usize]
+        }
+    }
+
+    /// Builds [`Self::geo_table`] and [`Self::geo`] (serial; deterministic order).
+    pub fn build_geo_table(&mut self) {
+        use std::collections::HashMap;
+        use std::hash::{BuildHasherDefault, Hasher};
+        #[derive(Default)]
+        struct Fx(u64);
+        impl Hasher for Fx {
+            fn finish(&self) -> u64 {
+                self.0
+            }
+            fn write(&mut self, bytes: &[u8]) {
+                for &b in bytes {
+                    self.write_u64(b as u64);
+                }
+            }
+            fn write_u64(&mut self, v: u64) {
+                self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+            }
+        }
+        let mut map: HashMap<[u64; 4], u16, BuildHasherDefault<Fx>> = HashMap::default();
+        let mut table = Vec::new();
+        let mut geo = Vec::with_capacity(self.n_bonds());
+        for b in 0..self.n_bonds() {
+            let mut key = [0u64; 4];
+            for k in 0..D {
+                key[k] = self.xi[b][k].to_f64().to_bits();
+            }
+            key[3] = self.weight[b].to_f64().to_bits();
+            let next = table.len();
+            let id = *map.entry(key).or_insert_with(|| {
+                table.push((self.xi[b], self.weight[b]));
+                next.min(u16::MAX as usize + 1) as u16
+            });
+            if table.len() > u16::MAX as usize + 1 {
+                self.geo_table.clear();
+                self.geo.clear();
+                return;
+            }
+            geo.push(id);
+        }
+        self.geo_table = table;
+        self.geo = geo;
     }
 
     /// The bond slots of particle `i`.
@@ -358,7 +418,7 @@ pub fn build_families<T: Real, const D: usize>(
     }
     debug_assert!((0..n).all(|j| cursor[j] as usize == offsets[j + 1] - offsets[j]));
     let initial_count = src.iter().map(|s| s.2).collect();
-    Families {
+    let mut f = Families {
         offsets,
         neighbour,
         reverse,
@@ -366,7 +426,11 @@ pub fn build_families<T: Real, const D: usize>(
         weight,
         broken: vec![false; nb],
         initial_count,
-    }
+        geo_table: Vec::new(),
+        geo: Vec::new(),
+    };
+    f.build_geo_table();
+    f
 }
 
 /// Output of one cell of the neighbour search: per-member counts and their concatenated rows.

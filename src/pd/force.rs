@@ -40,7 +40,8 @@ pub fn pd_acceleration<T: Real, const D: usize>(
         if fam.broken[b] {
             continue;
         }
-        let wxi = fam.xi[b] * fam.weight[b];
+        let (x, w) = fam.xw(b);
+        let wxi = x * w;
         s_wxi += wxi;
         s_b += pk_inv[fam.neighbour[b] as usize] * wxi;
     }
@@ -107,8 +108,8 @@ pub fn pd_acceleration_stabilised<T: Real, const D: usize>(
             continue;
         }
         let j = fam.neighbour[b] as usize;
-        let w = fam.weight[b];
-        let wxi = fam.xi[b] * w;
+        let (x, w) = fam.xw(b);
+        let wxi = x * w;
         s_wxi += wxi;
         s_b += pk_inv[j] * wxi;
         let gb = stab.coef[j];

@@ -248,9 +248,20 @@ impl<T: Real, const D: usize> PdState<T, D> {
             xi,
             weight,
             broken,
+            geo_table,
+            geo,
             ..
         } = &mut self.families;
         let (offsets, neighbour, xi, weight) = (&*offsets, &*neighbour, &*xi, &*weight);
+        let (geo_table, geo) = (&*geo_table, &*geo);
+        // (ξ, ω V_B) of a bond, as `Families::xw`
+        let xw = |b: usize| {
+            if geo.is_empty() {
+                (xi[b], weight[b])
+            } else {
+                geo_table[geo[b] as usize]
+            }
+        };
         let flags = exec::as_atomic(broken);
         let ShapeState {
             k_inv,
@@ -285,7 +296,7 @@ impl<T: Real, const D: usize> PdState<T, D> {
                     continue;
                 }
                 let j = neighbour[b] as usize;
-                let x = xi[b];
+                let (x, w) = xw(b);
                 let d1 = u[j] - u1a;
                 let sc = sca.min(cs[j]);
                 let num = d1.dot(&(x * two + d1));
@@ -296,7 +307,7 @@ impl<T: Real, const D: usize> PdState<T, D> {
                     newly += (i < j) as u32;
                     continue;
                 }
-                let wxi = (x * weight[b]).transpose();
+                let wxi = (x * w).transpose();
                 a1 += d1 * wxi;
                 ad += (du[j] - dua) * wxi;
                 av += (v[j] - va) * wxi;
@@ -311,8 +322,8 @@ impl<T: Real, const D: usize> PdState<T, D> {
                         continue;
                     }
                     intact += 1;
-                    let x = &xi[b];
-                    k += (x * weight[b]) * x.transpose();
+                    let (x, w) = xw(b);
+                    k += (x * w) * x.transpose();
                 }
                 let (kk, fr) = shape_of(&k, intact, lam0[i], thr);
                 *ki = kk;
