@@ -138,6 +138,11 @@ impl<T: Real, const D: usize> Families<T, D> {
             }
             geo.push(id);
         }
+        log::debug!(
+            "bond geometry table: {} distinct (ξ, ωV) pairs for {} bonds",
+            table.len(),
+            geo.len()
+        );
         self.geo_table = table;
         self.geo = geo;
     }
