@@ -63,6 +63,8 @@ pub struct RunReport {
     pub threads: usize,
     /// The run was interrupted (stop flag) and checkpointed before its end time.
     pub interrupted: bool,
+    /// SPH neighbour statistics of the run.
+    pub neighbours: crate::sim::NeighbourStats,
 }
 
 /// Runs a case (`file` names it in messages).
@@ -235,6 +237,7 @@ fn run_generic<T: Real, const D: usize>(
         out: opts.out.clone(),
         threads: crate::exec::num_threads(),
         interrupted,
+        neighbours: sim.neighbour_stats,
     })
 }
 
