@@ -23,6 +23,14 @@ pub enum Error {
         /// The allowed range, e.g. `must be > 0`.
         expected: String,
     },
+    /// A mesh file could not be read (the message names the line or section).
+    #[error("{file}: {message}")]
+    Mesh {
+        /// The mesh file.
+        file: String,
+        /// What is wrong, and where.
+        message: String,
+    },
     /// The run went unstable or violated the CFL condition (the message is the diagnostic).
     #[error("{0}")]
     Unstable(String),

@@ -20,6 +20,7 @@ pub mod geometry;
 pub mod io;
 pub mod linalg;
 pub mod material;
+pub mod mesh;
 pub mod neighbour;
 pub mod output;
 pub mod particles;
