@@ -50,6 +50,10 @@ pub struct Case {
     /// Regions filled with particles, in order.
     #[serde(rename = "region", default)]
     pub regions: Vec<RegionSpec>,
+    /// The directory relative mesh paths (`region.file`) resolve against: the case file's
+    /// directory when read by [`Case::load`], else `None` (the working directory).
+    #[serde(skip)]
+    pub base_dir: Option<std::path::PathBuf>,
 }
 
 fn default_precision() -> String {
@@ -279,10 +283,37 @@ pub struct MaterialSpec {
 #[derive(Clone, Debug, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct RegionSpec {
-    /// Material name.
+    /// Material name (required, except for a mesh region with `tags`).
+    #[serde(default)]
     pub material: String,
-    /// `"box"`, `"sphere"` or `"cylinder"`.
+    /// `"box"`, `"sphere"`, `"cylinder"` or `"mesh"`.
     pub shape: String,
+    /// Mesh: the mesh file (`.msh` Gmsh 4.1 ASCII, `.vtu`, `.vtk`), relative to the case
+    /// file's directory.
+    #[serde(default)]
+    pub file: Option<String>,
+    /// Mesh, with `material`: only the elements of this tag (an integer, or a Gmsh physical
+    /// name).
+    #[serde(default)]
+    pub tag: Option<TagRef>,
+    /// Mesh, instead of `material`: element tag (an integer or a Gmsh physical name, as a
+    /// TOML key) → material name. Elements of other tags are skipped.
+    #[serde(default)]
+    pub tags: Option<std::collections::BTreeMap<String, String>>,
+    /// Mesh (VTK only): the cell-data array holding the element tags (default: the first of
+    /// `material`, `gmsh:physical`, `CellEntityIds`; tag 0 when none is present).
+    #[serde(default)]
+    pub tag_array: Option<String>,
+    /// Mesh: the tag of a node shared by elements of different tags: `"majority"` (default:
+    /// the tag holding most of its volume, a tie to the lowest), `"lowest"` or `"highest"`.
+    #[serde(default)]
+    pub shared_nodes: Option<String>,
+    /// Mesh: coordinates are multiplied by `scale` (e.g. 0.001 for a mesh in mm) …
+    #[serde(default)]
+    pub scale: Option<f64>,
+    /// … and then shifted by `offset` (D components).
+    #[serde(default)]
+    pub offset: Option<Vec<f64>>,
     /// Box corner.
     #[serde(default)]
     pub min: Option<Vec<f64>>,
@@ -336,6 +367,25 @@ pub struct RegionSpec {
     /// Gas: initial density overriding the material's (kg/m³).
     #[serde(default)]
     pub density: Option<f64>,
+}
+
+/// An element tag in a case: an integer, or a Gmsh physical name.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(untagged)]
+pub enum TagRef {
+    /// A tag number.
+    Id(i64),
+    /// A physical name.
+    Name(String),
+}
+
+impl std::fmt::Display for TagRef {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            TagRef::Id(i) => write!(f, "{i}"),
+            TagRef::Name(n) => write!(f, "{n:?}"),
+        }
+    }
 }
 
 impl MaterialSpec {
@@ -419,6 +469,7 @@ impl Case {
             parallel: ParallelControl::default(),
             materials: Vec::new(),
             regions: Vec::new(),
+            base_dir: None,
         }
     }
 
@@ -451,7 +502,17 @@ impl Case {
             file: file.clone(),
             message: format!("cannot read the case file: {e}"),
         })?;
-        Self::from_str_with(&file, &text, overrides)
+        let mut case = Self::from_str_with(&file, &text, overrides)?;
+        case.base_dir = Some(path.parent().map(|p| p.to_path_buf()).unwrap_or_default());
+        Ok(case)
+    }
+
+    /// The path of a region's mesh file: `file` resolved against [`Case::base_dir`].
+    pub fn mesh_path(&self, file: &str) -> std::path::PathBuf {
+        match &self.base_dir {
+            Some(b) => b.join(file),
+            None => std::path::PathBuf::from(file),
+        }
     }
 
     /// Checks every value against its allowed range.
@@ -544,13 +605,47 @@ impl Case {
         let bad =
             |k: &str, v: &dyn std::fmt::Display, e: &str| Err(Error::invalid(file, key(k), v, e));
         let d = self.dimension;
-        if !self.materials.iter().any(|m| m.name == reg.material) {
-            let names: Vec<_> = self.materials.iter().map(|m| m.name.as_str()).collect();
+        let is_mesh = reg.shape == "mesh";
+        let names: Vec<_> = self.materials.iter().map(|m| m.name.as_str()).collect();
+        let material_ok = |k: &str, name: &str| -> Result<()> {
+            if names.contains(&name) {
+                Ok(())
+            } else {
+                Err(Error::invalid(
+                    file,
+                    key(k),
+                    format!("{name:?}"),
+                    format!("is not a material of this case (one of {names:?})"),
+                ))
+            }
+        };
+        if is_mesh && reg.tags.is_some() {
+            if !reg.material.is_empty() {
+                return bad(
+                    "material",
+                    &format!("{:?}", reg.material),
+                    "cannot be given together with tags (tags name the materials)",
+                );
+            }
+            let tags = reg.tags.as_ref().expect("checked");
+            if tags.is_empty() {
+                return bad("tags", &"{}", "must map at least one tag to a material");
+            }
+            for (t, m) in tags {
+                material_ok(&format!("tags.{t}"), m)?;
+            }
+        } else if reg.material.is_empty() {
             return bad(
                 "material",
-                &format!("{:?}", reg.material),
-                &format!("is not a material of this case (one of {names:?})"),
+                &"(missing)",
+                if is_mesh {
+                    "is required (or tags, for shape = \"mesh\")"
+                } else {
+                    "is required"
+                },
             );
+        } else {
+            material_ok("material", &reg.material)?;
         }
         let mode = reg.mode.as_deref().unwrap_or("fill");
         if mode != "fill" && mode != "modify" {
@@ -585,6 +680,7 @@ impl Case {
         vec_ok("max", &reg.max)?;
         vec_ok("center", &reg.center)?;
         vec_ok("velocity", &reg.velocity)?;
+        vec_ok("offset", &reg.offset)?;
         if let Some(w) = reg.angular_velocity {
             if !w.is_finite() {
                 return bad("angular_velocity", &w, "must be finite");
@@ -597,8 +693,36 @@ impl Case {
                 );
             }
         }
-        let shape = self.region_shape(file, r)?;
-        if mode == "fill" {
+        if is_mesh {
+            self.validate_mesh_region(file, r, reg)?;
+        } else {
+            for (k, given) in [
+                ("file", reg.file.is_some()),
+                ("tag", reg.tag.is_some()),
+                ("tags", reg.tags.is_some()),
+                ("tag_array", reg.tag_array.is_some()),
+                ("shared_nodes", reg.shared_nodes.is_some()),
+                ("scale", reg.scale.is_some()),
+                ("offset", reg.offset.is_some()),
+            ] {
+                if given {
+                    return bad(
+                        k,
+                        &"(given)",
+                        &format!(
+                            "applies to shape = \"mesh\" only (this region is {:?})",
+                            reg.shape
+                        ),
+                    );
+                }
+            }
+        }
+        let shape = if is_mesh {
+            None
+        } else {
+            Some(self.region_shape(file, r)?)
+        };
+        if let (Some(shape), "fill") = (shape, mode) {
             let Some(dx) = reg.spacing else {
                 return bad("spacing", &"(missing)", "is required for mode = \"fill\"");
             };
@@ -644,6 +768,74 @@ impl Case {
         }
         if reg.density == Some(0.0) {
             return bad("density", &0.0, "must be > 0");
+        }
+        Ok(())
+    }
+
+    /// The keys of a `shape = "mesh"` region (the mesh itself is read by
+    /// `Simulation::from_case`).
+    fn validate_mesh_region(&self, file: &str, r: usize, reg: &RegionSpec) -> Result<()> {
+        let key = |k: &str| format!("region[{r}].{k}");
+        let bad =
+            |k: &str, v: &dyn std::fmt::Display, e: &str| Err(Error::invalid(file, key(k), v, e));
+        if self.dimension < 2 {
+            return bad(
+                "shape",
+                &"\"mesh\"",
+                "needs dimension 2 (triangles, quadrilaterals) or 3 (tetrahedra, hexahedra)",
+            );
+        }
+        match reg.file.as_deref() {
+            None => return bad("file", &"(missing)", "is required for shape = \"mesh\""),
+            Some("") => return bad("file", &"\"\"", "must name a mesh file"),
+            Some(_) => {}
+        }
+        if reg.tag.is_some() && reg.tags.is_some() {
+            return bad(
+                "tag",
+                reg.tag.as_ref().expect("checked"),
+                "cannot be given together with tags",
+            );
+        }
+        if reg.mode.as_deref().unwrap_or("fill") != "fill" {
+            return bad(
+                "mode",
+                &format!("{:?}", reg.mode.as_deref().unwrap_or("")),
+                "must be \"fill\" for shape = \"mesh\" (a mesh region adds its nodes)",
+            );
+        }
+        for (k, given) in [
+            ("min", reg.min.is_some()),
+            ("max", reg.max.is_some()),
+            ("count", reg.count.is_some()),
+            ("radius", reg.radius.is_some()),
+            ("length", reg.length.is_some()),
+            ("axis", reg.axis.is_some()),
+            ("spacing", reg.spacing.is_some()),
+            ("lattice", reg.lattice.is_some()),
+            ("total_energy", reg.total_energy.is_some()),
+        ] {
+            if given {
+                return bad(
+                    k,
+                    &"(given)",
+                    "does not apply to shape = \"mesh\" (positions, volumes and spacings come from the mesh)",
+                );
+            }
+        }
+        if let Some(s) = &reg.shared_nodes {
+            if crate::mesh::SharedNodes::parse(s).is_none() {
+                return bad(
+                    "shared_nodes",
+                    &format!("{s:?}"),
+                    "must be \"majority\", \"lowest\" or \"highest\"",
+                );
+            }
+        }
+        if let Some(s) = reg.scale {
+            if !(s > 0.0 && s.is_finite()) {
+                return bad("scale", &s, "must be > 0");
+            }
         }
         Ok(())
     }
@@ -748,7 +940,7 @@ impl Case {
                 file,
                 key("shape"),
                 format!("{other:?}"),
-                "must be \"box\", \"sphere\" or \"cylinder\"",
+                "must be \"box\", \"sphere\", \"cylinder\" or \"mesh\"",
             )),
         }
     }

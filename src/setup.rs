@@ -1,7 +1,7 @@
 //! Turning a [`Case`] into a [`Simulation`]: the material table, particle generation from the
 //! regions in order, and the run settings.
 
-use crate::case::{Case, MaterialSpec};
+use crate::case::{Case, MaterialSpec, RegionSpec};
 use crate::error::{Error, Result};
 use crate::geometry::Lattice;
 use crate::linalg::Vector;
@@ -44,6 +44,194 @@ pub fn validate_material(file: &str, m: usize, mat: &MaterialSpec) -> Result<()>
     }
 }
 
+/// The kind, reference density and initial specific internal energy of the particles of
+/// material `spec` made by region `reg` (the region's `density`, `energy`, `pressure` override
+/// the material's).
+fn initial_state(reg: &RegionSpec, spec: &MaterialSpec) -> (Kind, f64, f64) {
+    let is_gas = spec.model == "ideal_gas";
+    let rho0 = reg.density.unwrap_or(spec.density);
+    let gamma = spec.gamma.unwrap_or(1.4);
+    let energy_of = |e: Option<f64>, pr: Option<f64>| -> Option<f64> {
+        e.or(pr.map(|pr| pr / ((gamma - 1.0) * rho0)))
+    };
+    if is_gas {
+        let e0 = energy_of(reg.energy, reg.pressure)
+            .or(energy_of(
+                spec.energy,
+                spec.pressure.map(|pr| pr * rho0 / spec.density),
+            ))
+            .unwrap_or(0.0);
+        (Kind::Gas, rho0, e0)
+    } else {
+        (Kind::Soil, rho0, 0.0)
+    }
+}
+
+/// v(X) = velocity + ω ẑ × (X − c): the region's velocity plus the rigid rotation field of
+/// `angular_velocity` about the axis through `axis`.
+fn velocity_field<T: Real, const D: usize>(
+    reg: &RegionSpec,
+    velocity: Vector<T, D>,
+    axis: Vec<f64>,
+) -> impl Fn(&Vector<T, D>) -> Vector<T, D> {
+    let omega = reg.angular_velocity.unwrap_or(0.0);
+    move |x0: &Vector<T, D>| -> Vector<T, D> {
+        let mut v = velocity;
+        if omega != 0.0 && D >= 2 {
+            let dx = x0[0].to_f64() - axis[0];
+            let dy = x0[1].to_f64() - axis[1];
+            v[0] += T::lit(-omega * dy);
+            v[1] += T::lit(omega * dx);
+        }
+        v
+    }
+}
+
+/// A `shape = "mesh"` region: reads the mesh and adds one particle per node of the selected
+/// elements (no carving: earlier particles are kept; a later lattice region can carve these).
+fn add_mesh_region<T: Real, const D: usize>(
+    case: &Case,
+    file: &str,
+    r: usize,
+    p: &mut Particles<T, D>,
+) -> Result<()> {
+    use crate::case::TagRef;
+    use crate::mesh::{Mesh, SharedNodes};
+    let reg = &case.regions[r];
+    let key = |k: &str| format!("region[{r}].{k}");
+    let rel = reg.file.as_deref().expect("validated");
+    let path = case.mesh_path(rel);
+    let mesh = Mesh::read(&path, reg.tag_array.as_deref()).map_err(|e| {
+        Error::invalid(
+            file,
+            key("file"),
+            format!("{rel:?}"),
+            format!("cannot be used: {e}"),
+        )
+    })?;
+    if mesh.dim != D {
+        return Err(Error::invalid(
+            file,
+            key("file"),
+            format!("{rel:?}"),
+            format!("is a {}D mesh, but dimension = {D}", mesh.dim),
+        ));
+    }
+    let present = mesh.tags();
+    let names: Vec<&str> = mesh.physical_names.iter().map(|n| n.1.as_str()).collect();
+    let resolve = |k: &str, t: &TagRef| -> Result<i64> {
+        let tag = match t {
+            TagRef::Id(i) => Some(*i),
+            TagRef::Name(n) => n.trim().parse::<i64>().ok().or(mesh.tag_of_name(n)),
+        };
+        let Some(tag) = tag else {
+            return Err(Error::invalid(
+                file,
+                key(k),
+                t,
+                format!(
+                    "is neither a tag number nor a physical name of the mesh (names: {names:?})"
+                ),
+            ));
+        };
+        if !present.contains(&tag) {
+            return Err(Error::invalid(
+                file,
+                key(k),
+                t,
+                format!("has no element in {rel:?} (its tags are {present:?})"),
+            ));
+        }
+        Ok(tag)
+    };
+    let mat_index = |name: &str| {
+        case.materials
+            .iter()
+            .position(|m| m.name == name)
+            .expect("validated")
+    };
+    // tag → material index; `None` key: every element
+    let mut map: Vec<(Option<i64>, usize)> = Vec::new();
+    match &reg.tags {
+        Some(tags) => {
+            for (k, m) in tags {
+                let tag = resolve(&format!("tags.{k}"), &TagRef::Name(k.clone()))?;
+                if map.iter().any(|(t, _)| *t == Some(tag)) {
+                    return Err(Error::invalid(
+                        file,
+                        key(&format!("tags.{k}")),
+                        tag,
+                        "names a tag given twice",
+                    ));
+                }
+                map.push((Some(tag), mat_index(m)));
+            }
+        }
+        None => {
+            let tag = match &reg.tag {
+                Some(t) => Some(resolve("tag", t)?),
+                None => None,
+            };
+            map.push((tag, mat_index(&reg.material)));
+        }
+    }
+    let material_of = |tag: i64| -> Option<usize> {
+        map.iter()
+            .find(|(t, _)| t.is_none_or(|t| t == tag))
+            .map(|m| m.1)
+    };
+    let rule = reg
+        .shared_nodes
+        .as_deref()
+        .and_then(SharedNodes::parse)
+        .unwrap_or_default();
+    let nodes = mesh.particles(|t| material_of(t).is_some(), rule);
+    let scale = reg.scale.unwrap_or(1.0);
+    let offset = reg.offset.clone().unwrap_or_else(|| vec![0.0; D]);
+    let place = |x: &[f64; 3]| Vector::<T, D>::from_fn(|k, _| T::lit(scale * x[k] + offset[k]));
+    let axis: Vec<f64> = match &reg.center {
+        Some(c) => c.clone(),
+        None => (0..D)
+            .map(|k| {
+                let (lo, hi) = nodes.iter().fold((f64::MAX, f64::MIN), |(lo, hi), n| {
+                    (lo.min(n.x[k]), hi.max(n.x[k]))
+                });
+                scale * 0.5 * (lo + hi) + offset[k]
+            })
+            .collect(),
+    };
+    let velocity = reg
+        .velocity
+        .as_ref()
+        .map(|v| Vector::<T, D>::from_fn(|k, _| T::lit(v[k])))
+        .unwrap_or_else(Vector::<T, D>::zeros);
+    let velocity_at = velocity_field::<T, D>(reg, velocity, axis);
+    let vscale = scale.powi(D as i32);
+    for n in &nodes {
+        let mi = material_of(n.tag).expect("selected");
+        let (kind, rho0, e0) = initial_state(reg, &case.materials[mi]);
+        let x0 = place(&n.x);
+        p.push(
+            kind,
+            mi as u16,
+            x0,
+            T::lit(n.volume * vscale),
+            T::lit(rho0),
+            T::lit(n.spacing * scale),
+            velocity_at(&x0),
+            T::lit(e0),
+        );
+    }
+    log::info!(
+        "region[{r}]: {} particles from the {} nodes and {} elements of {}",
+        nodes.len(),
+        mesh.nodes.len(),
+        mesh.elements.len(),
+        path.display()
+    );
+    Ok(())
+}
+
 impl<T: Real, const D: usize> Simulation<T, D> {
     /// Builds the simulation of a validated case (`file` is used in messages).
     pub fn from_case(case: &Case, file: &str) -> Result<Self> {
@@ -64,6 +252,10 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         }
         let mut p = Particles::<T, D>::default();
         for (r, reg) in case.regions.iter().enumerate() {
+            if reg.shape == "mesh" {
+                add_mesh_region(case, file, r, &mut p)?;
+                continue;
+            }
             let shape = case.region_shape(file, r)?;
             let mi = case
                 .materials
@@ -87,32 +279,12 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                 (None, crate::geometry::Shape::Sphere { center, .. })
                 | (None, crate::geometry::Shape::Cylinder { center, .. }) => center.clone(),
             };
-            let omega = reg.angular_velocity.unwrap_or(0.0);
-            let velocity_at = |x0: &Vector<T, D>| -> Vector<T, D> {
-                let mut v = velocity;
-                if omega != 0.0 && D >= 2 {
-                    let dx = x0[0].to_f64() - axis[0];
-                    let dy = x0[1].to_f64() - axis[1];
-                    v[0] += T::lit(-omega * dy);
-                    v[1] += T::lit(omega * dx);
-                }
-                v
-            };
+            let velocity_at = velocity_field::<T, D>(reg, velocity, axis);
             let has_velocity = reg.velocity.is_some() || reg.angular_velocity.is_some();
-            let rho0 = reg.density.unwrap_or(spec.density);
+            let (_, rho0, e0) = initial_state(reg, spec);
             let gamma = spec.gamma.unwrap_or(1.4);
             let energy_of = |e: Option<f64>, pr: Option<f64>| -> Option<f64> {
                 e.or(pr.map(|pr| pr / ((gamma - 1.0) * rho0)))
-            };
-            let e0 = if is_gas {
-                energy_of(reg.energy, reg.pressure)
-                    .or(energy_of(
-                        spec.energy,
-                        spec.pressure.map(|pr| pr * rho0 / spec.density),
-                    ))
-                    .unwrap_or(0.0)
-            } else {
-                0.0
             };
             let inside: Vec<bool> = (0..p.len())
                 .map(|i| {
