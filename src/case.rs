@@ -619,7 +619,7 @@ impl Case {
                 ))
             }
         };
-        if is_mesh && reg.tags.is_some() {
+        if let (true, Some(tags)) = (is_mesh, &reg.tags) {
             if !reg.material.is_empty() {
                 return bad(
                     "material",
@@ -627,7 +627,6 @@ impl Case {
                     "cannot be given together with tags (tags name the materials)",
                 );
             }
-            let tags = reg.tags.as_ref().expect("checked");
             if tags.is_empty() {
                 return bad("tags", &"{}", "must map at least one tag to a material");
             }
@@ -790,12 +789,8 @@ impl Case {
             Some("") => return bad("file", &"\"\"", "must name a mesh file"),
             Some(_) => {}
         }
-        if reg.tag.is_some() && reg.tags.is_some() {
-            return bad(
-                "tag",
-                reg.tag.as_ref().expect("checked"),
-                "cannot be given together with tags",
-            );
+        if let (Some(tag), Some(_)) = (&reg.tag, &reg.tags) {
+            return bad("tag", tag, "cannot be given together with tags");
         }
         if reg.mode.as_deref().unwrap_or("fill") != "fill" {
             return bad(

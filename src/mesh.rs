@@ -768,7 +768,7 @@ impl Mesh {
             _ => return Err(err(file, "is not an UnstructuredGrid")),
         };
         let mut mesh = Mesh::default();
-        let mut skipped_dim = 0usize;
+        let mut polygons = false;
         for (pi, piece) in pieces.into_iter().enumerate() {
             let vtkio::model::Piece::Inline(piece) = piece else {
                 return Err(err(
@@ -812,16 +812,9 @@ impl Mesh {
                     C::Tetra => (ElementKind::Tet4, &[0, 1, 2, 3]),
                     C::Hexahedron => (ElementKind::Hex8, &[0, 1, 2, 3, 4, 5, 6, 7]),
                     C::Voxel => (ElementKind::Hex8, &[0, 1, 3, 2, 4, 5, 7, 6]),
-                    C::Vertex | C::PolyVertex => {
-                        skipped_dim = skipped_dim.max(0);
-                        continue;
-                    }
-                    C::Line | C::PolyLine => {
-                        skipped_dim = skipped_dim.max(1);
-                        continue;
-                    }
+                    C::Vertex | C::PolyVertex | C::Line | C::PolyLine => continue,
                     C::TriangleStrip | C::Polygon => {
-                        skipped_dim = skipped_dim.max(2);
+                        polygons = true;
                         continue;
                     }
                     other => {
@@ -865,7 +858,7 @@ impl Mesh {
             .map(|e| e.kind.dim())
             .max()
             .unwrap_or(0);
-        if skipped_dim == 2 && dim == 2 {
+        if polygons && dim == 2 {
             return Err(err(
                 file,
                 "has polygon or triangle-strip cells, which are not supported",

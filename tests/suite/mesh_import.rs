@@ -182,7 +182,11 @@ fn bad_mesh_input_is_reported() {
         "mesh_truncated",
         &mesh_case(&f, ""),
         &[],
-        &["region[0].file", "short.msh", "$Elements has no $EndElements"],
+        &[
+            "region[0].file",
+            "short.msh",
+            "$Elements has no $EndElements",
+        ],
     );
     // missing
     expect_error(
