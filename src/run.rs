@@ -151,6 +151,10 @@ fn run_generic<T: Real, const D: usize>(
     };
     sw.lap(&mut sim.timings.solve_others);
     let ckpt_path = opts.out.as_ref().map(|d| d.join("checkpoint.ckpt"));
+    let mut last_good: Option<Vec<u8>> = match (out.as_ref(), opts.restart.is_none()) {
+        (Some(o), true) => Some(sim.checkpoint_bytes(&o.state(next_frame, 0))),
+        _ => None,
+    };
     let mut interrupted = false;
     let total_steps = ((end / sim.dt.to_f64()).round() as u64).max(1);
     let max_steps = opts.max_steps.unwrap_or(u64::MAX);
@@ -165,6 +169,11 @@ fn run_generic<T: Real, const D: usize>(
                 }
                 while next_frame <= sim.time + 0.5 * sim.dt.to_f64() {
                     next_frame += interval;
+                }
+                // the state of the last good frame, written as the checkpoint if a later step
+                // goes unstable
+                if let (Some(o), true) = (out.as_ref(), last_frame_step == sim.step) {
+                    last_good = Some(sim.checkpoint_bytes(&o.state(next_frame, last_frame_step)));
                 }
             }
             let stop = opts
@@ -204,6 +213,13 @@ fn run_generic<T: Real, const D: usize>(
         if let Some(o) = out.as_ref() {
             if matches!(e, Error::Unstable(_)) {
                 let _ = o.write_failed(&sim);
+                if let (Some(bytes), Some(path)) = (&last_good, &ckpt_path) {
+                    let _ = crate::io::write_atomic(path, |w| w.write_all(bytes));
+                    log::info!(
+                        "checkpoint of the last good frame written to {}",
+                        path.display()
+                    );
+                }
             }
             let _ = o.write_timings(&sim.timings);
         }

@@ -309,6 +309,36 @@ fn cfl_violation_stops_with_a_diagnostic_and_keeps_the_last_good_frame() {
     assert!(dir.join("frames/frame_000000.vtu").exists());
     assert!(dir.join("frames/failed.vtu").exists());
     read_vtu(&dir.join("frames/failed.vtu")).unwrap();
+    // the checkpoint of the last good frame restarts (and, the case being unchanged, stops
+    // again at the same step with the same diagnostic)
+    let ck = dir.join("checkpoint.ckpt");
+    assert!(ck.exists(), "no checkpoint of the last good frame");
+    let again = pdsph(
+        &[
+            "cases/gas_ball_3d.toml",
+            "--set",
+            "time.dt=2.3e-7",
+            "--set",
+            "time.end=2e-5",
+            "--set",
+            "output.interval=1e-6",
+            "--restart",
+            ck.to_str().unwrap(),
+        ],
+        &dir.join("again"),
+    );
+    let err2 = String::from_utf8_lossy(&again.stderr);
+    let line = |e: &str| {
+        e.lines()
+            .find(|l| l.starts_with("error:"))
+            .unwrap_or("")
+            .to_string()
+    };
+    assert_eq!(
+        line(&err),
+        line(&err2),
+        "the restarted run fails differently"
+    );
 }
 
 #[test]
