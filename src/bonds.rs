@@ -119,24 +119,45 @@ impl<T: Real, const D: usize> Families<T, D> {
         }
         let mut map: HashMap<[u64; 4], u16, BuildHasherDefault<Fx>> = HashMap::default();
         let mut table = Vec::new();
-        let mut geo = Vec::with_capacity(self.n_bonds());
-        for b in 0..self.n_bonds() {
-            let mut key = [0u64; 4];
-            for k in 0..D {
-                key[k] = self.xi[b][k].to_f64().to_bits();
+        let mut geo: Vec<u16> = Vec::with_capacity(self.n_bonds());
+        let same = |a: &(Vector<T, D>, T), x: &Vector<T, D>, w: T| {
+            (0..D).all(|k| a.0[k].to_f64().to_bits() == x[k].to_f64().to_bits())
+                && a.1.to_f64().to_bits() == w.to_f64().to_bits()
+        };
+        let mut prev = 0..0;
+        for i in 0..self.len() {
+            let row = self.bonds(i);
+            for (k, b) in row.clone().enumerate() {
+                let (x, w) = (self.xi[b], self.weight[b]);
+                // lattice families repeat the previous particle's bond pattern: reuse its id
+                // when the key is bitwise equal (the map would return the same id)
+                if k < prev.len() {
+                    let cand = geo[prev.start + k];
+                    if same(&table[cand as usize], &x, w) {
+                        geo.push(cand);
+                        continue;
+                    }
+                }
+                let mut key = [0u64; 4];
+                for d in 0..D {
+                    key[d] = x[d].to_f64().to_bits();
+                }
+                key[3] = w.to_f64().to_bits();
+                let next = table.len();
+                let id = *map.entry(key).or_insert_with(|| {
+                    table.push((x, w));
+                    next.min(u16::MAX as usize + 1) as u16
+                });
+                if table.len() > u16::MAX as usize + 1 {
+                    self.geo_table.clear();
+                    self.geo.clear();
+                    return;
+                }
+                geo.push(id);
             }
-            key[3] = self.weight[b].to_f64().to_bits();
-            let next = table.len();
-            let id = *map.entry(key).or_insert_with(|| {
-                table.push((self.xi[b], self.weight[b]));
-                next.min(u16::MAX as usize + 1) as u16
-            });
-            if table.len() > u16::MAX as usize + 1 {
-                self.geo_table.clear();
-                self.geo.clear();
-                return;
+            if !row.is_empty() {
+                prev = row;
             }
-            geo.push(id);
         }
         log::debug!(
             "bond geometry table: {} distinct (ξ, ωV) pairs for {} bonds",
