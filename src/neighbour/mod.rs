@@ -69,7 +69,18 @@ pub trait NeighbourSearch<T: Real, const D: usize>: Send {
 
 /// Adds to the (empty) rows of non-query particles the query particles that list them, in
 /// ascending order, so that every pair appears in both rows.
-pub fn complete_transpose(query: &[bool], list: &mut NeighbourList, scratch: &mut Vec<usize>) {
+/// `buffers` keeps the buffers between calls (the old list's arrays are swapped into it), so a
+/// rebuild allocates nothing once the sizes have settled.
+pub fn complete_transpose(
+    query: &[bool],
+    list: &mut NeighbourList,
+    buffers: &mut TransposeBuffers,
+) {
+    let TransposeBuffers {
+        counts: scratch,
+        offsets: new_offsets,
+        index,
+    } = buffers;
     let n = query.len();
     if query.iter().all(|&q| q) {
         return;
@@ -88,7 +99,7 @@ pub fn complete_transpose(query: &[bool], list: &mut NeighbourList, scratch: &mu
         }
     }
     // new offsets: query rows keep their length, non-query rows get their counts
-    let mut new_offsets = Vec::with_capacity(n + 1);
+    new_offsets.clear();
     new_offsets.push(0usize);
     for i in 0..n {
         let len = if query[i] {
@@ -99,7 +110,8 @@ pub fn complete_transpose(query: &[bool], list: &mut NeighbourList, scratch: &mu
         new_offsets.push(new_offsets[i] + len);
     }
     let total = new_offsets[n];
-    let mut index = vec![0u32; total];
+    index.clear();
+    index.resize(total, 0);
     // copy query rows, and prepare fill cursors of non-query rows
     for i in 0..n {
         if query[i] {
@@ -121,8 +133,16 @@ pub fn complete_transpose(query: &[bool], list: &mut NeighbourList, scratch: &mu
             }
         }
     }
-    list.offsets = new_offsets;
-    list.index = index;
+    std::mem::swap(&mut list.offsets, new_offsets);
+    std::mem::swap(&mut list.index, index);
+}
+
+/// Reused buffers of [`complete_transpose`].
+#[derive(Clone, Debug, Default)]
+pub struct TransposeBuffers {
+    counts: Vec<usize>,
+    offsets: Vec<usize>,
+    index: Vec<u32>,
 }
 
 /// Which search structure a run uses.
@@ -154,7 +174,7 @@ pub struct VerletList<T: Real, const D: usize> {
     x_built: Vec<Vector<T, D>>,
     reach_built: Vec<T>,
     reach_skin: Vec<T>,
-    scratch: Vec<usize>,
+    scratch: TransposeBuffers,
     active: Vec<bool>,
     /// Number of builds so far.
     pub builds: usize,
@@ -172,7 +192,7 @@ impl<T: Real, const D: usize> VerletList<T, D> {
             x_built: Vec::new(),
             reach_built: Vec::new(),
             reach_skin: Vec::new(),
-            scratch: Vec::new(),
+            scratch: TransposeBuffers::default(),
             active: Vec::new(),
             builds: 0,
             active_members: 0,
