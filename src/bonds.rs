@@ -53,9 +53,11 @@ pub struct Families<T: Real, const D: usize> {
     pub neighbour: Vec<u32>,
     /// For each bond A→B, the slot of the bond B→A in B's row.
     pub reverse: Vec<u32>,
-    /// For each bond A→B, the reference bond ξ = X_B − X_A (Eq. (1)).
+    /// For each bond A→B, the reference bond ξ = X_B − X_A (Eq. (1)). Empty once the
+    /// geometry table is built (see [`Self::geo_table`]): read bonds through [`Self::xw`].
     pub xi: Vec<Vector<T, D>>,
     /// For each bond A→B, ω(|ξ|) V_B (influence times the neighbour's reference volume).
+    /// Empty once the geometry table is built: read bonds through [`Self::xw`].
     pub weight: Vec<T>,
     /// For each bond, whether it is broken (always equal for A→B and B→A).
     pub broken: Vec<bool>,
@@ -166,6 +168,10 @@ impl<T: Real, const D: usize> Families<T, D> {
         );
         self.geo_table = table;
         self.geo = geo;
+        // the table now holds every (ξ, ω V): drop the per-bond copies (32 bytes per bond
+        // in f64); read bonds through `xw`
+        self.xi = Vec::new();
+        self.weight = Vec::new();
     }
 
     /// The bond slots of particle `i`.
@@ -584,8 +590,8 @@ mod tests {
                 assert!(f.bonds(nb).contains(&r));
                 assert_eq!(f.neighbour[r] as usize, a);
                 assert_eq!(f.reverse[r] as usize, b);
-                assert_eq!(f.xi[r], -f.xi[b]);
-                assert_eq!(f.weight[b].to_f64() / f.weight[r].to_f64(), 1.0);
+                assert_eq!(f.xw(r).0, -f.xw(b).0);
+                assert_eq!(f.xw(b).1.to_f64() / f.xw(r).1.to_f64(), 1.0);
             }
         }
     }
@@ -630,7 +636,7 @@ mod tests {
             .bonds(i)
             .find(|&b| f.neighbour[b] as usize == i + 1)
             .unwrap();
-        assert!((f.weight[b] - (1.0 - 1.0 / 3.015) * 0.25).abs() < 1e-15);
+        assert!((f.xw(b).1 - (1.0 - 1.0 / 3.015) * 0.25).abs() < 1e-15);
     }
 
     #[test]

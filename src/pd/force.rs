@@ -240,9 +240,20 @@ pub fn break_bonds<T: Real, const D: usize>(
         reverse,
         xi,
         broken,
+        geo_table,
+        geo,
         ..
     } = fam;
     let (offsets, neighbour, reverse, xi) = (&*offsets, &*neighbour, &*reverse, &*xi);
+    let (geo_table, geo) = (&*geo_table, &*geo);
+    // ξ of a bond, as `Families::xw`
+    let xb = |b: usize| {
+        if geo.is_empty() {
+            xi[b]
+        } else {
+            geo_table[geo[b] as usize].0
+        }
+    };
     let flags = as_atomic(broken);
     sum_ordered(n, 0usize, |a| {
         let mut newly = 0usize;
@@ -252,13 +263,13 @@ pub fn break_bonds<T: Real, const D: usize>(
             }
             let j = neighbour[b] as usize;
             let sc = critical_stretch[a].min(critical_stretch[j]);
-            let over = bond_overstretched(&xi[b], &(u[j] - u[a]), sc);
+            let over = bond_overstretched(&xb(b), &(u[j] - u[a]), sc);
             debug_assert!({
                 // the reverse bond sees the same stretch and threshold
                 let r = reverse[b] as usize;
                 neighbour[r] as usize == a
                     && bond_overstretched(
-                        &xi[r],
+                        &xb(r),
                         &(u[a] - u[j]),
                         critical_stretch[j].min(critical_stretch[a]),
                     ) == over
@@ -298,7 +309,7 @@ mod tests {
         fam.bonds(i)
             .map(|b| {
                 let j = fam.neighbour[b] as usize;
-                ((pk[i] + pk[j]) * fam.xi[b] * fam.weight[b])
+                ((pk[i] + pk[j]) * fam.xw(b).0 * fam.xw(b).1)
                     .map(|c| c.to_f64())
                     .norm()
             })
@@ -477,7 +488,7 @@ mod tests {
             let scale: f64 = fam
                 .bonds(i)
                 .map(|b| {
-                    (fam.weight[b] * g / rho[i]).to_f64()
+                    (fam.xw(b).1 * g / rho[i]).to_f64()
                         * (u[fam.neighbour[b] as usize] - u[i])
                             .map(|c| c.to_f64())
                             .norm()

@@ -27,8 +27,8 @@ pub fn shape_tensor<T: Real, const D: usize>(fam: &Families<T, D>, i: usize) -> 
         if fam.broken[b] {
             continue;
         }
-        let xi = &fam.xi[b];
-        k += (xi * fam.weight[b]) * xi.transpose();
+        let (xi, w) = fam.xw(b);
+        k += (xi * w) * xi.transpose();
     }
     k
 }
@@ -37,8 +37,8 @@ pub fn shape_tensor<T: Real, const D: usize>(fam: &Families<T, D>, i: usize) -> 
 fn shape_tensor_intact<T: Real, const D: usize>(fam: &Families<T, D>, i: usize) -> Matrix<T, D> {
     let mut k = Matrix::<T, D>::zeros();
     for b in fam.bonds(i) {
-        let xi = &fam.xi[b];
-        k += (xi * fam.weight[b]) * xi.transpose();
+        let (xi, w) = fam.xw(b);
+        k += (xi * w) * xi.transpose();
     }
     k
 }
@@ -73,7 +73,7 @@ pub fn deformation_gradient<T: Real, const D: usize>(
             continue;
         }
         let du = u[fam.neighbour[b] as usize] - ua;
-        n += du * (fam.xi[b] * fam.weight[b]).transpose();
+        n += du * (fam.xw(b).0 * fam.xw(b).1).transpose();
     }
     Matrix::<T, D>::identity() + n * k_inv
 }
@@ -140,7 +140,7 @@ pub fn step_kinematics<T: Real, const D: usize>(
             continue;
         }
         let j = fam.neighbour[b] as usize;
-        let wxi = (fam.xi[b] * fam.weight[b]).transpose();
+        let wxi = (fam.xw(b).0 * fam.xw(b).1).transpose();
         a1 += (u_np1[j] - u1a) * wxi;
         ad += ((u_np1[j] - u_n[j]) - dua) * wxi;
         av += (v[j] - va) * wxi;
@@ -462,7 +462,7 @@ mod tests {
         // a particle left with bonds in one plane only (singular K) is free too
         let p = 2 + 9 * (4 + 9 * 4);
         for b in fam.bonds(p) {
-            if fam.xi[b][0] != 0.0 {
+            if fam.xw(b).0[0] != 0.0 {
                 fam.break_pair(b);
             }
         }
@@ -471,7 +471,7 @@ mod tests {
         // a particle that lost one half-space keeps λ_min ≥ 0.25 of its intact value
         let q = 6 + 9 * (4 + 9 * 4);
         for b in fam.bonds(q) {
-            if fam.xi[b][0] > 0.0 && !fam.broken[b] {
+            if fam.xw(b).0[0] > 0.0 && !fam.broken[b] {
                 fam.break_pair(b);
             }
         }
