@@ -65,6 +65,16 @@ pub fn num_threads() -> usize {
     }
 }
 
+/// The chunk length of a parallel loop over `n` items under the current schedule: one
+/// contiguous run per thread (static) or blocks of [`BLOCK`] (dynamic).
+#[cfg(feature = "rayon")]
+fn chunk_len(n: usize) -> usize {
+    match schedule() {
+        Schedule::Static => n.div_ceil(num_threads().max(1)).max(1),
+        Schedule::Dynamic => BLOCK,
+    }
+}
+
 /// Runs `f(i, &mut out[i])` for every `i`, in parallel when the `rayon` feature is on.
 pub fn for_each_mut<O, F>(out: &mut [O], f: F)
 where
@@ -75,10 +85,7 @@ where
     if !serial() {
         use rayon::prelude::*;
         let n = out.len();
-        let chunk = match schedule() {
-            Schedule::Static => n.div_ceil(num_threads().max(1)).max(1),
-            Schedule::Dynamic => BLOCK,
-        };
+        let chunk = chunk_len(n);
         out.par_chunks_mut(chunk)
             .enumerate()
             .for_each(|(c, block)| {
@@ -106,10 +113,7 @@ where
     if !serial() {
         use rayon::prelude::*;
         let n = a.len();
-        let chunk = match schedule() {
-            Schedule::Static => n.div_ceil(num_threads().max(1)).max(1),
-            Schedule::Dynamic => BLOCK,
-        };
+        let chunk = chunk_len(n);
         a.par_chunks_mut(chunk)
             .zip(b.par_chunks_mut(chunk))
             .enumerate()
@@ -141,10 +145,7 @@ where
     if !serial() {
         use rayon::prelude::*;
         let n = a.len();
-        let chunk = match schedule() {
-            Schedule::Static => n.div_ceil(num_threads().max(1)).max(1),
-            Schedule::Dynamic => BLOCK,
-        };
+        let chunk = chunk_len(n);
         a.par_chunks_mut(chunk)
             .zip(b.par_chunks_mut(chunk))
             .zip(c.par_chunks_mut(chunk))
@@ -176,31 +177,42 @@ pub fn as_atomic(b: &mut [bool]) -> &[std::sync::atomic::AtomicBool] {
     unsafe { &*(b as *mut [bool] as *const [std::sync::atomic::AtomicBool]) }
 }
 
-/// Deterministic parallel sum of `f(i)` for `i in 0..n` over an accumulator type `A`:
-/// fixed blocks of [`BLOCK`] indices are summed in order, then the block sums in order.
-pub fn sum_ordered<A, F>(n: usize, zero: A, f: F) -> A
+/// Deterministic parallel reduction of `f(i)` for `i in 0..n` with the operation `op` and
+/// its identity `id`: fixed blocks of [`BLOCK`] indices are reduced in order, then the block
+/// results in order, so the result does not depend on the number of threads.
+pub fn reduce_ordered<A, F, O>(n: usize, id: A, f: F, op: O) -> A
 where
-    A: Copy + Send + Sync + std::ops::Add<Output = A>,
+    A: Copy + Send + Sync,
     F: Fn(usize) -> A + Sync + Send,
+    O: Fn(A, A) -> A + Sync + Send,
 {
     let nblocks = n.div_ceil(BLOCK);
-    let block_sum = |b: usize| {
-        let mut s = zero;
+    let block = |b: usize| {
+        let mut s = id;
         for i in b * BLOCK..((b + 1) * BLOCK).min(n) {
-            s = s + f(i);
+            s = op(s, f(i));
         }
         s
     };
     #[cfg(feature = "rayon")]
     let partial: Vec<A> = if serial() {
-        (0..nblocks).map(block_sum).collect()
+        (0..nblocks).map(block).collect()
     } else {
         use rayon::prelude::*;
-        (0..nblocks).into_par_iter().map(block_sum).collect()
+        (0..nblocks).into_par_iter().map(block).collect()
     };
     #[cfg(not(feature = "rayon"))]
-    let partial: Vec<A> = (0..nblocks).map(block_sum).collect();
-    partial.into_iter().fold(zero, |a, b| a + b)
+    let partial: Vec<A> = (0..nblocks).map(block).collect();
+    partial.into_iter().fold(id, &op)
+}
+
+/// Deterministic parallel sum of `f(i)` for `i in 0..n` (see [`reduce_ordered`]).
+pub fn sum_ordered<A, F>(n: usize, zero: A, f: F) -> A
+where
+    A: Copy + Send + Sync + std::ops::Add<Output = A>,
+    F: Fn(usize) -> A + Sync + Send,
+{
+    reduce_ordered(n, zero, f, |a, b| a + b)
 }
 
 /// Deterministic parallel maximum of `f(i)` (NaN-propagating: a NaN anywhere gives NaN).
@@ -208,31 +220,13 @@ pub fn max_ordered<F>(n: usize, f: F) -> f64
 where
     F: Fn(usize) -> f64 + Sync + Send,
 {
-    let m = |a: f64, b: f64| {
+    reduce_ordered(n, f64::NEG_INFINITY, f, |a: f64, b: f64| {
         if a.is_nan() || b.is_nan() {
             f64::NAN
         } else {
             a.max(b)
         }
-    };
-    let nblocks = n.div_ceil(BLOCK);
-    let block_max = |b: usize| {
-        let mut s = f64::NEG_INFINITY;
-        for i in b * BLOCK..((b + 1) * BLOCK).min(n) {
-            s = m(s, f(i));
-        }
-        s
-    };
-    #[cfg(feature = "rayon")]
-    let partial: Vec<f64> = if serial() {
-        (0..nblocks).map(block_max).collect()
-    } else {
-        use rayon::prelude::*;
-        (0..nblocks).into_par_iter().map(block_max).collect()
-    };
-    #[cfg(not(feature = "rayon"))]
-    let partial: Vec<f64> = (0..nblocks).map(block_max).collect();
-    partial.into_iter().fold(f64::NEG_INFINITY, m)
+    })
 }
 
 /// Runs `f` on a pool of `threads` workers (ignored in the serial build).

@@ -28,3 +28,40 @@ pub fn scratch(name: &str) -> PathBuf {
     std::fs::create_dir_all(&d).unwrap();
     d
 }
+
+/// `pdsph run ARGS --out OUT`, run from the crate root; returns the finished process.
+pub fn run_cli(args: &[&str], out: &Path) -> std::process::Output {
+    cli(args, out).output().unwrap()
+}
+
+/// `pdsph run ARGS --out OUT`, started in the background with the given standard streams
+/// (for the signal tests).
+pub fn spawn_cli(args: &[&str], out: &Path, piped: bool) -> std::process::Child {
+    let stream = || {
+        if piped {
+            std::process::Stdio::piped()
+        } else {
+            std::process::Stdio::null()
+        }
+    };
+    cli(args, out)
+        .stdout(stream())
+        .stderr(stream())
+        .spawn()
+        .unwrap()
+}
+
+fn cli(args: &[&str], out: &Path) -> std::process::Command {
+    let mut c = std::process::Command::new(bin());
+    c.arg("run")
+        .args(args)
+        .arg("--out")
+        .arg(out)
+        .current_dir(env!("CARGO_MANIFEST_DIR"));
+    c
+}
+
+/// Asserts a CLI run succeeded, showing its standard error otherwise.
+pub fn assert_ok(o: &std::process::Output) {
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}

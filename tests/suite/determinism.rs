@@ -2,25 +2,13 @@
 //! schedules.
 
 use crate::common::*;
-use std::process::Command;
 
 fn final_csv(case: &str, extra: &[&str], tag: &str) -> Vec<u8> {
     let dir = scratch(&format!("det-{}-{tag}", case.replace('/', "_")));
     let csv = dir.join("final.csv");
-    let st = Command::new(bin())
-        .args(["run", case, "--out"])
-        .arg(dir.join("out"))
-        .arg("--final-csv")
-        .arg(&csv)
-        .args(extra)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap();
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
+    let mut args = vec![case, "--final-csv", csv.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    assert_ok(&run_cli(&args, &dir.join("out")));
     std::fs::read(csv).unwrap()
 }
 

@@ -5,23 +5,12 @@ use pdsph::io::read_vtu;
 use pdsph::{Error, Simulation};
 use std::process::Command;
 
-fn pdsph(args: &[&str], out: &std::path::Path) -> std::process::Output {
-    Command::new(bin())
-        .arg("run")
-        .args(args)
-        .arg("--out")
-        .arg(out)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap()
-}
-
 fn restart_is_bitwise(case: &str, end: &str, split: u64) {
     let dir = scratch(&format!("restart-{}", case.replace('/', "_")));
     let full = dir.join("full");
     let part = dir.join("part");
     let set_end = format!("time.end={end}");
-    let o = pdsph(
+    let o = run_cli(
         &[
             case,
             "--set",
@@ -35,7 +24,7 @@ fn restart_is_bitwise(case: &str, end: &str, split: u64) {
     );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let n = split.to_string();
-    let o = pdsph(
+    let o = run_cli(
         &[
             case,
             "--set",
@@ -52,7 +41,7 @@ fn restart_is_bitwise(case: &str, end: &str, split: u64) {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let ck = part.join("checkpoint.ckpt");
     assert!(ck.exists());
-    let o = pdsph(
+    let o = run_cli(
         &[
             case,
             "--set",
@@ -95,7 +84,7 @@ fn sph_restart_is_bitwise_identical_to_the_uninterrupted_run() {
 #[test]
 fn truncated_foreign_and_mismatched_checkpoints_are_refused() {
     let dir = scratch("ckpt-bad");
-    let o = pdsph(
+    let o = run_cli(
         &[
             "cases/gas_ball_3d.toml",
             "--steps",
@@ -113,7 +102,7 @@ fn truncated_foreign_and_mismatched_checkpoints_are_refused() {
     let foreign = dir.join("foreign.ckpt");
     std::fs::write(&foreign, b"this is not a checkpoint at all, just text").unwrap();
     for (f, msg) in [(&cut, "checksum"), (&foreign, "not a pdsph checkpoint")] {
-        let o = pdsph(
+        let o = run_cli(
             &["cases/gas_ball_3d.toml", "--restart", f.to_str().unwrap()],
             &dir.join("b"),
         );
@@ -126,7 +115,7 @@ fn truncated_foreign_and_mismatched_checkpoints_are_refused() {
         assert!(!err.contains("panicked"));
     }
     // a checkpoint of another case
-    let o = pdsph(
+    let o = run_cli(
         &["cases/sod_1d.toml", "--restart", ck.to_str().unwrap()],
         &dir.join("c"),
     );
@@ -142,7 +131,7 @@ fn ctrl_c_checkpoints_and_the_restart_finishes_identically() {
     let dir = scratch("sigint");
     let out = dir.join("run");
     let full = dir.join("full");
-    let o = pdsph(
+    let o = run_cli(
         &[
             "cases/buried_charge_2d.toml",
             "--set",
@@ -153,20 +142,11 @@ fn ctrl_c_checkpoints_and_the_restart_finishes_identically() {
         &full,
     );
     assert!(o.status.success());
-    let child = Command::new(bin())
-        .args([
-            "run",
-            "cases/buried_charge_2d.toml",
-            "--set",
-            "time.end=1e-5",
-            "--out",
-        ])
-        .arg(&out)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
+    let child = spawn_cli(
+        &["cases/buried_charge_2d.toml", "--set", "time.end=1e-5"],
+        &out,
+        true,
+    );
     std::thread::sleep(std::time::Duration::from_millis(800));
     let _ = Command::new("kill")
         .args(["-INT", &child.id().to_string()])
@@ -182,7 +162,7 @@ fn ctrl_c_checkpoints_and_the_restart_finishes_identically() {
     let ck = out.join("checkpoint.ckpt");
     if stdout.contains("interrupted") {
         assert!(ck.exists());
-        let o = pdsph(
+        let o = run_cli(
             &[
                 "cases/buried_charge_2d.toml",
                 "--set",
@@ -208,20 +188,15 @@ fn ctrl_c_checkpoints_and_the_restart_finishes_identically() {
 #[test]
 fn a_killed_run_leaves_only_complete_files() {
     let dir = scratch("sigkill");
-    let mut child = Command::new(bin())
-        .args([
-            "run",
+    let mut child = spawn_cli(
+        &[
             "cases/buried_charge_2d.toml",
             "--set",
             "output.interval=2e-7",
-            "--out",
-        ])
-        .arg(&dir)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
+        ],
+        &dir,
+        false,
+    );
     std::thread::sleep(std::time::Duration::from_millis(1500));
     child.kill().unwrap();
     child.wait().unwrap();
@@ -288,7 +263,7 @@ fn negative_density_is_diagnosed() {
 fn cfl_violation_stops_with_a_diagnostic_and_keeps_the_last_good_frame() {
     let dir = scratch("cfl-run");
     // 2.3e-7 s is inside the initial CFL limit, but the expanding gas violates it later
-    let o = pdsph(
+    let o = run_cli(
         &[
             "cases/gas_ball_3d.toml",
             "--set",
@@ -313,7 +288,7 @@ fn cfl_violation_stops_with_a_diagnostic_and_keeps_the_last_good_frame() {
     // again at the same step with the same diagnostic)
     let ck = dir.join("checkpoint.ckpt");
     assert!(ck.exists(), "no checkpoint of the last good frame");
-    let again = pdsph(
+    let again = run_cli(
         &[
             "cases/gas_ball_3d.toml",
             "--set",
@@ -346,7 +321,7 @@ fn an_unwritable_output_directory_is_refused_before_the_run() {
     let dir = scratch("unwritable");
     let file = dir.join("a_file");
     std::fs::write(&file, b"x").unwrap();
-    let o = pdsph(&["cases/sod_1d.toml"], &file.join("out"));
+    let o = run_cli(&["cases/sod_1d.toml"], &file.join("out"));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success());
     assert!(
@@ -359,7 +334,7 @@ fn an_unwritable_output_directory_is_refused_before_the_run() {
 #[test]
 fn an_absurdly_large_case_is_refused_with_its_size() {
     let dir = scratch("huge");
-    let o = pdsph(
+    let o = run_cli(
         &["cases/sedov_3d.toml", "--set", "region.0.spacing=1e-6"],
         &dir,
     );

@@ -8,27 +8,20 @@ use std::process::Command;
 #[test]
 fn frames_read_back_with_all_fields_and_series_lists_them() {
     let dir = scratch("vtk-sod");
-    let st = Command::new(bin())
-        .args([
-            "run",
+    let csv = dir.join("final.csv");
+    let st = run_cli(
+        &[
             "cases/sod_1d.toml",
             "--set",
             "time.end=0.01",
             "--set",
             "output.interval=0.005",
-            "--out",
-        ])
-        .arg(&dir)
-        .arg("--final-csv")
-        .arg(dir.join("final.csv"))
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap();
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
+            "--final-csv",
+            csv.to_str().unwrap(),
+        ],
+        &dir,
     );
+    assert_ok(&st);
     let frames: Vec<_> = std::fs::read_dir(dir.join("frames"))
         .unwrap()
         .map(|e| e.unwrap().path())
@@ -83,25 +76,16 @@ fn frames_read_back_with_all_fields_and_series_lists_them() {
 #[test]
 fn render_writes_one_png_per_selected_frame() {
     let dir = scratch("render-2d");
-    let st = Command::new(bin())
-        .args([
-            "run",
+    assert_ok(&run_cli(
+        &[
             "cases/buried_charge_2d.toml",
             "--set",
             "time.end=2e-6",
             "--set",
             "output.interval=1e-6",
-            "--out",
-        ])
-        .arg(&dir)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap();
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
+        ],
+        &dir,
+    ));
     let st = Command::new(bin())
         .arg("render")
         .arg(&dir)
