@@ -32,6 +32,7 @@ pub mod render;
 pub mod run;
 pub mod setup;
 pub mod sim;
+pub mod simd;
 pub mod soil;
 pub mod sph;
 pub mod timing;

@@ -1,0 +1,104 @@
+//! Run-time CPU dispatch for the explicit SIMD paths of the bond and neighbour loops
+//! (Cargo feature `simd`, features.md).
+//!
+//! The kernels that have a SIMD path ask [`active`] once per call and branch to the widest
+//! path the CPU supports; without the feature, or with `--simd scalar` / [`set_level`], they
+//! take the scalar path. Within one build and one level, results do not depend on the
+//! number of threads; SIMD and scalar paths agree to the tolerance stated by their tests.
+
+use std::sync::atomic::{AtomicU8, Ordering};
+
+/// An instruction-set level a kernel can be dispatched to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub enum SimdLevel {
+    /// Plain scalar code (the portable fallback).
+    Scalar = 0,
+    /// x86-64 AVX2 + FMA (256-bit vectors).
+    Avx2 = 1,
+    /// x86-64 AVX-512F (512-bit vectors).
+    Avx512 = 2,
+}
+
+impl SimdLevel {
+    /// The name used by `--simd` and in logs.
+    pub fn name(self) -> &'static str {
+        match self {
+            SimdLevel::Scalar => "scalar",
+            SimdLevel::Avx2 => "avx2",
+            SimdLevel::Avx512 => "avx512",
+        }
+    }
+
+    /// Parses a `--simd` value.
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "scalar" => Some(SimdLevel::Scalar),
+            "avx2" => Some(SimdLevel::Avx2),
+            "avx512" => Some(SimdLevel::Avx512),
+            _ => None,
+        }
+    }
+}
+
+/// `u8::MAX`: no cap set (use the widest level detected).
+static CAP: AtomicU8 = AtomicU8::new(u8::MAX);
+
+/// The widest level this CPU supports (independent of the feature).
+pub fn detected() -> SimdLevel {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx2")
+            && std::arch::is_x86_feature_detected!("fma")
+        {
+            return SimdLevel::Avx512;
+        }
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            return SimdLevel::Avx2;
+        }
+    }
+    SimdLevel::Scalar
+}
+
+/// Caps the level the kernels may use (`--simd`); a cap above what the CPU supports is
+/// lowered to [`detected`]. Process-wide, like the thread count.
+pub fn set_level(level: SimdLevel) {
+    CAP.store(level as u8, Ordering::Relaxed);
+}
+
+/// The level the kernels use now: [`SimdLevel::Scalar`] without the `simd` feature,
+/// otherwise the smaller of [`detected`] and the cap set by [`set_level`].
+pub fn active() -> SimdLevel {
+    if !cfg!(feature = "simd") {
+        return SimdLevel::Scalar;
+    }
+    let d = detected();
+    let cap = CAP.load(Ordering::Relaxed);
+    if (d as u8) <= cap {
+        d
+    } else {
+        match cap {
+            0 => SimdLevel::Scalar,
+            1 => SimdLevel::Avx2,
+            _ => SimdLevel::Avx512,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_round_trip_and_cap_lowers_the_level() {
+        for l in [SimdLevel::Scalar, SimdLevel::Avx2, SimdLevel::Avx512] {
+            assert_eq!(SimdLevel::parse(l.name()), Some(l));
+        }
+        assert_eq!(SimdLevel::parse("sse"), None);
+        assert!(active() <= detected());
+        if !cfg!(feature = "simd") {
+            assert_eq!(active(), SimdLevel::Scalar);
+        }
+    }
+}
