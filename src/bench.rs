@@ -18,7 +18,7 @@ pub struct ScalingRun {
     pub timings: Timings,
 }
 
-/// Runs the TNT cube (the built-in case) for `steps` steps with charges of 7³, 11³ and 15³
+/// Runs the TNT cube (the built-in case) for `steps` steps with charges of 343, 1331 and 3375 (`--set charge=N`)
 /// particles at each thread count, without output.
 pub fn tnt_cube_scaling(
     threads: &[usize],
@@ -26,9 +26,9 @@ pub fn tnt_cube_scaling(
     mut each: impl FnMut(&ScalingRun),
 ) -> Result<Vec<ScalingRun>> {
     let mut runs = Vec::new();
-    for count in [7usize, 11, 15] {
+    for charge in [343usize, 1331, 3375] {
         let sets = vec![
-            format!("region.1.count={count}"),
+            format!("charge={charge}"),
             "output.vtk=false".to_string(),
         ];
         let case =
@@ -41,7 +41,7 @@ pub fn tnt_cube_scaling(
             };
             let rep = run_case(&case, "tnt_cube.toml (built-in)", &opts, &mut |_| {})?;
             let r = ScalingRun {
-                charge: count * count * count,
+                charge,
                 threads: t,
                 timings: rep.timings,
             };

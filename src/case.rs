@@ -50,6 +50,10 @@ pub struct Case {
     /// Regions filled with particles, in order.
     #[serde(rename = "region", default)]
     pub regions: Vec<RegionSpec>,
+    /// Short names for keys a case is meant to be swept over: `charge = "region.1.particles"`
+    /// lets `--set charge=1331` stand for `--set region.1.particles=1331`.
+    #[serde(default)]
+    pub aliases: std::collections::BTreeMap<String, String>,
     /// The directory relative mesh paths (`region.file`) resolve against: the case file's
     /// directory when read by [`Case::load`], else `None` (the working directory).
     #[serde(skip)]
@@ -328,6 +332,10 @@ pub struct RegionSpec {
     /// 15 for the paper's TNT charges of 343, 1331 and 3375 particles.
     #[serde(default)]
     pub count: Option<usize>,
+    /// Box only, instead of `count`: the total number of particles of the centred cube (or
+    /// square), a perfect D-th power n^D, e.g. 343, 1331 or 3375.
+    #[serde(default)]
+    pub particles: Option<usize>,
     /// Sphere/cylinder radius.
     #[serde(default)]
     pub radius: Option<f64>,
@@ -469,6 +477,7 @@ impl Case {
             parallel: ParallelControl::default(),
             materials: Vec::new(),
             regions: Vec::new(),
+            aliases: Default::default(),
             base_dir: None,
         }
     }
@@ -527,6 +536,19 @@ impl Case {
         }
         if !(1..=3).contains(&self.dimension) {
             return bad("dimension", &self.dimension, "must be 1, 2 or 3");
+        }
+        const TOP: [&str; 12] = [
+            "version", "name", "dimension", "precision", "coupling", "time", "output", "sph",
+            "neighbour", "parallel", "material", "region",
+        ];
+        for (short, full) in &self.aliases {
+            if short.contains('.') || TOP.contains(&short.as_str()) || full.is_empty() {
+                return bad(
+                    &format!("aliases.{short}"),
+                    &format!("{full:?}"),
+                    "an alias is a plain name (no dots, not a top-level key) for a non-empty dotted key",
+                );
+            }
         }
         if self.precision != "f64" && self.precision != "f32" {
             return bad(
@@ -809,6 +831,7 @@ impl Case {
             ("min", reg.min.is_some()),
             ("max", reg.max.is_some()),
             ("count", reg.count.is_some()),
+            ("particles", reg.particles.is_some()),
             ("radius", reg.radius.is_some()),
             ("length", reg.length.is_some()),
             ("axis", reg.axis.is_some()),
@@ -870,8 +893,37 @@ impl Case {
             Ok(x)
         };
         match reg.shape.as_str() {
-            "box" if reg.count.is_some() => {
-                let n = reg.count.unwrap_or(0);
+            "box" if reg.count.is_some() || reg.particles.is_some() => {
+                if let (Some(_), Some(total)) = (reg.count, reg.particles) {
+                    return Err(Error::invalid(
+                        file,
+                        key("particles"),
+                        total,
+                        "cannot be given together with count",
+                    ));
+                }
+                let n = match reg.particles {
+                    None => reg.count.unwrap_or(0),
+                    Some(total) => {
+                        let d = self.dimension as u32;
+                        let n = (total as f64).powf(1.0 / d as f64).round() as usize;
+                        if total == 0 || n.checked_pow(d) != Some(total) {
+                            return Err(Error::invalid(
+                                file,
+                                key("particles"),
+                                total,
+                                format!(
+                                    "must be a perfect {} (n^{d}: e.g. {}, {}, {})",
+                                    if d == 2 { "square" } else { "cube" },
+                                    7usize.pow(d),
+                                    11usize.pow(d),
+                                    15usize.pow(d)
+                                ),
+                            ));
+                        }
+                        n
+                    }
+                };
                 if n == 0 || n > 100_000 {
                     return Err(Error::invalid(
                         file,
@@ -960,6 +1012,12 @@ pub fn apply_override(tree: &mut toml::Value, set: &str) -> std::result::Result<
         Ok(mut t) => t.remove("v").unwrap(),
         Err(_) => toml::Value::String(value.to_string()),
     };
+    // a short name declared in the case's [aliases] table stands for its full key
+    let aliased = match tree.get("aliases").and_then(|a| a.get(key)) {
+        Some(toml::Value::String(full)) if tree.get(key).is_none() => Some(full.clone()),
+        _ => None,
+    };
+    let key = aliased.as_deref().unwrap_or(key);
     let parts: Vec<&str> = key.split('.').collect();
     if parts.iter().any(|p| p.is_empty()) {
         return Err(format!("--set {set:?}: empty key segment"));

@@ -155,3 +155,21 @@ fn wrong_vector_length_is_reported() {
         &["region[0].max", "2 components"],
     );
 }
+
+#[test]
+fn charge_alias_selects_the_tnt_charge_and_a_non_cube_count_is_rejected() {
+    // `--set charge=N` is the tnt_cube's alias for region.1.particles (cases/tnt_cube.toml)
+    let c = pdsph::Case::from_str_with(
+        "tnt_cube.toml",
+        pdsph::DEFAULT_CASE_TEXT,
+        &["charge=1331".to_string()],
+    )
+    .unwrap();
+    assert_eq!(c.regions[1].particles, Some(1331));
+    let text = format!(
+        "{GOOD}[[region]]\nmaterial = \"gas\"\nshape = \"box\"\nparticles = 50\nspacing = 0.01\ncenter = [0.05, 0.05]\n"
+    );
+    expect_error("particles_not_square", &text, &[], &["region[1].particles", "50", "perfect square"]);
+    let text = format!("{GOOD}[aliases]\n\"a.b\" = \"time.end\"\n");
+    expect_error("alias_with_dot", &text, &[], &["aliases.a.b"]);
+}

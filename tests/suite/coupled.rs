@@ -5,8 +5,8 @@ use pdsph::{Kind, Simulation};
 
 #[test]
 fn tnt_cube_three_charges_run_100_steps_with_finite_fields() {
-    for (count, n_gas) in [(7, 343), (11, 1331), (15, 3375)] {
-        let c = format!("region.1.count={count}");
+    for n_gas in [343, 1331, 3375] {
+        let c = format!("charge={n_gas}");
         let mut sim = sim::<3>("tnt_cube.toml", &[&c]);
         assert_eq!(sim.len(), 29_791);
         assert_eq!(sim.particles.count(Kind::Gas), n_gas);
@@ -41,7 +41,7 @@ fn small_block(offset: f64) {
     let sets = [
         "region.0.min=[-0.007,-0.007,-0.007]".to_string(),
         "region.0.max=[0.007,0.007,0.007]".to_string(),
-        "region.1.count=3".to_string(),
+        "charge=27".to_string(),
         format!("region.1.center=[{offset},0.0,0.0]"),
     ];
     let sets: Vec<&str> = sets.iter().map(|s| s.as_str()).collect();

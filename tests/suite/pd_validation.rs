@@ -359,7 +359,7 @@ fn soil_under_tnt_gas_keeps_positive_jacobian() {
         let mut sets = vec![
             "region.0.min=[-0.005,-0.005,-0.005]",
             "region.0.max=[0.005,0.005,0.005]",
-            "region.1.count=3",
+            "charge=27",
         ];
         sets.extend(extra);
         let mut sim = sim::<3>("tnt_cube.toml", &sets);
