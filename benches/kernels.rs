@@ -13,9 +13,9 @@
 use divan::counter::ItemsCount;
 use divan::Bencher;
 use pdsph::bonds::{build_families, Influence};
-use pdsph::linalg::{Matrix, Vector};
+use pdsph::linalg::Vector;
 use pdsph::neighbour::{make_search, SearchMethod, VerletList};
-use pdsph::sph::rates::{correction_matrices, rates, SphRate, SphView};
+use pdsph::sph::rates::{SphRate, SphView, SphWork};
 use pdsph::{Case, Kind, Real, Simulation};
 
 fn main() {
@@ -118,14 +118,14 @@ fn sph_rates<T: Real>(bencher: Bencher) {
         h: &p.h,
         kind: &p.kind,
     };
-    let mut minv = vec![Matrix::<T, 3>::identity(); p.len()];
+    let mut work = SphWork::<T, 3>::default();
     let mut out = vec![SphRate::<T, 3>::default(); p.len()];
     let params = sim.settings.sph;
     bencher
         .counter(ItemsCount::new(v.list.len()))
         .bench_local(|| {
-            correction_matrices(&view, &v.list, &params, &mut minv);
-            rates(&view, &v.list, &minv, &params, false, &mut out);
+            work.prepare(&view, &v.list, &params);
+            work.rates(&v.list, &params, false, &mut out);
         });
 }
 

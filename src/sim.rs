@@ -2,12 +2,12 @@
 
 use crate::error::{Error, Result};
 use crate::exec;
-use crate::linalg::{Matrix, Vector};
+use crate::linalg::Vector;
 use crate::neighbour::{make_search, SearchMethod, VerletList};
 use crate::particles::{Kind, Particles};
 use crate::real::Real;
 use crate::soil::SoilMaterial;
-use crate::sph::rates::{correction_matrices, rates, SphView};
+use crate::sph::rates::{SphView, SphWork};
 use crate::sph::{kernel, IdealGas, SphParams, SphRate};
 use crate::timing::{Stopwatch, Timings};
 
@@ -126,7 +126,8 @@ pub struct Simulation<T: Real, const D: usize> {
     rho_pred: Vec<T>,
     e_pred: Vec<T>,
     rate: Vec<SphRate<T, D>>,
-    minv_t: Vec<Matrix<T, D>>,
+    /// Gathered fields, kernel factors and M⁻ᵀ of the SPH rates (reused every step).
+    sph_work: SphWork<T, D>,
     reach: Vec<T>,
     query: Vec<bool>,
     member: Vec<bool>,
@@ -212,7 +213,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             rho_pred: particles.rho.clone(),
             e_pred: particles.e.clone(),
             rate: vec![SphRate::default(); n],
-            minv_t: vec![Matrix::<T, D>::identity(); n],
+            sph_work: SphWork::default(),
             reach: vec![T::zero(); n],
             query,
             member,
@@ -324,16 +325,11 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             h: &p.h,
             kind: &p.kind,
         };
-        self.guarded = correction_matrices(
-            &view,
+        self.guarded = self
+            .sph_work
+            .prepare(&view, &self.neighbours.list, &self.settings.sph);
+        self.sph_work.rates(
             &self.neighbours.list,
-            &self.settings.sph,
-            &mut self.minv_t,
-        );
-        rates(
-            &view,
-            &self.neighbours.list,
-            &self.minv_t,
             &self.settings.sph,
             self.settings.paper_coupling,
             &mut self.rate,

@@ -1,26 +1,47 @@
 //! Uniform cell grid for particles of *different* reaches.
 //!
-//! Each member particle j is entered in every cell its half-reach box [x_j ± r_j/2] overlaps
-//! (the balls of radius r/2 of a neighbour pair overlap, see the module docs). A query scans
-//! the cells of its own half-reach box and keeps a pair only in the one cell that holds the
-//! lower corner of the intersection of the two boxes, so no pair is found twice. The cell
-//! side is the median reach (bounded so the grid has at most ~4 cells per particle), so a
-//! few particles with a very large h (a gas front expanding into vacuum) do not slow down
-//! the queries of all the others. Buffers are reused between builds.
+//! Each member particle is entered once, in the cell of its position, and its position and
+//! reach are copied in cell order, so a query scans contiguous memory. The cell side is the
+//! largest reach R (capped at twice the median reach, and grown so the grid has at most ~4
+//! cells per member). A query i looks in the cells that meet the box x_i ± (r_i + R)/2 (a
+//! pair needs |x_i − x_j| < (r_i + r_j)/2 ≤ (r_i + R)/2) and skips a cell whose nearest point
+//! is beyond (r_i + R_cell)/2, R_cell the largest reach in that cell; so a few particles with
+//! a very large h (a gas front expanding into vacuum) slow down only the cells they sit in.
+//! The pair test is the exact one of the module docs, in `T`. Buffers are reused between
+//! builds.
 
 use super::{NeighbourList, NeighbourSearch};
 use crate::linalg::Vector;
 use crate::real::Real;
 
 /// Cell-grid search.
-#[derive(Default)]
-pub struct CellGrid {
+pub struct CellGrid<T: Real, const D: usize> {
     cell_start: Vec<usize>,
-    entries: Vec<u32>,
     cursor: Vec<usize>,
     reaches: Vec<f64>,
-    lo_cell: Vec<[u32; 3]>,
+    cell_of: Vec<usize>,
+    cell_rmax: Vec<f64>,
+    /// Positions, reaches and particle indices in cell order.
+    sx: Vec<Vector<T, D>>,
+    sr: Vec<T>,
+    sid: Vec<u32>,
     rows: Vec<Vec<u32>>,
+}
+
+impl<T: Real, const D: usize> Default for CellGrid<T, D> {
+    fn default() -> Self {
+        Self {
+            cell_start: Vec::new(),
+            cursor: Vec::new(),
+            reaches: Vec::new(),
+            cell_of: Vec::new(),
+            cell_rmax: Vec::new(),
+            sx: Vec::new(),
+            sr: Vec::new(),
+            sid: Vec::new(),
+            rows: Vec::new(),
+        }
+    }
 }
 
 struct Grid<const D: usize> {
@@ -35,19 +56,14 @@ impl<const D: usize> Grid<D> {
         let f = ((v - self.lo[k]) / self.cell).floor();
         (f.max(0.0) as usize).min(self.dims[k] - 1)
     }
-    /// Cell coordinates of a point.
+    /// Flat index of the cell holding a point.
     #[inline]
-    fn coords(&self, p: &[f64; D]) -> [u32; 3] {
-        let mut c = [0u32; 3];
+    fn flat(&self, p: &[f64; D]) -> usize {
+        let mut flat = 0;
         for k in 0..D {
-            c[k] = self.coord(k, p[k]) as u32;
+            flat = flat * self.dims[k] + self.coord(k, p[k]);
         }
-        c
-    }
-    /// Calls `f(flat cell)` for each cell overlapped by the box [a, b].
-    #[inline]
-    fn for_cells(&self, a: &[f64; D], b: &[f64; D], mut f: impl FnMut(usize)) {
-        self.for_cells_idx(a, b, |c, _| f(c));
+        flat
     }
     /// Calls `f(flat cell, cell coordinates)` for each cell overlapped by the box [a, b].
     #[inline]
@@ -79,9 +95,37 @@ impl<const D: usize> Grid<D> {
             }
         }
     }
+    /// Squared distance from `p` to the cell with coordinates `idx` (0 inside it); the edge
+    /// cells extend to infinity, as the coordinate map clamps into them.
+    #[inline]
+    fn dist2(&self, p: &[f64; D], idx: &[usize; D]) -> f64 {
+        let mut d2 = 0.0;
+        for k in 0..D {
+            let a = self.lo[k] + idx[k] as f64 * self.cell;
+            let b = a + self.cell;
+            let d = if p[k] < a && idx[k] > 0 {
+                a - p[k]
+            } else if p[k] > b && idx[k] + 1 < self.dims[k] {
+                p[k] - b
+            } else {
+                0.0
+            };
+            d2 += d * d;
+        }
+        d2
+    }
 }
 
-impl<T: Real, const D: usize> NeighbourSearch<T, D> for CellGrid {
+/// The output index array, written row by row from the parallel copy.
+struct IndexPtr(*mut u32);
+// SAFETY: see the one use: each row writes only its own disjoint range.
+unsafe impl Sync for IndexPtr {}
+unsafe impl Send for IndexPtr {}
+
+/// Relative safety margin of the f64 cell bounds against the pair test's round-off in `T`.
+const MARGIN: f64 = 1e-5;
+
+impl<T: Real, const D: usize> NeighbourSearch<T, D> for CellGrid<T, D> {
     fn name(&self) -> &'static str {
         "grid"
     }
@@ -98,20 +142,23 @@ impl<T: Real, const D: usize> NeighbourSearch<T, D> for CellGrid {
         out.offsets.clear();
         out.offsets.resize(n + 1, 0);
         out.index.clear();
-        let half = |i: usize| 0.5 * reach[i].to_f64();
+        let pos = |i: usize| -> [f64; D] { std::array::from_fn(|k| x[i][k].to_f64()) };
         let mut lo = [f64::INFINITY; D];
         let mut hi = [f64::NEG_INFINITY; D];
         self.reaches.clear();
+        let mut rmax = 0.0f64;
         for i in 0..n {
             if !member[i] {
                 continue;
             }
             for k in 0..D {
                 let v = x[i][k].to_f64();
-                lo[k] = lo[k].min(v - half(i));
-                hi[k] = hi[k].max(v + half(i));
+                lo[k] = lo[k].min(v);
+                hi[k] = hi[k].max(v);
             }
-            self.reaches.push(reach[i].to_f64());
+            let r = reach[i].to_f64();
+            rmax = rmax.max(r);
+            self.reaches.push(r);
         }
         let nmem = self.reaches.len();
         if nmem == 0 {
@@ -121,7 +168,8 @@ impl<T: Real, const D: usize> NeighbourSearch<T, D> for CellGrid {
         self.reaches.select_nth_unstable_by(mid, |a, b| {
             a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal)
         });
-        let mut cell = self.reaches[mid].max(1e-300);
+        let median = self.reaches[mid];
+        let mut cell = rmax.min(2.0 * median).max(1e-300);
         let mut dims = [1usize; D];
         loop {
             let mut total = 1usize;
@@ -136,20 +184,27 @@ impl<T: Real, const D: usize> NeighbourSearch<T, D> for CellGrid {
         }
         let g = Grid { lo, cell, dims };
         let ncell: usize = dims.iter().product();
-        let bx = |i: usize| -> ([f64; D], [f64; D]) {
-            let r = half(i);
-            (
-                std::array::from_fn(|k| x[i][k].to_f64() - r),
-                std::array::from_fn(|k| x[i][k].to_f64() + r),
-            )
-        };
-        // counting sort of (cell, particle) entries, particles ascending inside each cell
+        // counting sort of the members by cell, particles ascending inside each cell
+        self.cell_of.clear();
+        self.cell_of.resize(n, 0);
+        let cell_of = &mut self.cell_of;
+        crate::exec::for_each_mut(cell_of, |i, c| {
+            if member[i] {
+                *c = g.flat(&pos(i));
+            }
+        });
         self.cell_start.clear();
         self.cell_start.resize(ncell + 1, 0);
+        self.cell_rmax.clear();
+        self.cell_rmax.resize(ncell, 0.0);
         for i in 0..n {
             if member[i] {
-                let (a, b) = bx(i);
-                g.for_cells(&a, &b, |c| self.cell_start[c + 1] += 1);
+                let c = self.cell_of[i];
+                self.cell_start[c + 1] += 1;
+                let r = reach[i].to_f64();
+                if r > self.cell_rmax[c] {
+                    self.cell_rmax[c] = r;
+                }
             }
         }
         for c in 0..ncell {
@@ -157,53 +212,48 @@ impl<T: Real, const D: usize> NeighbourSearch<T, D> for CellGrid {
         }
         self.cursor.clear();
         self.cursor.extend_from_slice(&self.cell_start[..ncell]);
-        self.entries.clear();
-        self.entries.resize(self.cell_start[ncell], 0);
+        self.sx.clear();
+        self.sx.resize(nmem, Vector::<T, D>::zeros());
+        self.sr.clear();
+        self.sr.resize(nmem, T::zero());
+        self.sid.clear();
+        self.sid.resize(nmem, 0);
         for i in 0..n {
             if member[i] {
-                let (a, b) = bx(i);
-                let cursor = &mut self.cursor;
-                let entries = &mut self.entries;
-                g.for_cells(&a, &b, |c| {
-                    entries[cursor[c]] = i as u32;
-                    cursor[c] += 1;
-                });
+                let c = self.cell_of[i];
+                let s = self.cursor[c];
+                self.cursor[c] += 1;
+                self.sx[s] = x[i];
+                self.sr[s] = reach[i];
+                self.sid[s] = i as u32;
             }
         }
-        // cell coordinates of each member's lower box corner: the coordinate map is
-        // monotone, so the cell of the lower corner of the intersection of two boxes is the
-        // per-axis maximum of the two corners' cells (integer work in the queries)
-        let mut lo_cell = std::mem::take(&mut self.lo_cell);
-        lo_cell.clear();
-        lo_cell.resize(n, [0; 3]);
-        crate::exec::for_each_mut(&mut lo_cell, |i, c| {
-            if member[i] {
-                *c = g.coords(&bx(i).0);
-            }
-        });
-        let cell_start = &self.cell_start;
-        let entries = &self.entries;
+        let (cell_start, cell_rmax) = (&self.cell_start, &self.cell_rmax);
+        let (sx, sr, sid) = (&self.sx, &self.sr, &self.sid);
         let g = &g;
-        let lo_cell_ref = &lo_cell;
-        let visit = |i: usize, f: &mut dyn FnMut(u32)| {
-            let (a, b) = bx(i);
+        let half = T::lit(0.5);
+        let visit = |i: usize, row: &mut Vec<u32>| {
+            let p = pos(i);
             let xi = x[i];
             let ri = reach[i];
-            let ci = g.coords(&a);
+            let rif = ri.to_f64();
+            let w = 0.5 * (rif + rmax) * (1.0 + MARGIN);
+            let a: [f64; D] = std::array::from_fn(|k| p[k] - w);
+            let b: [f64; D] = std::array::from_fn(|k| p[k] + w);
             g.for_cells_idx(&a, &b, |c, idx| {
-                for &j in &entries[cell_start[c]..cell_start[c + 1]] {
-                    let ju = j as usize;
-                    if ju == i {
-                        continue;
-                    }
-                    // keep the pair only in the cell of the intersection's lower corner
-                    let cj = &lo_cell_ref[ju];
-                    if (0..D).any(|k| ci[k].max(cj[k]) as usize != idx[k]) {
-                        continue;
-                    }
-                    let lim = T::lit(0.5) * (ri + reach[ju]);
-                    if (x[ju] - xi).norm_squared() < lim * lim {
-                        f(j);
+                let (s0, s1) = (cell_start[c], cell_start[c + 1]);
+                if s0 == s1 {
+                    return;
+                }
+                let lim_c = 0.5 * (rif + cell_rmax[c]) * (1.0 + MARGIN);
+                if g.dist2(&p, idx) >= lim_c * lim_c {
+                    return;
+                }
+                let (cx, cr, cid) = (&sx[s0..s1], &sr[s0..s1], &sid[s0..s1]);
+                for ((xj, &rj), &j) in cx.iter().zip(cr).zip(cid) {
+                    let lim = half * (ri + rj);
+                    if (xj - xi).norm_squared() < lim * lim && j as usize != i {
+                        row.push(j);
                     }
                 }
             });
@@ -214,7 +264,7 @@ impl<T: Real, const D: usize> NeighbourSearch<T, D> for CellGrid {
         crate::exec::for_each_mut(&mut bufs, |i, row| {
             row.clear();
             if query[i] && member[i] {
-                visit(i, &mut |j| row.push(j));
+                visit(i, row);
                 row.sort_unstable();
             }
         });
@@ -223,17 +273,16 @@ impl<T: Real, const D: usize> NeighbourSearch<T, D> for CellGrid {
         }
         out.index.resize(out.offsets[n], 0);
         let offsets = &out.offsets;
-        let mut rows: Vec<&mut [u32]> = Vec::with_capacity(n);
-        let mut rest: &mut [u32] = &mut out.index;
-        for i in 0..n {
-            let (a, b) = rest.split_at_mut(offsets[i + 1] - offsets[i]);
-            rows.push(a);
-            rest = b;
-        }
-        let bufs_ref = &bufs;
-        crate::exec::for_each_mut(&mut rows, |i, row| row.copy_from_slice(&bufs_ref[i]));
-        drop(rows);
+        let dst = IndexPtr(out.index.as_mut_ptr());
+        let dst = &dst;
+        crate::exec::for_each_mut(&mut bufs, |i, row| {
+            debug_assert_eq!(offsets[i + 1] - offsets[i], row.len());
+            // SAFETY: row i goes to its own range offsets[i]..offsets[i + 1] of out.index
+            // (length offsets[n]); the ranges of different rows are disjoint.
+            unsafe {
+                std::ptr::copy_nonoverlapping(row.as_ptr(), dst.0.add(offsets[i]), row.len());
+            }
+        });
         self.rows = bufs;
-        self.lo_cell = lo_cell;
     }
 }

@@ -158,7 +158,7 @@ pub enum SearchMethod {
 /// Makes the search structure of a method.
 pub fn make_search<T: Real, const D: usize>(m: SearchMethod) -> Box<dyn NeighbourSearch<T, D>> {
     match m {
-        SearchMethod::Grid => Box::new(CellGrid::default()),
+        SearchMethod::Grid => Box::new(CellGrid::<T, D>::default()),
         SearchMethod::Rtree => Box::new(RTreeSearch::default()),
     }
 }

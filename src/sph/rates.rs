@@ -70,58 +70,308 @@ pub struct SphView<'a, T: Real, const D: usize> {
     pub kind: &'a [Kind],
 }
 
-/// M_A⁻ᵀ of the corrected gradient, M_A = Σ_B (x_B − x_A) ⊗ ∇_A W_AB V_B (17), ∇̃ = M⁻ᵀ∇W
-/// (DESIGN §4: the printed (16), −M⁻¹∇W, has the wrong sign and transpose). Where σ_min(M) <
-/// guard, or for a soil particle, the identity (plain gradient) is used. Returns the number
-/// of guarded gas particles.
+/// The fields of one particle that a neighbour's row reads, packed so that a gather touches
+/// one or two cache lines (V = m/ρ and p/ρ² are formed once per particle, not once per pair).
+#[derive(Clone, Copy, Debug)]
+struct Packed<T: Real, const D: usize> {
+    x: Vector<T, D>,
+    v: Vector<T, D>,
+    h: T,
+    m: T,
+    /// V = m/ρ.
+    vol: T,
+    /// p/ρ².
+    pr2: T,
+    c: T,
+    rho: T,
+    gas: bool,
+}
+
+impl<T: Real, const D: usize> Packed<T, D> {
+    fn zero() -> Self {
+        Self {
+            x: Vector::<T, D>::zeros(),
+            v: Vector::<T, D>::zeros(),
+            h: T::zero(),
+            m: T::zero(),
+            vol: T::zero(),
+            pr2: T::zero(),
+            c: T::zero(),
+            rho: T::zero(),
+            gas: false,
+        }
+    }
+}
+
+/// A raw pointer to the per-entry buffer, written row by row from the parallel loop.
+struct RowsPtr<T>(*mut T);
+// SAFETY: every row index i writes only its own range offsets[i]..offsets[i + 1], and the
+// ranges of different rows are disjoint.
+unsafe impl<T: Send> Sync for RowsPtr<T> {}
+unsafe impl<T: Send> Send for RowsPtr<T> {}
+
+/// The reusable state of the SPH rate evaluation: the gathered particle fields, the kernel
+/// factor F_AB = (∂W/∂r)/r of every list entry (so that ∇_A W_AB = F_AB x_AB), and the
+/// correction matrices M_A⁻ᵀ (17). Kept between steps, so an evaluation allocates nothing
+/// once the sizes have settled.
+pub struct SphWork<T: Real, const D: usize> {
+    /// M_A⁻ᵀ of every particle (identity where not corrected), after [`Self::prepare`].
+    pub minv_t: Vec<Matrix<T, D>>,
+    /// Kernel factors of the entries inside the support, compacted to the front of each
+    /// row's range of the list.
+    fac: Vec<T>,
+    /// The neighbour index of each `fac` entry.
+    nbr: Vec<u32>,
+    /// Number of entries of each row inside the support (a Verlet skin lists more).
+    live: Vec<u32>,
+    /// Position and smoothing length (the support test reads only these).
+    xh: Vec<(Vector<T, D>, T)>,
+    part: Vec<Packed<T, D>>,
+}
+
+impl<T: Real, const D: usize> Default for SphWork<T, D> {
+    fn default() -> Self {
+        Self {
+            minv_t: Vec::new(),
+            fac: Vec::new(),
+            nbr: Vec::new(),
+            live: Vec::new(),
+            xh: Vec::new(),
+            part: Vec::new(),
+        }
+    }
+}
+
+impl<T: Real, const D: usize> SphWork<T, D> {
+    /// Gathers the particle fields, forms the kernel factor of every entry and the correction
+    /// matrices: M_A = Σ_B (x_B − x_A) ⊗ ∇_A W_AB V_B (17) = −Σ_B F_AB V_B x_AB ⊗ x_AB is
+    /// symmetric, so only its upper triangle is summed; ∇̃ = M⁻ᵀ∇W (DESIGN §4: the printed
+    /// (16), −M⁻¹∇W, has the wrong sign and transpose). Where σ_min(M) < guard, or for a soil
+    /// particle, the identity (plain gradient) is used. Returns the number of gas particles
+    /// left with the identity.
+    pub fn prepare(
+        &mut self,
+        s: &SphView<T, D>,
+        list: &NeighbourList,
+        params: &SphParams<T>,
+    ) -> usize {
+        let n = s.x.len();
+        assert_eq!(list.rows(), n, "one neighbour row per particle");
+        assert!(
+            list.index.iter().all(|&j| (j as usize) < n),
+            "neighbour index out of range"
+        );
+        assert!(s.v.len() == n && s.mass.len() == n && s.rho.len() == n);
+        assert!(s.p.len() == n && s.c.len() == n && s.h.len() == n && s.kind.len() == n);
+        self.part.resize(n, Packed::zero());
+        crate::exec::for_each_mut(&mut self.part, |i, o| {
+            let rho = s.rho[i];
+            *o = Packed {
+                x: s.x[i],
+                v: s.v[i],
+                h: s.h[i],
+                m: s.mass[i],
+                vol: s.mass[i] / rho,
+                pr2: s.p[i] / (rho * rho),
+                c: s.c[i],
+                rho,
+                gas: s.kind[i] == Kind::Gas,
+            };
+        });
+        self.xh.resize(n, (Vector::<T, D>::zeros(), T::zero()));
+        crate::exec::for_each_mut(&mut self.xh, |i, o| *o = (s.x[i], s.h[i]));
+        self.minv_t.resize(n, Matrix::<T, D>::identity());
+        self.live.resize(n, 0);
+        self.fac.resize(list.len(), T::zero());
+        self.nbr.resize(list.len(), 0);
+        let (part, xh) = (&self.part, &self.xh);
+        let fac = RowsPtr(self.fac.as_mut_ptr());
+        let nbr = RowsPtr(self.nbr.as_mut_ptr());
+        let (fac, nbr) = (&fac, &nbr);
+        let two = T::lit(2.0);
+        crate::exec::for_each_mut2(&mut self.minv_t, &mut self.live, |i, m_out, live| {
+            *m_out = Matrix::<T, D>::identity();
+            *live = 0;
+            let (a, b) = (list.offsets[i], list.offsets[i + 1]);
+            if a == b {
+                return;
+            }
+            let row = &list.index[a..b];
+            // SAFETY: a..b is row i's own range of the entry buffers (length list.len()).
+            let (f_row, n_row) = unsafe {
+                (
+                    std::slice::from_raw_parts_mut(fac.0.add(a), b - a),
+                    std::slice::from_raw_parts_mut(nbr.0.add(a), b - a),
+                )
+            };
+            let (xi, hi) = xh[i];
+            let corr = params.corrected_gradient && part[i].gas;
+            let mut m = Matrix::<T, D>::zeros();
+            let mut k = 0;
+            for &j in row {
+                // SAFETY: every index was checked < n above.
+                let (xj, hj) = unsafe { *xh.get_unchecked(j as usize) };
+                let xij = xi - xj;
+                let r2 = xij.norm_squared();
+                let hsum = hi + hj;
+                // q < 2 ⇔ r < 2 h_AB = h_A + h_B
+                if !(r2 > T::zero() && r2 < hsum * hsum) {
+                    continue;
+                }
+                let f = kernel::grad_factor::<T, D>(r2, two / hsum);
+                if f == T::zero() {
+                    continue;
+                }
+                // SAFETY: k ≤ the number of entries read so far < b − a.
+                unsafe {
+                    *f_row.get_unchecked_mut(k) = f;
+                    *n_row.get_unchecked_mut(k) = j;
+                }
+                k += 1;
+                if corr {
+                    // SAFETY: as above.
+                    let w = f * unsafe { part.get_unchecked(j as usize) }.vol;
+                    for a in 0..D {
+                        let wa = w * xij[a];
+                        for b in a..D {
+                            m[(a, b)] -= wa * xij[b];
+                        }
+                    }
+                }
+            }
+            *live = k as u32;
+            if !corr {
+                return;
+            }
+            for a in 0..D {
+                for b in 0..a {
+                    m[(a, b)] = m[(b, a)];
+                }
+            }
+            if min_singular_value(&m) >= params.guard {
+                if let Some(inv) = inverse(&m) {
+                    *m_out = inv.transpose();
+                }
+            }
+        });
+        self.minv_t
+            .iter()
+            .zip(s.kind)
+            .filter(|(m, k)| **k == Kind::Gas && **m == Matrix::<T, D>::identity())
+            .count()
+    }
+
+    /// The SPH rates of every particle with a row in `list` (the list and fields given to
+    /// the last [`Self::prepare`]):
+    /// - continuity ρ̇_A = ρ_A Σ_B V_B (v_A − v_B)·∇̃_A W_AB, V_B = m_B/ρ_B (DESIGN §4);
+    /// - momentum a_A = −Σ_B m_B (p_A/ρ_A² + p_B/ρ_B² + Π_AB) Ĝ_AB (19), with the
+    ///   pair-antisymmetric Ĝ_AB = ½(M_A⁻ᵀ + M_B⁻ᵀ) ∇_A W_AB, so Σ m a = 0 to round-off;
+    /// - energy ė_A = Σ_B m_B (p_A/ρ_A² + ½Π_AB)(v_A − v_B)·Ĝ_AB for gas–gas pairs (the pair
+    ///   sum of this is the symmetric (20), so Σ m (e + ½v²) is conserved exactly by the
+    ///   semi-discrete equations, and an expanding particle's e falls as −p dV/m); for a
+    ///   gas–soil pair the gas takes the whole pair work m_B S_AB (v_A − v_B)·Ĝ_AB (DESIGN §5;
+    ///   half of it under the paper's literal coupling, where the soil does not receive the
+    ///   reaction).
+    ///
+    /// Monaghan viscosity: Π_AB = (−α c̄ μ + β μ²)/ρ̄ for v_AB·x_AB < 0,
+    /// μ = h v_AB·x_AB/(r² + εh²).
+    ///
+    /// With ∇_A W_AB = F_AB x_AB, M_A⁻ᵀ ∇W = F_AB (M_A⁻ᵀ x_AB): two mat-vecs and no
+    /// division per pair, except in Π_AB for an approaching pair.
+    pub fn rates(
+        &self,
+        list: &NeighbourList,
+        params: &SphParams<T>,
+        paper_coupling: bool,
+        out: &mut [SphRate<T, D>],
+    ) {
+        let n = self.part.len();
+        assert!(out.len() == n && self.minv_t.len() == n && list.rows() == n);
+        assert!(self.live.len() == n && self.fac.len() == list.len());
+        assert!(
+            (0..n).all(|i| list.offsets[i] + self.live[i] as usize <= list.offsets[i + 1]),
+            "prepare() was given another list"
+        );
+        let half = T::lit(0.5);
+        // share of a gas–soil pair's work the gas takes: all of it (pair coupling, DESIGN §5)
+        // or half, as the symmetric (20) reads (the paper's literal coupling)
+        let soil_share = if paper_coupling { half } else { T::one() };
+        let (part, minv) = (&self.part, &self.minv_t);
+        let (fac, nbr, live) = (&self.fac, &self.nbr, &self.live);
+        let (alpha, beta, eps) = (params.alpha, params.beta, params.epsilon);
+        crate::exec::for_each_mut(out, |i, o| {
+            *o = SphRate::default();
+            let a = list.offsets[i];
+            let b = a + live[i] as usize;
+            if a == b {
+                return;
+            }
+            let f_row = &fac[a..b];
+            let n_row = &nbr[a..b];
+            let pi = part[i];
+            let mi = minv[i];
+            let mut acc = Vector::<T, D>::zeros();
+            let mut drho = T::zero();
+            let mut de = T::zero();
+            for (&f, &j) in f_row.iter().zip(n_row) {
+                let j = j as usize;
+                // SAFETY: prepare() checked every index < n = part.len() = minv.len().
+                let (pj, mj) = unsafe { (part.get_unchecked(j), minv.get_unchecked(j)) };
+                let xij = pi.x - pj.x;
+                let mix = mi * xij;
+                let gi = mix * f;
+                let gpair = (mix + mj * xij) * (half * f);
+                let vij = pi.v - pj.v;
+                let vdotx = vij.dot(&xij);
+                let visc = if vdotx < T::zero() {
+                    let hij = half * (pi.h + pj.h);
+                    let r2 = xij.norm_squared();
+                    let mu = hij * vdotx / (r2 + eps * hij * hij);
+                    let cbar = half * (pi.c + pj.c);
+                    let rhobar = half * (pi.rho + pj.rho);
+                    (-alpha * cbar * mu + beta * mu * mu) / rhobar
+                } else {
+                    T::zero()
+                };
+                let spair = pi.pr2 + pj.pr2 + visc;
+                acc -= gpair * (pj.m * spair);
+                if pi.gas {
+                    drho += pj.vol * vij.dot(&gi);
+                    let w = vij.dot(&gpair);
+                    if pj.gas {
+                        de += pj.m * (pi.pr2 + half * visc) * w;
+                    } else {
+                        de += soil_share * pj.m * spair * w;
+                    }
+                }
+            }
+            o.acc = acc;
+            if pi.gas {
+                o.drho = pi.rho * drho;
+                o.de = de;
+            }
+        });
+    }
+}
+
+/// M_A⁻ᵀ of the corrected gradient (17) into `out`; see [`SphWork::prepare`]. Returns the
+/// number of guarded gas particles. A convenience that allocates its work buffers: the
+/// time loop keeps a [`SphWork`] instead.
 pub fn correction_matrices<T: Real, const D: usize>(
     s: &SphView<T, D>,
     list: &NeighbourList,
     params: &SphParams<T>,
     out: &mut [Matrix<T, D>],
 ) -> usize {
-    crate::exec::for_each_mut(out, |i, m_out| {
-        *m_out = Matrix::<T, D>::identity();
-        if s.kind[i] != Kind::Gas || !params.corrected_gradient {
-            return;
-        }
-        let mut m = Matrix::<T, D>::zeros();
-        for &j in list.row(i) {
-            let j = j as usize;
-            let xij = s.x[i] - s.x[j];
-            let r = xij.norm();
-            let hij = T::lit(0.5) * (s.h[i] + s.h[j]);
-            if r <= T::zero() || r >= T::lit(kernel::SUPPORT) * hij {
-                continue;
-            }
-            let gw = kernel::grad_w::<T, D>(&xij, r, hij);
-            let vj = s.mass[j] / s.rho[j];
-            // (x_B − x_A) ⊗ ∇_A W V_B
-            m += (-xij) * (gw * vj).transpose();
-        }
-        if min_singular_value(&m) >= params.guard {
-            if let Some(inv) = inverse(&m) {
-                *m_out = inv.transpose();
-            }
-        }
-    });
-    out.iter()
-        .zip(s.kind)
-        .filter(|(m, k)| **k == Kind::Gas && **m == Matrix::<T, D>::identity())
-        .count()
+    let mut w = SphWork::default();
+    let g = w.prepare(s, list, params);
+    out.copy_from_slice(&w.minv_t);
+    g
 }
 
-/// The SPH rates of every particle with a row in `list`:
-/// - continuity ρ̇_A = ρ_A Σ_B V_B (v_A − v_B)·∇̃_A W_AB, V_B = m_B/ρ_B (DESIGN §4);
-/// - momentum a_A = −Σ_B m_B (p_A/ρ_A² + p_B/ρ_B² + Π_AB) Ĝ_AB (19), with the
-///   pair-antisymmetric Ĝ_AB = ½(M_A⁻ᵀ + M_B⁻ᵀ) ∇_A W_AB, so Σ m a = 0 to round-off;
-/// - energy ė_A = Σ_B m_B (p_A/ρ_A² + ½Π_AB)(v_A − v_B)·Ĝ_AB for gas–gas pairs (the pair
-///   sum of this is the symmetric (20), so Σ m (e + ½v²) is conserved exactly by the
-///   semi-discrete equations, and an expanding particle's e falls as −p dV/m); for a gas–soil
-///   pair the gas takes the whole pair work m_B S_AB (v_A − v_B)·Ĝ_AB (DESIGN §5; half of it
-///   under the paper's literal coupling, where the soil does not receive the reaction).
-///
-/// Monaghan viscosity: Π_AB = (−α c̄ μ + β μ²)/ρ̄ for v_AB·x_AB < 0, μ = h v_AB·x_AB/(r² + εh²).
+/// The SPH rates of every particle with a row in `list`, with the given M⁻ᵀ; see
+/// [`SphWork::rates`]. A convenience that allocates its work buffers: the time loop keeps a
+/// [`SphWork`] instead.
 pub fn rates<T: Real, const D: usize>(
     s: &SphView<T, D>,
     list: &NeighbourList,
@@ -130,66 +380,8 @@ pub fn rates<T: Real, const D: usize>(
     paper_coupling: bool,
     out: &mut [SphRate<T, D>],
 ) {
-    let half = T::lit(0.5);
-    // share of a gas–soil pair's work the gas takes: all of it (pair coupling, DESIGN §5) or
-    // half, as the symmetric (20) reads (the paper's literal coupling)
-    let soil_share = if paper_coupling { half } else { T::one() };
-    let two = T::lit(kernel::SUPPORT);
-    crate::exec::for_each_mut(out, |i, o| {
-        *o = SphRate::default();
-        let row = list.row(i);
-        if row.is_empty() {
-            return;
-        }
-        let xi = s.x[i];
-        let vi = s.v[i];
-        let rhoi = s.rho[i];
-        let pi_r2 = s.p[i] / (rhoi * rhoi);
-        let gas_i = s.kind[i] == Kind::Gas;
-        let mut acc = Vector::<T, D>::zeros();
-        let mut drho = T::zero();
-        let mut de = T::zero();
-        for &j in row {
-            let j = j as usize;
-            let xij = xi - s.x[j];
-            let r2 = xij.norm_squared();
-            let hij = half * (s.h[i] + s.h[j]);
-            let r = r2.sqrt();
-            if r <= T::zero() || r >= two * hij {
-                continue;
-            }
-            let gw = kernel::grad_w::<T, D>(&xij, r, hij);
-            let gi = minv_t[i] * gw;
-            let gpair = (gi + minv_t[j] * gw) * half;
-            let vij = vi - s.v[j];
-            let rhoj = s.rho[j];
-            let vdotx = vij.dot(&xij);
-            let visc = if vdotx < T::zero() {
-                let mu = hij * vdotx / (r2 + params.epsilon * hij * hij);
-                let cbar = half * (s.c[i] + s.c[j]);
-                let rhobar = half * (rhoi + rhoj);
-                (-params.alpha * cbar * mu + params.beta * mu * mu) / rhobar
-            } else {
-                T::zero()
-            };
-            let pj_r2 = s.p[j] / (rhoj * rhoj);
-            let spair = pi_r2 + pj_r2 + visc;
-            let mj = s.mass[j];
-            acc -= gpair * (mj * spair);
-            if gas_i {
-                drho += mj / rhoj * vij.dot(&gi);
-                let w = vij.dot(&gpair);
-                if s.kind[j] == Kind::Gas {
-                    de += mj * (pi_r2 + half * visc) * w;
-                } else {
-                    de += soil_share * mj * spair * w;
-                }
-            }
-        }
-        o.acc = acc;
-        if gas_i {
-            o.drho = rhoi * drho;
-            o.de = de;
-        }
-    });
+    let mut w = SphWork::default();
+    w.prepare(s, list, params);
+    w.minv_t.copy_from_slice(minv_t);
+    w.rates(list, params, paper_coupling, out);
 }
