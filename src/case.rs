@@ -174,7 +174,7 @@ pub struct NeighbourControl {
     #[serde(default = "default_method")]
     pub method: SearchMethod,
     /// Verlet skin as a fraction of each particle's initial h (0: rebuild every step).
-    #[serde(default)]
+    #[serde(default = "default_skin")]
     pub skin: f64,
 }
 
@@ -182,11 +182,17 @@ fn default_method() -> SearchMethod {
     SearchMethod::Grid
 }
 
+/// The default Verlet skin (fraction of h): the fastest of those measured on the TNT cube
+/// (BENCHMARKS.md); the results do not depend on it.
+fn default_skin() -> f64 {
+    0.5
+}
+
 impl Default for NeighbourControl {
     fn default() -> Self {
         Self {
             method: SearchMethod::Grid,
-            skin: 0.0,
+            skin: default_skin(),
         }
     }
 }

@@ -2,11 +2,11 @@
 //!
 //! Each member particle is entered once, in the cell of its position, and its position and
 //! reach are copied in cell order, so a query scans contiguous memory. The cell side is the
-//! largest reach R (capped at twice the median reach, and grown so the grid has at most ~4
-//! cells per member). A query i looks in the cells that meet the box x_i ± (r_i + R)/2 (a
-//! pair needs |x_i − x_j| < (r_i + r_j)/2 ≤ (r_i + R)/2) and skips a cell whose nearest point
-//! is beyond (r_i + R_cell)/2, R_cell the largest reach in that cell; so a few particles with
-//! a very large h (a gas front expanding into vacuum) slow down only the cells they sit in.
+//! median reach (grown so the grid has at most ~4 cells per member). A query i looks in the
+//! cells that meet the box x_i ± (r_i + R)/2, R the largest reach (a pair needs
+//! |x_i − x_j| < (r_i + r_j)/2 ≤ (r_i + R)/2), and skips a cell whose nearest point is beyond
+//! (r_i + R_cell)/2, R_cell the largest reach in that cell; so a few particles with a very
+//! large h (a gas front expanding into vacuum) slow down only the cells they sit in.
 //! The pair test is the exact one of the module docs, in `T`. Buffers are reused between
 //! builds.
 
@@ -169,7 +169,7 @@ impl<T: Real, const D: usize> NeighbourSearch<T, D> for CellGrid<T, D> {
             a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal)
         });
         let median = self.reaches[mid];
-        let mut cell = rmax.min(2.0 * median).max(1e-300);
+        let mut cell = median.max(1e-300);
         let mut dims = [1usize; D];
         loop {
             let mut total = 1usize;

@@ -242,8 +242,11 @@ impl<T: Real, const D: usize> VerletList<T, D> {
             self.reach_built.clear();
             self.reach_built.extend_from_slice(reach);
             self.reach_skin.clear();
-            let s2 = self.skin + self.skin;
-            self.reach_skin.extend(reach.iter().map(|&r| r + s2));
+            // reach + skin lists the pairs within ½(r_A + r_B) + skin; until the next build
+            // each member moves (plus half its reach growth) less than skin/2, so a pair
+            // can close by less than the skin and none is missed
+            let skin = self.skin;
+            self.reach_skin.extend(reach.iter().map(|&r| r + skin));
             // bounding box of the query particles' half-reach boxes (min/max: exact, any order)
             let rs = &self.reach_skin;
             let mut lo = [f64::INFINITY; D];
