@@ -1,14 +1,15 @@
 //! Uniform cell grid for particles of *different* reaches.
 //!
 //! Each member particle is entered once, in the cell of its position, and its position and
-//! reach are copied in cell order, so a query scans contiguous memory. The cell side is the
-//! median reach (grown so the grid has at most ~4 cells per member). A query i looks in the
-//! cells that meet the box x_i ± (r_i + R)/2, R the largest reach (a pair needs
-//! |x_i − x_j| < (r_i + r_j)/2 ≤ (r_i + R)/2), and skips a cell whose nearest point is beyond
-//! (r_i + R_cell)/2, R_cell the largest reach in that cell; so a few particles with a very
-//! large h (a gas front expanding into vacuum) slow down only the cells they sit in.
-//! The pair test is the exact one of the module docs, in `T`. Buffers are reused between
-//! builds.
+//! reach are copied in cell order (SoA), so a query scans contiguous memory. The cell side
+//! is half the median reach (grown so the grid has at most ~4 cells per member). The cells
+//! along the last axis are contiguous, so a query walks *columns*: for each column of the
+//! leading axes within the query radius L it scans the one run of cells, along the last
+//! axis, that meets the ball of radius L, L = (r_i + R)/2 with R the largest reach of the
+//! grid members (a pair needs |x_i − x_j| < (r_i + r_j)/2 ≤ L). Members with a reach above
+//! twice the median (a few front particles of a gas expanding into vacuum) are kept out of
+//! the grid, so they do not widen every query; every query tests them directly. The pair test
+//! is the exact one of the module docs, in `T`. Buffers are reused between builds.
 
 use super::{NeighbourList, NeighbourSearch};
 use crate::linalg::Vector;
@@ -20,11 +21,12 @@ pub struct CellGrid<T: Real, const D: usize> {
     cursor: Vec<usize>,
     reaches: Vec<f64>,
     cell_of: Vec<usize>,
-    cell_rmax: Vec<f64>,
-    /// Positions, reaches and particle indices in cell order.
+    /// Positions, reaches and particle indices of the grid members in cell order.
     sx: Vec<Vector<T, D>>,
     sr: Vec<T>,
     sid: Vec<u32>,
+    /// Members with a reach above [`BIG`] × the median, ascending.
+    big: Vec<u32>,
     rows: Vec<Vec<u32>>,
 }
 
@@ -35,14 +37,24 @@ impl<T: Real, const D: usize> Default for CellGrid<T, D> {
             cursor: Vec::new(),
             reaches: Vec::new(),
             cell_of: Vec::new(),
-            cell_rmax: Vec::new(),
             sx: Vec::new(),
             sr: Vec::new(),
             sid: Vec::new(),
+            big: Vec::new(),
             rows: Vec::new(),
         }
     }
 }
+
+/// A member whose reach exceeds this multiple of the median reach is tested directly by
+/// every query instead of being entered in the grid.
+const BIG: f64 = 2.0;
+
+/// Cell side as a fraction of the median reach.
+const CELL: f64 = 0.5;
+
+/// Relative safety margin of the f64 cell bounds against the pair test's round-off in `T`.
+const MARGIN: f64 = 1e-5;
 
 struct Grid<const D: usize> {
     lo: [f64; D],
@@ -56,7 +68,7 @@ impl<const D: usize> Grid<D> {
         let f = ((v - self.lo[k]) / self.cell).floor();
         (f.max(0.0) as usize).min(self.dims[k] - 1)
     }
-    /// Flat index of the cell holding a point.
+    /// Flat index of the cell holding a point (the last axis varies fastest).
     #[inline]
     fn flat(&self, p: &[f64; D]) -> usize {
         let mut flat = 0;
@@ -65,23 +77,50 @@ impl<const D: usize> Grid<D> {
         }
         flat
     }
-    /// Calls `f(flat cell, cell coordinates)` for each cell overlapped by the box [a, b].
+    /// Distance from `v` to the cell interval `c` on axis `k` (0 inside); the edge cells
+    /// extend to infinity, as the coordinate map clamps into them.
     #[inline]
-    fn for_cells_idx(&self, a: &[f64; D], b: &[f64; D], mut f: impl FnMut(usize, &[usize; D])) {
+    fn gap(&self, k: usize, v: f64, c: usize) -> f64 {
+        let a = self.lo[k] + c as f64 * self.cell;
+        let b = a + self.cell;
+        if v < a && c > 0 {
+            a - v
+        } else if v > b && c + 1 < self.dims[k] {
+            v - b
+        } else {
+            0.0
+        }
+    }
+    /// Calls `f(first flat cell, last flat cell)` for each run of cells along the last axis
+    /// that meets the ball of radius `l` about `p`.
+    #[inline]
+    fn for_runs(&self, p: &[f64; D], l: f64, mut f: impl FnMut(usize, usize)) {
+        let lead = D - 1;
         let mut c0 = [0usize; D];
         let mut c1 = [0usize; D];
-        for k in 0..D {
-            c0[k] = self.coord(k, a[k]);
-            c1[k] = self.coord(k, b[k]);
+        for k in 0..lead {
+            c0[k] = self.coord(k, p[k] - l);
+            c1[k] = self.coord(k, p[k] + l);
         }
+        let l2 = l * l;
         let mut idx = c0;
         loop {
-            let mut flat = 0;
-            for k in 0..D {
-                flat = flat * self.dims[k] + idx[k];
+            let mut d2 = 0.0;
+            let mut base = 0;
+            for k in 0..lead {
+                let g = self.gap(k, p[k], idx[k]);
+                d2 += g * g;
+                base = base * self.dims[k] + idx[k];
             }
-            f(flat, &idx);
-            let mut k = D;
+            if d2 < l2 {
+                let h = (l2 - d2).sqrt();
+                let z0 = self.coord(lead, p[lead] - h);
+                let z1 = self.coord(lead, p[lead] + h);
+                let base = base * self.dims[lead];
+                f(base + z0, base + z1);
+            }
+            // next column of the leading axes
+            let mut k = lead;
             loop {
                 if k == 0 {
                     return;
@@ -95,25 +134,6 @@ impl<const D: usize> Grid<D> {
             }
         }
     }
-    /// Squared distance from `p` to the cell with coordinates `idx` (0 inside it); the edge
-    /// cells extend to infinity, as the coordinate map clamps into them.
-    #[inline]
-    fn dist2(&self, p: &[f64; D], idx: &[usize; D]) -> f64 {
-        let mut d2 = 0.0;
-        for k in 0..D {
-            let a = self.lo[k] + idx[k] as f64 * self.cell;
-            let b = a + self.cell;
-            let d = if p[k] < a && idx[k] > 0 {
-                a - p[k]
-            } else if p[k] > b && idx[k] + 1 < self.dims[k] {
-                p[k] - b
-            } else {
-                0.0
-            };
-            d2 += d * d;
-        }
-        d2
-    }
 }
 
 /// The output index array, written row by row from the parallel copy.
@@ -121,9 +141,6 @@ struct IndexPtr(*mut u32);
 // SAFETY: see the one use: each row writes only its own disjoint range.
 unsafe impl Sync for IndexPtr {}
 unsafe impl Send for IndexPtr {}
-
-/// Relative safety margin of the f64 cell bounds against the pair test's round-off in `T`.
-const MARGIN: f64 = 1e-5;
 
 impl<T: Real, const D: usize> NeighbourSearch<T, D> for CellGrid<T, D> {
     fn name(&self) -> &'static str {
@@ -146,7 +163,6 @@ impl<T: Real, const D: usize> NeighbourSearch<T, D> for CellGrid<T, D> {
         let mut lo = [f64::INFINITY; D];
         let mut hi = [f64::NEG_INFINITY; D];
         self.reaches.clear();
-        let mut rmax = 0.0f64;
         for i in 0..n {
             if !member[i] {
                 continue;
@@ -156,9 +172,7 @@ impl<T: Real, const D: usize> NeighbourSearch<T, D> for CellGrid<T, D> {
                 lo[k] = lo[k].min(v);
                 hi[k] = hi[k].max(v);
             }
-            let r = reach[i].to_f64();
-            rmax = rmax.max(r);
-            self.reaches.push(r);
+            self.reaches.push(reach[i].to_f64());
         }
         let nmem = self.reaches.len();
         if nmem == 0 {
@@ -169,7 +183,19 @@ impl<T: Real, const D: usize> NeighbourSearch<T, D> for CellGrid<T, D> {
             a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal)
         });
         let median = self.reaches[mid];
-        let mut cell = median.max(1e-300);
+        let rcap = BIG * median;
+        let in_grid = |i: usize| member[i] && reach[i].to_f64() <= rcap;
+        self.big.clear();
+        let mut rmax = 0.0f64;
+        for i in 0..n {
+            if in_grid(i) {
+                rmax = rmax.max(reach[i].to_f64());
+            } else if member[i] {
+                self.big.push(i as u32);
+            }
+        }
+        let ngrid = nmem - self.big.len();
+        let mut cell = (CELL * median).max(1e-300);
         let mut dims = [1usize; D];
         loop {
             let mut total = 1usize;
@@ -177,34 +203,26 @@ impl<T: Real, const D: usize> NeighbourSearch<T, D> for CellGrid<T, D> {
                 dims[k] = (((hi[k] - lo[k]) / cell).floor() as usize + 1).max(1);
                 total = total.saturating_mul(dims[k]);
             }
-            if total <= 4 * nmem + 64 {
+            if total <= 4 * ngrid + 64 {
                 break;
             }
             cell *= 1.5;
         }
         let g = Grid { lo, cell, dims };
         let ncell: usize = dims.iter().product();
-        // counting sort of the members by cell, particles ascending inside each cell
+        // counting sort of the grid members by cell, particles ascending inside each cell
         self.cell_of.clear();
         self.cell_of.resize(n, 0);
-        let cell_of = &mut self.cell_of;
-        crate::exec::for_each_mut(cell_of, |i, c| {
-            if member[i] {
+        crate::exec::for_each_mut(&mut self.cell_of, |i, c| {
+            if in_grid(i) {
                 *c = g.flat(&pos(i));
             }
         });
         self.cell_start.clear();
         self.cell_start.resize(ncell + 1, 0);
-        self.cell_rmax.clear();
-        self.cell_rmax.resize(ncell, 0.0);
         for i in 0..n {
-            if member[i] {
-                let c = self.cell_of[i];
-                self.cell_start[c + 1] += 1;
-                let r = reach[i].to_f64();
-                if r > self.cell_rmax[c] {
-                    self.cell_rmax[c] = r;
-                }
+            if in_grid(i) {
+                self.cell_start[self.cell_of[i] + 1] += 1;
             }
         }
         for c in 0..ncell {
@@ -213,13 +231,13 @@ impl<T: Real, const D: usize> NeighbourSearch<T, D> for CellGrid<T, D> {
         self.cursor.clear();
         self.cursor.extend_from_slice(&self.cell_start[..ncell]);
         self.sx.clear();
-        self.sx.resize(nmem, Vector::<T, D>::zeros());
+        self.sx.resize(ngrid, Vector::<T, D>::zeros());
         self.sr.clear();
-        self.sr.resize(nmem, T::zero());
+        self.sr.resize(ngrid, T::zero());
         self.sid.clear();
-        self.sid.resize(nmem, 0);
+        self.sid.resize(ngrid, 0);
         for i in 0..n {
-            if member[i] {
+            if in_grid(i) {
                 let c = self.cell_of[i];
                 let s = self.cursor[c];
                 self.cursor[c] += 1;
@@ -228,27 +246,17 @@ impl<T: Real, const D: usize> NeighbourSearch<T, D> for CellGrid<T, D> {
                 self.sid[s] = i as u32;
             }
         }
-        let (cell_start, cell_rmax) = (&self.cell_start, &self.cell_rmax);
-        let (sx, sr, sid) = (&self.sx, &self.sr, &self.sid);
+        let cell_start = &self.cell_start;
+        let (sx, sr, sid, big) = (&self.sx, &self.sr, &self.sid, &self.big);
         let g = &g;
         let half = T::lit(0.5);
         let visit = |i: usize, row: &mut Vec<u32>| {
             let p = pos(i);
             let xi = x[i];
             let ri = reach[i];
-            let rif = ri.to_f64();
-            let w = 0.5 * (rif + rmax) * (1.0 + MARGIN);
-            let a: [f64; D] = std::array::from_fn(|k| p[k] - w);
-            let b: [f64; D] = std::array::from_fn(|k| p[k] + w);
-            g.for_cells_idx(&a, &b, |c, idx| {
-                let (s0, s1) = (cell_start[c], cell_start[c + 1]);
-                if s0 == s1 {
-                    return;
-                }
-                let lim_c = 0.5 * (rif + cell_rmax[c]) * (1.0 + MARGIN);
-                if g.dist2(&p, idx) >= lim_c * lim_c {
-                    return;
-                }
+            let l = 0.5 * (ri.to_f64() + rmax) * (1.0 + MARGIN);
+            g.for_runs(&p, l, |c0, c1| {
+                let (s0, s1) = (cell_start[c0], cell_start[c1 + 1]);
                 let (cx, cr, cid) = (&sx[s0..s1], &sr[s0..s1], &sid[s0..s1]);
                 for ((xj, &rj), &j) in cx.iter().zip(cr).zip(cid) {
                     let lim = half * (ri + rj);
@@ -257,6 +265,13 @@ impl<T: Real, const D: usize> NeighbourSearch<T, D> for CellGrid<T, D> {
                     }
                 }
             });
+            for &j in big {
+                let ju = j as usize;
+                let lim = half * (ri + reach[ju]);
+                if (x[ju] - xi).norm_squared() < lim * lim && ju != i {
+                    row.push(j);
+                }
+            }
         };
         // one visit per query into its own reusable row buffer, then a prefix sum and copy
         let mut bufs = std::mem::take(&mut self.rows);
