@@ -27,10 +27,7 @@ pub fn tnt_cube_scaling(
 ) -> Result<Vec<ScalingRun>> {
     let mut runs = Vec::new();
     for charge in [343usize, 1331, 3375] {
-        let sets = vec![
-            format!("charge={charge}"),
-            "output.vtk=false".to_string(),
-        ];
+        let sets = vec![format!("charge={charge}"), "output.vtk=false".to_string()];
         let case =
             Case::from_str_with("tnt_cube.toml (built-in)", crate::DEFAULT_CASE_TEXT, &sets)?;
         for &t in threads {

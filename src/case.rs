@@ -544,8 +544,18 @@ impl Case {
             return bad("dimension", &self.dimension, "must be 1, 2 or 3");
         }
         const TOP: [&str; 12] = [
-            "version", "name", "dimension", "precision", "coupling", "time", "output", "sph",
-            "neighbour", "parallel", "material", "region",
+            "version",
+            "name",
+            "dimension",
+            "precision",
+            "coupling",
+            "time",
+            "output",
+            "sph",
+            "neighbour",
+            "parallel",
+            "material",
+            "region",
         ];
         for (short, full) in &self.aliases {
             if short.contains('.') || TOP.contains(&short.as_str()) || full.is_empty() {

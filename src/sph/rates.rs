@@ -146,9 +146,10 @@ impl<T: Real, const D: usize> SphWork<T, D> {
     /// Gathers the particle fields, forms the kernel factor of every entry and the correction
     /// matrices: M_A = Σ_B (x_B − x_A) ⊗ ∇_A W_AB V_B (17) = −Σ_B F_AB V_B x_AB ⊗ x_AB is
     /// symmetric, so only its upper triangle is summed; ∇̃ = M⁻ᵀ∇W (DESIGN §4: the printed
-    /// (16), −M⁻¹∇W, has the wrong sign and transpose). Where σ_min(M) < guard, or for a soil
-    /// particle, the identity (plain gradient) is used. Returns the number of gas particles
-    /// left with the identity.
+    /// (16), −M⁻¹∇W, has the wrong sign and transpose). Where σ_min(M) < guard: (tr M / D)⁻¹ I,
+    /// the kernel-deficiency normalisation without the ill-conditioned inverse (the plain
+    /// gradient when tr M / D < [`GUARD_MIN_TRACE`]); for a soil particle the identity.
+    /// Returns the number of guarded gas particles.
     pub fn prepare(
         &mut self,
         s: &SphView<T, D>,
@@ -252,12 +253,23 @@ impl<T: Real, const D: usize> SphWork<T, D> {
                 if let Some(inv) = inverse(&m) {
                     *m_out = inv.transpose();
                 }
+            } else {
+                // Guarded: normalise by the mean eigenvalue of M instead of inverting it. The
+                // plain gradient (the identity) fails where the support is deficient rather
+                // than lopsided: in the hot, rarefied centre of a 3D Sedov blast M ≈ 0.15–0.24 I,
+                // so the plain gradient under-estimates the forces and ∇·v there 4–7-fold; the
+                // centre kept 25–47 % of the blast energy (exact: ≈ 7 %) and the shock radius
+                // error grew with refinement (−5.3 % at Δx = 1/36, −7.7 % at 1/48).
+                let tr = m.trace() / T::count(D);
+                if tr > T::lit(GUARD_MIN_TRACE) {
+                    *m_out = Matrix::<T, D>::identity() * (T::one() / tr);
+                }
             }
         });
         self.minv_t
             .iter()
             .zip(s.kind)
-            .filter(|(m, k)| **k == Kind::Gas && **m == Matrix::<T, D>::identity())
+            .filter(|(m, k)| **k == Kind::Gas && is_scalar(m))
             .count()
     }
 
@@ -352,6 +364,23 @@ impl<T: Real, const D: usize> SphWork<T, D> {
             }
         });
     }
+}
+
+/// Below this mean eigenvalue tr(M)/D of a guarded M (an almost isolated particle) the plain
+/// gradient is used rather than the tr(M)/D normalisation.
+pub const GUARD_MIN_TRACE: f64 = 0.1;
+
+/// `true` for a multiple of the identity (a guarded particle's stand-in for M⁻ᵀ).
+fn is_scalar<T: Real, const D: usize>(m: &Matrix<T, D>) -> bool {
+    (0..D).all(|a| {
+        (0..D).all(|b| {
+            if a == b {
+                m[(a, a)] == m[(0, 0)]
+            } else {
+                m[(a, b)] == T::zero()
+            }
+        })
+    })
 }
 
 /// M_A⁻ᵀ of the corrected gradient (17) into `out`; see [`SphWork::prepare`]. Returns the

@@ -169,7 +169,12 @@ fn charge_alias_selects_the_tnt_charge_and_a_non_cube_count_is_rejected() {
     let text = format!(
         "{GOOD}[[region]]\nmaterial = \"gas\"\nshape = \"box\"\nparticles = 50\nspacing = 0.01\ncenter = [0.05, 0.05]\n"
     );
-    expect_error("particles_not_square", &text, &[], &["region[1].particles", "50", "perfect square"]);
+    expect_error(
+        "particles_not_square",
+        &text,
+        &[],
+        &["region[1].particles", "50", "perfect square"],
+    );
     let text = format!("{GOOD}[aliases]\n\"a.b\" = \"time.end\"\n");
     expect_error("alias_with_dot", &text, &[], &["aliases.a.b"]);
 }

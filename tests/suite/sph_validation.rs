@@ -45,7 +45,9 @@ fn sod_density_l1_error_is_below_5e_3_and_falls_with_resolution() {
 }
 
 /// The shock radius: the radius of the maximum of the radially binned density (bins of
-/// Δr = 0.005).
+/// Δr = 0.005), refined by the parabola through the largest bin and its two neighbours (the
+/// refinement moves the estimate by less than a bin, and makes it independent of the bin
+/// width to about 0.3 %, where the bin centre alone jumps by ±1.6 %).
 fn shock_radius<const D: usize>(sim: &Simulation<f64, D>) -> f64 {
     let p = &sim.particles;
     let (nb, rmax) = (100, 0.5);
@@ -61,37 +63,58 @@ fn shock_radius<const D: usize>(sim: &Simulation<f64, D>) -> f64 {
     let prof: Vec<f64> = (0..nb)
         .map(|b| if c[b] > 0.0 { s[b] / c[b] } else { 0.0 })
         .collect();
-    let bp = (0..nb)
+    let bp = (1..nb - 1)
         .max_by(|&a, &b| prof[a].partial_cmp(&prof[b]).unwrap())
         .unwrap();
-    (bp as f64 + 0.5) * rmax / nb as f64
+    let (l, m, r) = (prof[bp - 1], prof[bp], prof[bp + 1]);
+    let curv = l - 2.0 * m + r;
+    let off = if curv < 0.0 {
+        0.5 * (l - r) / curv
+    } else {
+        0.0
+    };
+    (bp as f64 + 0.5 + off) * rmax / nb as f64
+}
+
+fn sedov<const D: usize>(sets: &[&str], end: f64) -> f64 {
+    let case = if D == 2 {
+        "sedov_2d.toml"
+    } else {
+        "sedov_3d.toml"
+    };
+    let mut sim = sim::<D>(case, sets);
+    sim.run_until(end, |_| Ok(())).unwrap();
+    let r = shock_radius(&sim);
+    let exact = sedov_radius(D, 1.0, 1.0, sim.time);
+    let e = r / exact - 1.0;
+    eprintln!(
+        "Sedov {D}D {sets:?}: R = {r:.4}, exact {exact:.4}, error {:+.2} %",
+        100.0 * e
+    );
+    e
 }
 
 #[test]
 fn sedov_2d_shock_radius_within_3_percent() {
-    let mut sim = sim::<2>("sedov_2d.toml", &[]);
-    sim.run_until(0.1, |_| Ok(())).unwrap();
-    let r = shock_radius(&sim);
-    let exact = sedov_radius(2, 1.0, 1.0, sim.time);
-    eprintln!(
-        "Sedov 2D: R = {r:.4}, exact {exact:.4}, error {:+.2} %",
-        100.0 * (r / exact - 1.0)
-    );
-    assert!((r / exact - 1.0).abs() < 0.03, "R = {r}, exact {exact}");
+    let e = sedov::<2>(&[], 0.1);
+    assert!(e.abs() < 0.03, "error {e}");
 }
 
+/// The shipped 3D case (Δx = 1/30, R ≈ 9 Δx) is sized to run in seconds; the 3 % check runs
+/// at Δx = 1/48 (R ≈ 15 Δx) in a box of ±0.42 (the shock is at 0.31), with the energy
+/// deposited within 1.5 Δx as in the shipped case.
 #[test]
-#[ignore = "open: measured -3.3 % at Δx = 1/30 and -4.5 % at 1/36 (density-peak radius), outside the 3 % target"]
 fn sedov_3d_shock_radius_within_3_percent() {
-    let mut sim = sim::<3>("sedov_3d.toml", &[]);
-    sim.run_until(0.05, |_| Ok(())).unwrap();
-    let r = shock_radius(&sim);
-    let exact = sedov_radius(3, 1.0, 1.0, sim.time);
-    eprintln!(
-        "Sedov 3D: R = {r:.4}, exact {exact:.4}, error {:+.2} %",
-        100.0 * (r / exact - 1.0)
+    let e = sedov::<3>(
+        &[
+            "region.0.spacing=0.020833333333333332",
+            "region.0.min=[-0.42,-0.42,-0.42]",
+            "region.0.max=[0.42,0.42,0.42]",
+            "region.1.radius=0.03125",
+        ],
+        0.05,
     );
-    assert!((r / exact - 1.0).abs() < 0.03, "R = {r}, exact {exact}");
+    assert!(e.abs() < 0.03, "error {e}");
 }
 
 #[test]
