@@ -4,6 +4,7 @@
 //! ```sh
 //! RAYON_NUM_THREADS=1 cargo bench --bench kernels      # one thread
 //! RAYON_NUM_THREADS=2 cargo bench --bench kernels      # two threads
+//! cargo bench --features simd --bench kernels -- pd_update   # the SIMD levels too
 //! ```
 //!
 //! Each benchmark sets an items counter, so divan prints the throughput; the time per item
@@ -130,17 +131,25 @@ fn sph_rates<T: Real>(bencher: Bencher) {
 }
 
 /// Full PD update (bond failure, kinematics, Drucker–Prager, viscosity, PK1, force), per
-/// directed bond.
-#[divan::bench(types = [f32, f64], sample_count = 20, sample_size = 1)]
-fn pd_update<T: Real>(bencher: Bencher) {
+/// directed bond, at each SIMD level the CPU has (`scalar` only without the `simd` feature:
+/// the level is capped by `pdsph::simd::set_level`, process-wide, restored afterwards).
+#[divan::bench(types = [f32, f64], args = ["scalar", "avx2", "avx512"], sample_count = 20, sample_size = 1)]
+fn pd_update<T: Real>(bencher: Bencher, level: &str) {
+    use pdsph::simd::{detected, set_level, SimdLevel};
+    let level = SimdLevel::parse(level).unwrap();
+    if level > detected() || (level > SimdLevel::Scalar && !cfg!(feature = "simd")) {
+        return;
+    }
     let mut sim = tnt::<T>(3);
     let v = sim.particles.v.clone();
     let eta = sim.settings.sph.eta;
     let Simulation { pd, particles, .. } = &mut sim;
     let pd = pd.as_mut().unwrap();
+    set_level(level);
     bencher
         .counter(ItemsCount::new(pd.families.n_bonds()))
         .bench_local(|| pd.update(particles, &v, eta));
+    set_level(SimdLevel::Avx512);
 }
 
 /// One full coupled velocity–Verlet step, per particle.

@@ -47,6 +47,10 @@ enum Command {
         /// Continue a run from a checkpoint (give the same case and overrides).
         #[arg(long, value_name = "FILE")]
         restart: Option<PathBuf>,
+        /// Cap the SIMD level of the bond loops: scalar, avx2 or avx512 (default: the widest
+        /// the CPU supports; only with the `simd` feature, otherwise always scalar).
+        #[arg(long, value_name = "LEVEL")]
+        simd: Option<String>,
     },
     /// The scaling study: the TNT cube with the paper's three charges at each thread count;
     /// prints the Table 1 breakdown, Sp and Ep, writes DIR/scaling.csv and DIR/scaling.png.
@@ -62,6 +66,10 @@ enum Command {
         /// Where scaling.csv and scaling.png go.
         #[arg(long, default_value = "out/bench")]
         out: PathBuf,
+        /// Cap the SIMD level of the bond loops: scalar, avx2 or avx512 (default: the widest
+        /// the CPU supports; only with the `simd` feature, otherwise always scalar).
+        #[arg(long, value_name = "LEVEL")]
+        simd: Option<String>,
     },
     /// Render PNGs of the mid-plane cross-section coloured by |v| (like the paper's Fig. 8)
     /// from the frames of a finished run, into OUT_DIR/render/.
@@ -72,6 +80,29 @@ enum Command {
         #[arg(long, value_delimiter = ',')]
         times: Vec<f64>,
     },
+}
+
+/// Applies `--simd LEVEL` (a cap on the SIMD level of the bond loops) and logs the level in
+/// force; `false` (after an error message) for an unknown level.
+fn set_simd(level: Option<&str>) -> bool {
+    if let Some(s) = level {
+        match pdsph::simd::SimdLevel::parse(s) {
+            Some(l) => pdsph::simd::set_level(l),
+            None => {
+                eprintln!("error: --simd {s:?}: must be \"scalar\", \"avx2\" or \"avx512\"");
+                return false;
+            }
+        }
+        if !cfg!(feature = "simd") {
+            log::warn!("--simd {s}: this build has no SIMD paths (feature `simd`); running scalar");
+        }
+    }
+    log::debug!(
+        "SIMD level: {} (CPU: {})",
+        pdsph::simd::active().name(),
+        pdsph::simd::detected().name()
+    );
+    true
 }
 
 fn main() -> ExitCode {
@@ -90,6 +121,7 @@ fn main() -> ExitCode {
         serial: false,
         checkpoint_every: None,
         restart: None,
+        simd: None,
     });
     match cmd {
         Command::Bench {
@@ -97,7 +129,11 @@ fn main() -> ExitCode {
             threads,
             steps,
             out,
+            simd,
         } => {
+            if !set_simd(simd.as_deref()) {
+                return ExitCode::from(2);
+            }
             if what != "tnt-cube" {
                 eprintln!("error: bench {what:?}: the known study is \"tnt-cube\"");
                 return ExitCode::from(2);
@@ -207,7 +243,11 @@ fn main() -> ExitCode {
             serial,
             checkpoint_every,
             restart,
+            simd,
         } => {
+            if !set_simd(simd.as_deref()) {
+                return ExitCode::from(2);
+            }
             pdsph::exec::set_serial(serial);
             if let Some(s) = schedule {
                 match s.as_str() {

@@ -2,10 +2,12 @@
 //!
 //! - [`kinematics`](mod@kinematics): shape tensor (5), deformation gradient (8)–(9), Hughes–Winget midpoint
 //!   kinematics (42)–(47), free-particle detection;
-//! - [`force`]: the force gather (10)/(25), zero-energy-mode stabilisation, bond failure.
+//! - [`force`]: the force gather (10)/(25), zero-energy-mode stabilisation, bond failure;
+//! - [`bondloop`]: the packed (and SIMD) bond loops of the solver's update.
 //!
 //! Families (bonds) live in [`crate::bonds`].
 
+pub mod bondloop;
 pub mod force;
 pub mod kinematics;
 pub mod solver;

@@ -10,10 +10,10 @@ use crate::material::{
     SoilState,
 };
 use crate::particles::{Kind, Particles};
+use crate::pd::bondloop::{force_row, kin_row, Geo, GeoEntry, Rec, Rows};
 use crate::pd::{
-    bond_overstretched, critical_stretch_from_energy_release, kinematics_from_sums,
-    pd_accelerations, pd_accelerations_stabilised, shape_of, stabilisation_coefficient, ShapeState,
-    Stabilisation,
+    critical_stretch_from_energy_release, kinematics_from_sums, pd_accelerations_stabilised,
+    shape_of, stabilisation_coefficient, ShapeState, Stabilisation,
 };
 use crate::real::Real;
 use crate::soil::SoilMaterial;
@@ -77,7 +77,10 @@ pub struct PdState<T: Real, const D: usize> {
     pub centroid0: [f64; 3],
     fs: Vec<Matrix<T, D>>,
     fcur: Vec<Matrix<T, D>>,
-    du: Vec<Vector<T, D>>,
+    /// Per-particle records of the bond loops (kinematics, then force; see `bondloop`).
+    rec: Vec<Rec<T>>,
+    /// The bond loops' form of the families' geometry table (rebuilt each update).
+    geo: Vec<GeoEntry<T>>,
     any_stab: bool,
 }
 
@@ -248,9 +251,10 @@ impl<T: Real, const D: usize> PdState<T, D> {
             broken: 0,
             acc: vec![Vector::<T, D>::zeros(); n],
             centroid0: c,
-            fs: vec![Matrix::<T, D>::identity(); n],
-            fcur: vec![Matrix::<T, D>::identity(); n],
-            du: vec![Vector::<T, D>::zeros(); n],
+            fs: Vec::new(),
+            fcur: Vec::new(),
+            rec: vec![Rec::default(); n],
+            geo: Vec::new(),
             any_stab,
         }
     }
@@ -264,12 +268,17 @@ impl<T: Real, const D: usize> PdState<T, D> {
         // configuration (the bitwise-symmetric test, so A→B and B→A break together), the
         // kinematic bond sums over the remaining bonds, K⁻¹ again when a bond of this particle
         // broke, then kinematics, stress, viscosity and P K⁻¹.
+        //
+        // The bond loops are the packed ones of `bondloop` at the SIMD level in force: one
+        // record (u, v, Δu, s_c(2 + s_c)) per particle, one geometry entry per distinct bond.
+        let level = crate::simd::active();
         let u = &p.u;
         {
-            let up = &self.u_prev;
-            exec::for_each_mut(&mut self.du, |i, d| *d = u[i] - up[i]);
+            let (up, cs) = (&self.u_prev, &self.critical_stretch);
+            exec::for_each_mut(&mut self.rec, |i, r| {
+                *r = Rec::kin(&u[i], &v[i], &(u[i] - up[i]), cs[i]);
+            });
         }
-        let du = &self.du;
         let crate::bonds::Families {
             offsets,
             neighbour,
@@ -282,6 +291,22 @@ impl<T: Real, const D: usize> PdState<T, D> {
         } = &mut self.families;
         let (offsets, neighbour, xi, weight) = (&*offsets, &*neighbour, &*xi, &*weight);
         let (geo_table, geo) = (&*geo_table, &*geo);
+        self.geo.clear();
+        self.geo
+            .extend(geo_table.iter().map(|(x, w)| GeoEntry::new(x, *w)));
+        let geo_src = if geo.is_empty() {
+            Geo::PerBond { xi, weight }
+        } else {
+            Geo::Table {
+                table: &self.geo,
+                id: geo,
+            }
+        };
+        let rows = Rows {
+            offsets,
+            neighbour,
+            rec: &self.rec,
+        };
         // (ξ, ω V_B) of a bond, as `Families::xw`
         let xw = |b: usize| {
             if geo.is_empty() {
@@ -299,14 +324,12 @@ impl<T: Real, const D: usize> PdState<T, D> {
         } = &mut self.shape;
         let (lam0, thr) = (&*lambda_min_intact, *free_threshold);
         let free = exec::as_atomic(free);
-        let cs = &self.critical_stretch;
         let member = &self.member;
         let family_member = &self.family_member;
         let gas_p = &p.p;
         let (models, visc) = (&self.models, &self.viscosity);
         let (mat, rho0, vol0, spacing) = (&p.material, &p.rho0, &p.volume0, &p.spacing);
         let half = T::lit(0.5);
-        let two = T::lit(2.0);
         exec::for_each_mut3(&mut self.point, &mut self.state, k_inv, |i, pt, st, ki| {
             pt.work = 0.0;
             pt.viscous = 0.0;
@@ -315,33 +338,9 @@ impl<T: Real, const D: usize> PdState<T, D> {
                 return;
             }
             let (lo, hi) = (offsets[i], offsets[i + 1]);
-            let (u1a, dua, va, sca) = (u[i], du[i], v[i], cs[i]);
-            let mut a1 = Matrix::<T, D>::zeros(); // Σ w (u1_B − u1_A)⊗ξ
-            let mut ad = Matrix::<T, D>::zeros(); // Σ w (Δu_B − Δu_A)⊗ξ
-            let mut av = Matrix::<T, D>::zeros(); // Σ w (v_B − v_A)⊗ξ
-            let mut newly = 0u32;
-            let mut broke = false;
-            for b in lo..hi {
-                if flags[b].load(Ordering::Relaxed) {
-                    continue;
-                }
-                let j = neighbour[b] as usize;
-                let (x, w) = xw(b);
-                let d1 = u[j] - u1a;
-                let sc = sca.min(cs[j]);
-                let num = d1.dot(&(x * two + d1));
-                if num > sc * (two + sc) * x.norm_squared() {
-                    debug_assert!(bond_overstretched(&x, &d1, sc));
-                    flags[b].store(true, Ordering::Relaxed);
-                    broke = true;
-                    newly += (i < j) as u32;
-                    continue;
-                }
-                let wxi = (x * w).transpose();
-                a1 += d1 * wxi;
-                ad += (du[j] - dua) * wxi;
-                av += (v[j] - va) * wxi;
-            }
+            let sums = kin_row::<T, D>(level, &rows, &geo_src, flags, i);
+            let (a1, ad, av) = (sums.a1, sums.ad, sums.av);
+            let (newly, broke) = (sums.newly, sums.broke);
             pt.newly = newly;
             if broke {
                 // K over the remaining bonds (this particle's flags only: written above)
@@ -442,10 +441,11 @@ impl<T: Real, const D: usize> PdState<T, D> {
                     .unwrap_or(T::zero());
             }
         });
-        // PD accelerations
-        let pk_inv = &mut self.fs;
-        exec::for_each_mut(pk_inv, |i, m| *m = point[i].pk_inv);
+        // PD accelerations (Eq. (25))
         if self.any_stab {
+            self.fs.resize(p.len(), Matrix::<T, D>::zeros());
+            self.fcur.resize(p.len(), Matrix::<T, D>::identity());
+            exec::for_each_mut(&mut self.fs, |i, m| *m = point[i].pk_inv);
             exec::for_each_mut(&mut self.fcur, |i, m| *m = point[i].f);
             let stab = Stabilisation {
                 u: &p.u,
@@ -454,14 +454,40 @@ impl<T: Real, const D: usize> PdState<T, D> {
             };
             pd_accelerations_stabilised(
                 &self.families,
-                pk_inv,
+                &self.fs,
                 &stab,
                 &p.rho0,
                 &self.member,
                 &mut self.acc,
             );
         } else {
-            pd_accelerations(&self.families, pk_inv, &p.rho0, &self.member, &mut self.acc);
+            exec::for_each_mut(&mut self.rec, |i, r| *r = Rec::force(&point[i].pk_inv));
+            let fam = &self.families;
+            let geo_src = if fam.geo.is_empty() {
+                Geo::PerBond {
+                    xi: &fam.xi,
+                    weight: &fam.weight,
+                }
+            } else {
+                Geo::Table {
+                    table: &self.geo,
+                    id: &fam.geo,
+                }
+            };
+            let rows = Rows {
+                offsets: &fam.offsets,
+                neighbour: &fam.neighbour,
+                rec: &self.rec,
+            };
+            let (member, rho0, broken) = (&self.member, &p.rho0, &fam.broken);
+            exec::for_each_mut(&mut self.acc, |i, a| {
+                *a = if member[i] {
+                    let (s_wxi, s_b) = force_row::<T, D>(level, &rows, &geo_src, broken, i);
+                    (point[i].pk_inv * s_wxi + s_b) / rho0[i]
+                } else {
+                    Vector::zeros()
+                };
+            });
         }
     }
 
