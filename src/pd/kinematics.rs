@@ -12,7 +12,7 @@
 //! [`ShapeState::compute_shape`] after bonds break.
 
 use crate::bonds::Families;
-use crate::exec::{for_each_mut, for_each_mut2, sum_ordered};
+use crate::exec::{for_each_mut, for_each_mut2, for_each_mut3, sum_ordered};
 use crate::linalg::{inverse, sym_min_eigenvalue, Matrix, Vector};
 use crate::real::Real;
 
@@ -27,16 +27,6 @@ pub fn shape_tensor<T: Real, const D: usize>(fam: &Families<T, D>, i: usize) -> 
         if fam.broken[b] {
             continue;
         }
-        let (xi, w) = fam.xw(b);
-        k += (xi * w) * xi.transpose();
-    }
-    k
-}
-
-/// Shape tensor of the intact (initial) family, ignoring the broken flags.
-fn shape_tensor_intact<T: Real, const D: usize>(fam: &Families<T, D>, i: usize) -> Matrix<T, D> {
-    let mut k = Matrix::<T, D>::zeros();
-    for b in fam.bonds(i) {
         let (xi, w) = fam.xw(b);
         k += (xi * w) * xi.transpose();
     }
@@ -188,8 +178,21 @@ pub fn shape_of<T: Real, const D: usize>(
     lambda_min_intact: T,
     threshold: T,
 ) -> (Matrix<T, D>, bool) {
-    let sing = T::EPSILON.sqrt();
     let (inv, lam) = shape_inverse(k);
+    shape_of_inverse(k, inv, lam, intact, lambda_min_intact, threshold)
+}
+
+/// [`shape_of`] with K⁻¹ and λ_min(K) already computed by [`shape_inverse`].
+#[inline]
+fn shape_of_inverse<T: Real, const D: usize>(
+    k: &Matrix<T, D>,
+    inv: Option<Matrix<T, D>>,
+    lam: T,
+    intact: usize,
+    lambda_min_intact: T,
+    threshold: T,
+) -> (Matrix<T, D>, bool) {
+    let sing = T::EPSILON.sqrt();
     let scale = k.trace() / T::lit(D as f64);
     let ok = intact >= D && lam > sing * scale && lam >= threshold * lambda_min_intact;
     match inv {
@@ -213,25 +216,43 @@ pub struct ShapeState<T: Real, const D: usize> {
 }
 
 impl<T: Real, const D: usize> ShapeState<T, D> {
-    /// Set-up: intact λ_min(K) of every member, then [`Self::compute_shape`] with the default
-    /// threshold.
+    /// Set-up: intact λ_min(K) of every member, then K⁻¹ and the free flags by the rule of
+    /// [`Self::compute_shape`] with the default threshold. The intact K (Eq. (5)) comes from
+    /// [`Families::intact_shape_tensors`] (the geometry table's terms); a row without broken
+    /// bonds reuses it and its inverse (bitwise what `compute_shape` would give), a row with
+    /// broken bonds (a restart) sums its unbroken bonds.
     pub fn new(fam: &Families<T, D>, member: &[bool]) -> Self {
         let n = fam.len();
         assert_eq!(member.len(), n);
+        let k0 = fam.intact_shape_tensors(member);
+        let thr = T::lit(FREE_THRESHOLD);
         let mut lambda_min_intact = vec![T::zero(); n];
-        for_each_mut(&mut lambda_min_intact, |i, l| {
-            if member[i] {
-                *l = shape_inverse(&shape_tensor_intact(fam, i)).1;
-            }
-        });
-        let mut s = ShapeState {
-            k_inv: vec![Matrix::zeros(); n],
+        let mut k_inv = vec![Matrix::zeros(); n];
+        let mut free = vec![false; n];
+        for_each_mut3(
+            &mut lambda_min_intact,
+            &mut k_inv,
+            &mut free,
+            |i, l, ki, fr| {
+                if !member[i] {
+                    return;
+                }
+                let (inv, lam) = shape_inverse(&k0[i]);
+                *l = lam;
+                let intact = fam.intact_count(i);
+                (*ki, *fr) = if intact == fam.bonds(i).len() {
+                    shape_of_inverse(&k0[i], inv, lam, intact, lam, thr)
+                } else {
+                    shape_of(&shape_tensor(fam, i), intact, lam, thr)
+                };
+            },
+        );
+        ShapeState {
+            k_inv,
             lambda_min_intact,
-            free: vec![false; n],
-            free_threshold: T::lit(FREE_THRESHOLD),
-        };
-        s.compute_shape(fam, member);
-        s
+            free,
+            free_threshold: thr,
+        }
     }
 
     /// Recomputes K⁻¹ over the unbroken bonds (at set-up and after bonds break) and the free
