@@ -176,6 +176,10 @@ pub struct NeighbourControl {
     /// Verlet skin as a fraction of each particle's initial h (0: rebuild every step).
     #[serde(default)]
     pub skin: f64,
+    /// Storage order of the particles after set-up: `"morton"` (default, along a Morton
+    /// curve of X, so that neighbours sit close in memory) or `"none"` (generation order).
+    #[serde(default)]
+    pub reorder: crate::particles::Reorder,
 }
 
 fn default_method() -> SearchMethod {
@@ -187,6 +191,7 @@ impl Default for NeighbourControl {
         Self {
             method: SearchMethod::Grid,
             skin: 0.0,
+            reorder: crate::particles::Reorder::default(),
         }
     }
 }

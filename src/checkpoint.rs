@@ -266,7 +266,13 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         self.dt = T::lit(r.f64()?);
         let p = &mut self.particles;
         for i in 0..n {
-            p.id[i] = r.u64()? as u32;
+            let id = r.u64()? as u32;
+            if id != p.id[i] {
+                return Err(bad(format!(
+                    "particle {i} has id {id} in the checkpoint but {} in the case (a different particle order: was it written with another `neighbour.reorder`?)",
+                    p.id[i]
+                )));
+            }
             p.kind[i] = if r.u64()? == 0 { Kind::Gas } else { Kind::Soil };
             p.material[i] = r.u64()? as u16;
         }

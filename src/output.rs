@@ -191,11 +191,14 @@ impl OutputDir {
 
 /// Writes one row per particle: `id,kind,x,y,z,vx,vy,vz,rho,p,e,h` followed by the soil
 /// columns `ux,uy,uz,damage,sxx,syy,szz,sxy,syz,sxz` (unused dimensions written as 0).
+/// Rows are sorted by id (generation order), whatever the storage order of the run.
 pub fn write_final_csv<T: Real, const D: usize>(sim: &Simulation<T, D>, path: &Path) -> Result<()> {
     let p = &sim.particles;
+    let mut rows: Vec<usize> = (0..p.len()).collect();
+    rows.sort_unstable_by_key(|&i| p.id[i]);
     io::write_atomic(path, |w| {
         writeln!(w, "id,kind,x,y,z,vx,vy,vz,rho,p,e,h,ux,uy,uz,damage,sxx,syy,szz,sxy,syz,sxz")?;
-        for i in 0..p.len() {
+        for &i in &rows {
             let x = pad3(&p.x(i));
             let v = pad3(&p.v[i]);
             let u = pad3(&p.u[i]);

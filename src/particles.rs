@@ -23,6 +23,17 @@ impl Kind {
     }
 }
 
+/// The storage order of the particles after set-up (`[neighbour] reorder`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Reorder {
+    /// Along a Morton curve of the reference positions ([`Particles::morton_order`]).
+    #[default]
+    Morton,
+    /// Generation order (the ids).
+    None,
+}
+
 /// The particle state of a run: reference configuration, motion and the SPH fields.
 #[derive(Clone, Debug, Default)]
 pub struct Particles<T: Real, const D: usize> {
@@ -133,10 +144,107 @@ impl<T: Real, const D: usize> Particles<T, D> {
         filt(&mut self.spacing, keep);
     }
 
+    /// Reorders the storage: the particle at new position `i` is the old `perm[i]` (ids move
+    /// with their particles). `perm` must be a permutation of `0..len()`.
+    pub fn permute(&mut self, perm: &[usize]) {
+        assert_eq!(perm.len(), self.len());
+        fn take<X: Clone>(v: &mut Vec<X>, perm: &[usize]) {
+            *v = perm.iter().map(|&i| v[i].clone()).collect();
+        }
+        take(&mut self.id, perm);
+        take(&mut self.kind, perm);
+        take(&mut self.material, perm);
+        take(&mut self.x0, perm);
+        take(&mut self.u, perm);
+        take(&mut self.v, perm);
+        take(&mut self.volume0, perm);
+        take(&mut self.rho0, perm);
+        take(&mut self.mass, perm);
+        take(&mut self.rho, perm);
+        take(&mut self.e, perm);
+        take(&mut self.p, perm);
+        take(&mut self.c, perm);
+        take(&mut self.h, perm);
+        take(&mut self.spacing, perm);
+    }
+
+    /// The storage order along a Morton (Z-order) curve of the reference positions: X is
+    /// quantised on a grid of the smallest lattice spacing (coarser if the extent needs more
+    /// than the 64/D bits of a coordinate) and the coordinates' bits are interleaved; ties
+    /// keep the storage order. Neighbours in space then sit close in memory.
+    pub fn morton_order(&self) -> Vec<usize> {
+        let n = self.len();
+        let bits = (64 / D.max(1)).min(32) as u32;
+        let mut lo = [f64::INFINITY; D];
+        let mut hi = [f64::NEG_INFINITY; D];
+        for x in &self.x0 {
+            for k in 0..D {
+                lo[k] = lo[k].min(x[k].to_f64());
+                hi[k] = hi[k].max(x[k].to_f64());
+            }
+        }
+        let extent = (0..D).map(|k| hi[k] - lo[k]).fold(0.0_f64, f64::max);
+        let dx = self
+            .spacing
+            .iter()
+            .map(|s| s.to_f64())
+            .filter(|s| *s > 0.0)
+            .fold(f64::INFINITY, f64::min);
+        let max_q = ((1u64 << bits) - 1) as f64;
+        let cell = dx.max(extent / max_q);
+        if n < 2 || !(cell > 0.0 && cell.is_finite()) {
+            return (0..n).collect();
+        }
+        let code = |x: &Vector<T, D>| -> u64 {
+            let mut c = 0u64;
+            let q: [u64; D] = std::array::from_fn(|k| {
+                // round to the nearest grid point: lattice points land exactly on one
+                (((x[k].to_f64() - lo[k]) / cell).round()).clamp(0.0, max_q) as u64
+            });
+            for b in 0..bits {
+                for (k, qk) in q.iter().enumerate() {
+                    c |= ((qk >> b) & 1) << (b as usize * D + k);
+                }
+            }
+            c
+        };
+        let mut keyed: Vec<(u64, usize)> = self.x0.iter().map(code).zip(0..n).collect();
+        keyed.sort_unstable();
+        keyed.into_iter().map(|(_, i)| i).collect()
+    }
+
     /// Renumbers ids 0..n in storage order.
     pub fn renumber(&mut self) {
         for (i, id) in self.id.iter_mut().enumerate() {
             *id = i as u32;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn morton_order_is_a_z_curve_and_permute_keeps_ids() {
+        let mut p = Particles::<f64, 2>::default();
+        for j in 0..4 {
+            for i in 0..4 {
+                let x = Vector::<f64, 2>::new(i as f64 * 0.1, j as f64 * 0.1);
+                p.push(Kind::Soil, 0, x, 0.01, 1.0, 0.1, x, 0.0);
+            }
+        }
+        let perm = p.morton_order();
+        // the Z pattern of a 4 × 4 block (x fastest in the generation order)
+        assert_eq!(
+            perm,
+            vec![0, 1, 4, 5, 2, 3, 6, 7, 8, 9, 12, 13, 10, 11, 14, 15]
+        );
+        p.permute(&perm);
+        for (k, &i) in perm.iter().enumerate() {
+            assert_eq!(p.id[k] as usize, i);
+            assert_eq!(p.v[k], p.x0[k]);
+            assert_eq!(p.x0[k][0], (i % 4) as f64 * 0.1);
         }
     }
 }

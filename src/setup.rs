@@ -355,6 +355,13 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             });
         }
         p.renumber();
+        // ids are the generation order; the storage order follows a space-filling curve so
+        // that family and neighbour rows touch nearby memory (before families and lists are
+        // built)
+        if case.neighbour.reorder == crate::particles::Reorder::Morton {
+            let perm = p.morton_order();
+            p.permute(&perm);
+        }
         let s = &case.sph;
         let settings = Settings {
             dt: T::lit(case.time.dt),

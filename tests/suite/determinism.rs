@@ -38,3 +38,52 @@ pub fn check_deterministic(case: &str, sets: &[&str]) {
 fn sph_gas_ball_is_bitwise_identical_serial_1_2_3_threads() {
     check_deterministic("cases/gas_ball_3d.toml", &["time.end=1e-6"]);
 }
+
+/// The Morton storage order (`neighbour.reorder`, the default) changes only the order of
+/// floating-point sums: the `--final-csv` rows (sorted by id) match the generation order's
+/// to round-off, column by column.
+fn check_reorder_matches_generation_order(case: &str, end: &str) {
+    let parse = |b: Vec<u8>| -> Vec<Vec<f64>> {
+        String::from_utf8(b)
+            .unwrap()
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').map(|v| v.parse::<f64>().unwrap()).collect())
+            .collect()
+    };
+    let t = format!("time.end={end}");
+    let morton = parse(final_csv(case, &["--set", &t], "morton"));
+    let none = parse(final_csv(
+        case,
+        &["--set", &t, "--set", "neighbour.reorder=\"none\""],
+        "none",
+    ));
+    assert_eq!(morton.len(), none.len());
+    assert!(morton.len() > 10);
+    let cols = morton[0].len();
+    for c in 0..cols {
+        let scale = none.iter().map(|r| r[c].abs()).fold(0.0, f64::max);
+        for (i, (a, b)) in morton.iter().zip(&none).enumerate() {
+            if c < 2 {
+                assert_eq!(a[c], b[c], "row {i}: id and kind");
+            } else {
+                assert!(
+                    (a[c] - b[c]).abs() <= 1e-8 * scale,
+                    "row {i} column {c}: {} vs {}",
+                    a[c],
+                    b[c]
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn morton_order_matches_generation_order_gas_ball() {
+    check_reorder_matches_generation_order("cases/gas_ball_3d.toml", "1e-6");
+}
+
+#[test]
+fn morton_order_matches_generation_order_pd_wave_bar() {
+    check_reorder_matches_generation_order("cases/pd_wave_bar_3d.toml", "2e-6");
+}

@@ -584,8 +584,9 @@ fn final_csv_soil_columns_match_the_particle_state() {
     let (mut rows, mut damaged) = (0, 0);
     for line in lines {
         let f: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
-        let i = f[col("id")] as usize;
-        assert_eq!(p.id[i] as usize, i);
+        // the storage slot of this id (storage follows a Morton curve, ids are generation order)
+        let id = f[col("id")] as u32;
+        let i = p.id.iter().position(|&d| d == id).unwrap();
         let u = pad3(&p.u[i]);
         let (dmg, s) = sim.soil_state_of(i);
         let want = [u[0], u[1], u[2], dmg, s[0], s[1], s[2], s[3], s[4], s[5]];

@@ -222,6 +222,8 @@ fn a_killed_run_leaves_only_complete_files() {
 }
 
 fn expect_unstable(mut sim: Simulation<f64, 3>, what: &str) {
+    // the callers corrupt storage slot 7; the diagnostic names its id
+    let id = sim.particles.id[7];
     let mut err = None;
     for _ in 0..5 {
         if let Err(e) = sim.step() {
@@ -232,7 +234,10 @@ fn expect_unstable(mut sim: Simulation<f64, 3>, what: &str) {
     match err {
         Some(Error::Unstable(m)) => {
             assert!(m.contains(what), "{m}");
-            assert!(m.contains("step 1") && m.contains("particle 7"), "{m}");
+            assert!(
+                m.contains("step 1") && m.contains(&format!("particle {id} ")),
+                "{m}"
+            );
         }
         other => panic!("expected an instability diagnostic, got {other:?}"),
     }
