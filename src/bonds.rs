@@ -8,7 +8,7 @@
 //! Bonds of particle `i` occupy the slots `offsets[i]..offsets[i + 1]` of every per-bond array;
 //! within a family the neighbours are sorted by index, so the layout is deterministic.
 
-use crate::exec::for_each_mut;
+use crate::exec::{for_each_mut, for_each_task_mut};
 use crate::linalg::{Matrix, Vector};
 use crate::real::Real;
 use rstar::primitives::{GeomWithData, Rectangle};
@@ -379,7 +379,7 @@ pub fn build_families<T: Real, const D: usize>(
         // Pass 1: one envelope query per cell, exact filtering per member.
         groups_out = (0..ranges.len()).map(|_| GroupOut::default()).collect();
         let (tree, pts, h, order, ranges, bbox) = (&tree, &pts, &h, &order, &ranges, &bbox);
-        for_each_mut(&mut groups_out, |g, out| {
+        for_each_task_mut(&mut groups_out, |g, out| {
             let ids = &order[ranges[g].0..ranges[g].1];
             let (blo, bhi) = bbox[g];
             let rq = ids
@@ -691,7 +691,7 @@ fn geo_table<T: Real, const D: usize>(
             values: Vec::new(),
         })
         .collect();
-    for_each_mut(&mut blocks, |c, blk| {
+    for_each_task_mut(&mut blocks, |c, blk| {
         let mut ids = KeyIds::new();
         let (a0, a1) = (c * GEO_BLOCK, ((c + 1) * GEO_BLOCK).min(n));
         let base = offsets[a0];
@@ -736,7 +736,7 @@ fn geo_table<T: Real, const D: usize>(
         maps.push(map);
     }
     let maps = &maps;
-    for_each_mut(&mut blocks, |c, blk| {
+    for_each_task_mut(&mut blocks, |c, blk| {
         let map = &maps[c];
         for g in blk.geo.iter_mut() {
             *g = map[*g as usize];

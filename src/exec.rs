@@ -101,6 +101,29 @@ where
     }
 }
 
+/// Runs `f(i, &mut out[i])` for every `i` with each element its own task: for loops over a
+/// few coarse work items (blocks of particles, cells), where the per-particle chunking of
+/// [`for_each_mut`] would put them all in one chunk. Each task writes only its own element, so
+/// the result does not depend on the thread count.
+pub fn for_each_task_mut<O, F>(out: &mut [O], f: F)
+where
+    O: Send,
+    F: Fn(usize, &mut O) + Sync + Send,
+{
+    #[cfg(feature = "rayon")]
+    if !serial() {
+        use rayon::prelude::*;
+        out.par_iter_mut()
+            .with_max_len(1)
+            .enumerate()
+            .for_each(|(i, o)| f(i, o));
+        return;
+    }
+    for (i, o) in out.iter_mut().enumerate() {
+        f(i, o);
+    }
+}
+
 /// Runs `f(i, &mut a[i], &mut b[i])` for every `i` (two output arrays of equal length).
 pub fn for_each_mut2<A, B, F>(a: &mut [A], b: &mut [B], f: F)
 where
