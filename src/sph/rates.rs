@@ -124,6 +124,8 @@ pub struct SphWork<T: Real, const D: usize> {
     nbr: Vec<u32>,
     /// Number of entries of each row inside the support (a Verlet skin lists more).
     live: Vec<u32>,
+    /// `true` for a gas particle whose M was not inverted (σ_min(M) < guard).
+    guarded: Vec<bool>,
     /// Position and smoothing length (the support test reads only these).
     xh: Vec<(Vector<T, D>, T)>,
     part: Vec<Packed<T, D>>,
@@ -136,6 +138,7 @@ impl<T: Real, const D: usize> Default for SphWork<T, D> {
             fac: Vec::new(),
             nbr: Vec::new(),
             live: Vec::new(),
+            guarded: Vec::new(),
             xh: Vec::new(),
             part: Vec::new(),
         }
@@ -183,6 +186,7 @@ impl<T: Real, const D: usize> SphWork<T, D> {
         crate::exec::for_each_mut(&mut self.xh, |i, o| *o = (s.x[i], s.h[i]));
         self.minv_t.resize(n, Matrix::<T, D>::identity());
         self.live.resize(n, 0);
+        self.guarded.resize(n, false);
         self.fac.resize(list.len(), T::zero());
         self.nbr.resize(list.len(), 0);
         let (part, xh) = (&self.part, &self.xh);
@@ -190,9 +194,11 @@ impl<T: Real, const D: usize> SphWork<T, D> {
         let nbr = RowsPtr(self.nbr.as_mut_ptr());
         let (fac, nbr) = (&fac, &nbr);
         let two = T::lit(2.0);
-        crate::exec::for_each_mut2(&mut self.minv_t, &mut self.live, |i, m_out, live| {
+        let lists = (&mut self.minv_t, &mut self.live, &mut self.guarded);
+        crate::exec::for_each_mut3(lists.0, lists.1, lists.2, |i, m_out, live, guarded| {
             *m_out = Matrix::<T, D>::identity();
             *live = 0;
+            *guarded = false;
             let (a, b) = (list.offsets[i], list.offsets[i + 1]);
             if a == b {
                 return;
@@ -254,6 +260,7 @@ impl<T: Real, const D: usize> SphWork<T, D> {
                     *m_out = inv.transpose();
                 }
             } else {
+                *guarded = true;
                 // Guarded: normalise by the mean eigenvalue of M instead of inverting it. The
                 // plain gradient (the identity) fails where the support is deficient rather
                 // than lopsided: in the hot, rarefied centre of a 3D Sedov blast M ≈ 0.15–0.24 I,
@@ -266,11 +273,7 @@ impl<T: Real, const D: usize> SphWork<T, D> {
                 }
             }
         });
-        self.minv_t
-            .iter()
-            .zip(s.kind)
-            .filter(|(m, k)| **k == Kind::Gas && is_scalar(m))
-            .count()
+        self.guarded.iter().filter(|&&g| g).count()
     }
 
     /// The SPH rates of every particle with a row in `list` (the list and fields given to
@@ -369,19 +372,6 @@ impl<T: Real, const D: usize> SphWork<T, D> {
 /// Below this mean eigenvalue tr(M)/D of a guarded M (an almost isolated particle) the plain
 /// gradient is used rather than the tr(M)/D normalisation.
 pub const GUARD_MIN_TRACE: f64 = 0.1;
-
-/// `true` for a multiple of the identity (a guarded particle's stand-in for M⁻ᵀ).
-fn is_scalar<T: Real, const D: usize>(m: &Matrix<T, D>) -> bool {
-    (0..D).all(|a| {
-        (0..D).all(|b| {
-            if a == b {
-                m[(a, a)] == m[(0, 0)]
-            } else {
-                m[(a, b)] == T::zero()
-            }
-        })
-    })
-}
 
 /// M_A⁻ᵀ of the corrected gradient (17) into `out`; see [`SphWork::prepare`]. Returns the
 /// number of guarded gas particles. A convenience that allocates its work buffers: the

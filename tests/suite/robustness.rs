@@ -5,59 +5,46 @@ use pdsph::io::read_vtu;
 use pdsph::{Error, Simulation};
 use std::process::Command;
 
+/// `a` followed by `b` (command-line arguments).
+fn cat<'a>(a: &[&'a str], b: &[&'a str]) -> Vec<&'a str> {
+    a.iter().chain(b).copied().collect()
+}
+
 fn restart_is_bitwise(case: &str, end: &str, split: u64) {
     let dir = scratch(&format!("restart-{}", case.replace('/', "_")));
     let full = dir.join("full");
     let part = dir.join("part");
     let set_end = format!("time.end={end}");
+    let base = [case, "--set", &set_end, "--set", "output.interval=5e-7"];
+    let (full_csv, part_csv) = (dir.join("full.csv"), dir.join("part.csv"));
     let o = run_cli(
-        &[
-            case,
-            "--set",
-            &set_end,
-            "--set",
-            "output.interval=5e-7",
-            "--final-csv",
-            dir.join("full.csv").to_str().unwrap(),
-        ],
+        &cat(&base, &["--final-csv", full_csv.to_str().unwrap()]),
         &full,
     );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let n = split.to_string();
     let o = run_cli(
-        &[
-            case,
-            "--set",
-            &set_end,
-            "--set",
-            "output.interval=5e-7",
-            "--steps",
-            &n,
-            "--checkpoint-every",
-            &n,
-        ],
+        &cat(&base, &["--steps", &n, "--checkpoint-every", &n]),
         &part,
     );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let ck = part.join("checkpoint.ckpt");
     assert!(ck.exists());
     let o = run_cli(
-        &[
-            case,
-            "--set",
-            &set_end,
-            "--set",
-            "output.interval=5e-7",
-            "--restart",
-            ck.to_str().unwrap(),
-            "--final-csv",
-            dir.join("part.csv").to_str().unwrap(),
-        ],
+        &cat(
+            &base,
+            &[
+                "--restart",
+                ck.to_str().unwrap(),
+                "--final-csv",
+                part_csv.to_str().unwrap(),
+            ],
+        ),
         &part,
     );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let a = std::fs::read(dir.join("full.csv")).unwrap();
-    let b = std::fs::read(dir.join("part.csv")).unwrap();
+    let a = std::fs::read(&full_csv).unwrap();
+    let b = std::fs::read(&part_csv).unwrap();
     assert!(a.len() > 1000);
     assert!(
         a == b,
@@ -131,22 +118,14 @@ fn ctrl_c_checkpoints_and_the_restart_finishes_identically() {
     let dir = scratch("sigint");
     let out = dir.join("run");
     let full = dir.join("full");
+    let base = ["cases/buried_charge_2d.toml", "--set", "time.end=1e-5"];
+    let (full_csv, part_csv) = (dir.join("full.csv"), dir.join("part.csv"));
     let o = run_cli(
-        &[
-            "cases/buried_charge_2d.toml",
-            "--set",
-            "time.end=1e-5",
-            "--final-csv",
-            dir.join("full.csv").to_str().unwrap(),
-        ],
+        &cat(&base, &["--final-csv", full_csv.to_str().unwrap()]),
         &full,
     );
     assert!(o.status.success());
-    let child = spawn_cli(
-        &["cases/buried_charge_2d.toml", "--set", "time.end=1e-5"],
-        &out,
-        true,
-    );
+    let child = spawn_cli(&base, &out, true);
     std::thread::sleep(std::time::Duration::from_millis(800));
     let _ = Command::new("kill")
         .args(["-INT", &child.id().to_string()])
@@ -163,22 +142,19 @@ fn ctrl_c_checkpoints_and_the_restart_finishes_identically() {
     if stdout.contains("interrupted") {
         assert!(ck.exists());
         let o = run_cli(
-            &[
-                "cases/buried_charge_2d.toml",
-                "--set",
-                "time.end=1e-5",
-                "--restart",
-                ck.to_str().unwrap(),
-                "--final-csv",
-                dir.join("part.csv").to_str().unwrap(),
-            ],
+            &cat(
+                &base,
+                &[
+                    "--restart",
+                    ck.to_str().unwrap(),
+                    "--final-csv",
+                    part_csv.to_str().unwrap(),
+                ],
+            ),
             &out,
         );
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        assert!(
-            std::fs::read(dir.join("full.csv")).unwrap()
-                == std::fs::read(dir.join("part.csv")).unwrap()
-        );
+        assert!(std::fs::read(&full_csv).unwrap() == std::fs::read(&part_csv).unwrap());
     } else {
         // the run finished before the signal arrived: nothing to check but a clean exit
         eprintln!("run finished before SIGINT: {stdout}");
