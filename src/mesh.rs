@@ -302,6 +302,19 @@ fn det3(a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> f64 {
 /// formula (exact for the straight-edged bilinear quad), tetrahedron by the triple product,
 /// hexahedron by 2×2×2 Gauss quadrature of det J (exact for the trilinear map, distorted
 /// elements included). Orientation-independent (absolute value).
+/// The reference nodes of an 8-node hexahedron (VTK/Gmsh order), which are also its 2×2×2
+/// Gauss points scaled by √3.
+const HEX8_XI: [[f64; 3]; 8] = [
+    [-1.0, -1.0, -1.0],
+    [1.0, -1.0, -1.0],
+    [1.0, 1.0, -1.0],
+    [-1.0, 1.0, -1.0],
+    [-1.0, -1.0, 1.0],
+    [1.0, -1.0, 1.0],
+    [1.0, 1.0, 1.0],
+    [-1.0, 1.0, 1.0],
+];
+
 fn element_volume(x: &[[f64; 3]], e: &Element) -> f64 {
     let p = |k: usize| x[e.nodes[k]];
     match e.kind {
@@ -319,23 +332,13 @@ fn element_volume(x: &[[f64; 3]], e: &Element) -> f64 {
         }
         ElementKind::Tet4 => det3(sub(p(1), p(0)), sub(p(2), p(0)), sub(p(3), p(0))).abs() / 6.0,
         ElementKind::Hex8 => {
-            const XI: [[f64; 3]; 8] = [
-                [-1.0, -1.0, -1.0],
-                [1.0, -1.0, -1.0],
-                [1.0, 1.0, -1.0],
-                [-1.0, 1.0, -1.0],
-                [-1.0, -1.0, 1.0],
-                [1.0, -1.0, 1.0],
-                [1.0, 1.0, 1.0],
-                [-1.0, 1.0, 1.0],
-            ];
             let g = 1.0 / 3.0f64.sqrt();
             let mut v = 0.0;
-            for gp in XI {
+            for gp in HEX8_XI {
                 let q = [gp[0] * g, gp[1] * g, gp[2] * g];
                 // J = Σ_a x_a ⊗ ∇_ξ N_a, N_a = ⅛ Π (1 + ξ_a,k ξ_k)
                 let mut jac = [[0.0f64; 3]; 3]; // jac[k] = ∂x/∂ξ_k
-                for (a, xa) in XI.iter().enumerate() {
+                for (a, xa) in HEX8_XI.iter().enumerate() {
                     let f = [1.0 + xa[0] * q[0], 1.0 + xa[1] * q[1], 1.0 + xa[2] * q[2]];
                     let dn = [
                         0.125 * xa[0] * f[1] * f[2],
@@ -1241,18 +1244,8 @@ mod tests {
     }
 
     fn jac_det(x: &[[f64; 3]], q: [f64; 3]) -> f64 {
-        const XI: [[f64; 3]; 8] = [
-            [-1.0, -1.0, -1.0],
-            [1.0, -1.0, -1.0],
-            [1.0, 1.0, -1.0],
-            [-1.0, 1.0, -1.0],
-            [-1.0, -1.0, 1.0],
-            [1.0, -1.0, 1.0],
-            [1.0, 1.0, 1.0],
-            [-1.0, 1.0, 1.0],
-        ];
         let mut j = [[0.0; 3]; 3];
-        for (a, xa) in XI.iter().enumerate() {
+        for (a, xa) in HEX8_XI.iter().enumerate() {
             let f = [1.0 + xa[0] * q[0], 1.0 + xa[1] * q[1], 1.0 + xa[2] * q[2]];
             let dn = [
                 0.125 * xa[0] * f[1] * f[2],
