@@ -82,6 +82,8 @@ struct Packed<T: Real, const D: usize> {
     vol: T,
     /// p/ρ².
     pr2: T,
+    /// p V², the pressure weight of a gas–soil pair (volume form).
+    pv2: T,
     c: T,
     rho: T,
     gas: bool,
@@ -96,6 +98,7 @@ impl<T: Real, const D: usize> Packed<T, D> {
             m: T::zero(),
             vol: T::zero(),
             pr2: T::zero(),
+            pv2: T::zero(),
             c: T::zero(),
             rho: T::zero(),
             gas: false,
@@ -170,13 +173,15 @@ impl<T: Real, const D: usize> SphWork<T, D> {
         self.part.resize(n, Packed::zero());
         crate::exec::for_each_mut(&mut self.part, |i, o| {
             let rho = s.rho[i];
+            let vol = s.mass[i] / rho;
             *o = Packed {
                 x: s.x[i],
                 v: s.v[i],
                 h: s.h[i],
                 m: s.mass[i],
-                vol: s.mass[i] / rho,
+                vol,
                 pr2: s.p[i] / (rho * rho),
+                pv2: s.p[i] * vol * vol,
                 c: s.c[i],
                 rho,
                 gas: s.kind[i] == Kind::Gas,
@@ -335,7 +340,17 @@ impl<T: Real, const D: usize> SphWork<T, D> {
                 let xij = pi.x - pj.x;
                 let mix = mi * xij;
                 let gi = mix * f;
-                let gpair = (mix + mj * xij) * (half * f);
+                let cross = pi.gas != pj.gas;
+                let gpair = if cross {
+                    // gas–soil: the gas particle's corrected gradient, seen from both ends
+                    if pi.gas {
+                        gi
+                    } else {
+                        (*mj * xij) * f
+                    }
+                } else {
+                    (mix + mj * xij) * (half * f)
+                };
                 let vij = pi.v - pj.v;
                 let vdotx = vij.dot(&xij);
                 let visc = if vdotx < T::zero() {
@@ -348,7 +363,13 @@ impl<T: Real, const D: usize> SphWork<T, D> {
                 } else {
                     T::zero()
                 };
-                let spair = pi.pr2 + pj.pr2 + visc;
+                let spair = if cross {
+                    // volume form (p_A V_A² + p_B V_B²)/(m_A m_B): at equal pressures the
+                    // same pair weight as the gas–gas pairs whatever the density jump
+                    (pi.pv2 + pj.pv2) / (pi.m * pj.m) + visc
+                } else {
+                    pi.pr2 + pj.pr2 + visc
+                };
                 acc -= gpair * (pj.m * spair);
                 if pi.gas {
                     drho += pj.vol * vij.dot(&gi);
