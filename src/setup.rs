@@ -33,6 +33,36 @@ pub fn validate_material(file: &str, m: usize, mat: &MaterialSpec) -> Result<()>
                     }
                 }
             }
+            // a soil key on a gas material would be silently ignored: refuse it
+            let soil_keys = [
+                ("youngs_modulus", mat.youngs_modulus),
+                ("poisson_ratio", mat.poisson_ratio),
+                ("cohesion", mat.cohesion),
+                ("friction_angle", mat.friction_angle),
+                ("dilation_angle", mat.dilation_angle),
+                ("beta", mat.beta),
+                ("hardening_cohesion", mat.hardening_cohesion),
+                ("hardening_friction", mat.hardening_friction),
+                ("hardening_dilation", mat.hardening_dilation),
+                ("compaction_exponent", mat.compaction_exponent),
+                ("compaction_j_min", mat.compaction_j_min),
+                ("critical_stretch", mat.critical_stretch),
+                ("energy_release_rate", mat.energy_release_rate),
+                ("horizon_factor", mat.horizon_factor),
+                ("viscosity_quadratic", mat.viscosity_quadratic),
+                ("viscosity_linear", mat.viscosity_linear),
+                ("stabilisation", mat.stabilisation),
+            ];
+            let only_soil = "applies only to a soil model (\"elastic\" or \"drucker_prager\")";
+            if let Some((k, Some(v))) = soil_keys.iter().find(|(_, v)| v.is_some()) {
+                return bad(k, v, only_soil);
+            }
+            if let Some(s) = &mat.influence {
+                return bad("influence", &format!("{s:?}"), only_soil);
+            }
+            if mat.initial_stress.is_some() {
+                return bad("initial_stress", &"[..]", only_soil);
+            }
             Ok(())
         }
         "elastic" | "drucker_prager" => crate::soil::validate_soil(file, m, mat),

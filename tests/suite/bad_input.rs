@@ -178,3 +178,14 @@ fn charge_alias_selects_the_tnt_charge_and_a_non_cube_count_is_rejected() {
     let text = format!("{GOOD}[aliases]\n\"a.b\" = \"time.end\"\n");
     expect_error("alias_with_dot", &text, &[], &["aliases.a.b"]);
 }
+
+#[test]
+fn a_key_of_the_other_model_is_reported() {
+    // a soil key on a gas material would otherwise be silently ignored
+    expect_error(
+        "soil_key_on_gas",
+        GOOD,
+        &["--set", "material.0.stabilisation=1.0"],
+        &["material[0].stabilisation", "soil model"],
+    );
+}
