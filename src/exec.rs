@@ -53,6 +53,78 @@ pub fn schedule() -> Schedule {
 /// Block length of the dynamic schedule and of ordered reductions.
 pub const BLOCK: usize = 256;
 
+/// Flush-to-zero and denormals-are-zero (x86-64 MXCSR bits FTZ and DAZ) for the life of the
+/// guard, restoring the thread's previous mode on drop. Every loop of this module runs its
+/// body under it, on whichever thread executes the chunk, so the mode is the same for any
+/// thread count and for the serial backend.
+///
+/// Why: in f32 the far field of a blast carries exponentially small precursors (soil
+/// displacements of 1e-43 m at 5 µs in the 2D buried charge) that become subnormal numbers;
+/// each operation on one takes a microcode assist, and the PD update of that run took 4.4×
+/// as long in f32 as in f64 (0.98 s against 0.22 s to 5 µs). Compilers for the field's
+/// Fortran codes flush subnormals by default at optimisation levels (Intel `-ftz`). A no-op on
+/// other architectures.
+pub struct FlushDenormals {
+    #[cfg(target_arch = "x86_64")]
+    saved: u32,
+    /// The mode belongs to the thread that set it: the guard must not move.
+    _not_send: std::marker::PhantomData<*const ()>,
+}
+
+/// The MXCSR bits flush-to-zero (15) and denormals-are-zero (6).
+#[cfg(target_arch = "x86_64")]
+const FTZ_DAZ: u32 = (1 << 15) | (1 << 6);
+
+impl FlushDenormals {
+    /// Switches the current thread to flush-to-zero, denormals-are-zero.
+    #[inline]
+    pub fn new() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let mut saved: u32 = 0;
+            // SAFETY: stmxcsr/ldmxcsr read and write the SSE control register of this thread
+            // only; every x86-64 CPU has SSE, and the written value differs from the read one
+            // only in the FTZ and DAZ bits, which are defined on every such CPU.
+            unsafe {
+                core::arch::asm!("stmxcsr [{}]", in(reg) &mut saved, options(nostack));
+                let set = saved | FTZ_DAZ;
+                if set != saved {
+                    core::arch::asm!("ldmxcsr [{}]", in(reg) &set, options(nostack, readonly));
+                }
+            }
+            Self {
+                saved,
+                _not_send: std::marker::PhantomData,
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            Self {
+                _not_send: std::marker::PhantomData,
+            }
+        }
+    }
+}
+
+impl Default for FlushDenormals {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Drop for FlushDenormals {
+    #[inline]
+    fn drop(&mut self) {
+        #[cfg(target_arch = "x86_64")]
+        if self.saved & FTZ_DAZ != FTZ_DAZ {
+            // SAFETY: restores the value read in `new` on the same thread (the guard is !Send).
+            unsafe {
+                core::arch::asm!("ldmxcsr [{}]", in(reg) &self.saved, options(nostack, readonly));
+            }
+        }
+    }
+}
+
 /// Number of worker threads the loops run on (1 in the serial build).
 pub fn num_threads() -> usize {
     #[cfg(feature = "rayon")]
@@ -89,6 +161,7 @@ where
         out.par_chunks_mut(chunk)
             .enumerate()
             .for_each(|(c, block)| {
+                let _ftz = FlushDenormals::new();
                 let base = c * chunk;
                 for (k, o) in block.iter_mut().enumerate() {
                     f(base + k, o);
@@ -96,6 +169,7 @@ where
             });
         return;
     }
+    let _ftz = FlushDenormals::new();
     for (i, o) in out.iter_mut().enumerate() {
         f(i, o);
     }
@@ -116,9 +190,13 @@ where
         out.par_iter_mut()
             .with_max_len(1)
             .enumerate()
-            .for_each(|(i, o)| f(i, o));
+            .for_each(|(i, o)| {
+                let _ftz = FlushDenormals::new();
+                f(i, o)
+            });
         return;
     }
+    let _ftz = FlushDenormals::new();
     for (i, o) in out.iter_mut().enumerate() {
         f(i, o);
     }
@@ -141,6 +219,7 @@ where
             .zip(b.par_chunks_mut(chunk))
             .enumerate()
             .for_each(|(c, (ba, bb))| {
+                let _ftz = FlushDenormals::new();
                 let base = c * chunk;
                 for (k, (oa, ob)) in ba.iter_mut().zip(bb.iter_mut()).enumerate() {
                     f(base + k, oa, ob);
@@ -148,6 +227,7 @@ where
             });
         return;
     }
+    let _ftz = FlushDenormals::new();
     for (i, (oa, ob)) in a.iter_mut().zip(b.iter_mut()).enumerate() {
         f(i, oa, ob);
     }
@@ -174,6 +254,7 @@ where
             .zip(c.par_chunks_mut(chunk))
             .enumerate()
             .for_each(|(k0, ((ba, bb), bc))| {
+                let _ftz = FlushDenormals::new();
                 let base = k0 * chunk;
                 for (k, ((oa, ob), oc)) in ba
                     .iter_mut()
@@ -186,6 +267,7 @@ where
             });
         return;
     }
+    let _ftz = FlushDenormals::new();
     for (i, ((oa, ob), oc)) in a.iter_mut().zip(b.iter_mut()).zip(c.iter_mut()).enumerate() {
         f(i, oa, ob, oc);
     }
@@ -211,6 +293,7 @@ where
 {
     let nblocks = n.div_ceil(BLOCK);
     let block = |b: usize| {
+        let _ftz = FlushDenormals::new();
         let mut s = id;
         for i in b * BLOCK..((b + 1) * BLOCK).min(n) {
             s = op(s, f(i));
@@ -269,5 +352,43 @@ pub fn with_threads<R: Send, F: FnOnce() -> R + Send>(threads: Option<usize>, f:
     {
         let _ = threads;
         f()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::hint::black_box;
+
+    /// 1e-30 × 1e-10 = 1e-40 is subnormal in f32: flushed to zero inside every loop of this
+    /// module (FTZ), a subnormal input reads as zero (DAZ), and the caller's mode is restored.
+    #[test]
+    #[cfg(target_arch = "x86_64")]
+    fn loops_flush_subnormals_and_restore_the_mode() {
+        let tiny = || black_box(1e-30f32) * black_box(1e-10f32);
+        assert!(
+            tiny() > 0.0 && tiny() < f32::MIN_POSITIVE,
+            "default mode keeps subnormals"
+        );
+        let sub = black_box(tiny());
+        for threads in [1, 2] {
+            with_threads(Some(threads), || {
+                let mut out = vec![(1.0f32, 1.0f32); 1000];
+                for_each_mut(&mut out, |_, o| {
+                    *o = (tiny(), black_box(sub) * black_box(2.0f32))
+                });
+                assert!(out.iter().all(|&(a, b)| a == 0.0 && b == 0.0));
+                let mut a = vec![1.0f32; 600];
+                let mut b = vec![1.0f32; 600];
+                for_each_mut2(&mut a, &mut b, |_, x, y| (*x, *y) = (tiny(), tiny()));
+                assert!(a.iter().chain(&b).all(|&v| v == 0.0));
+                let s = sum_ordered(1000, 0.0f32, |_| tiny());
+                assert_eq!(s, 0.0);
+            });
+        }
+        assert!(
+            tiny() > 0.0,
+            "the caller's mode is restored after the loops"
+        );
     }
 }
