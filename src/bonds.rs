@@ -232,33 +232,70 @@ fn distance_test<const D: usize>(
     }
 }
 
-/// Sorts distinct indices: through a bitmap over their range when it is at most 64 times
-/// their number (a cell neighbourhood of a lattice in row-major or Morton order: a few words
-/// per index), else by a comparison sort.
-fn sort_distinct(v: &mut [u32]) {
+/// Scratch bitmaps of [`sort_distinct`], all zero between calls (each call clears what it set).
+#[derive(Default)]
+struct SortScratch {
+    /// One bit per index of the range.
+    words: Vec<u64>,
+    /// One bit per word of `words` (whether it has a bit set).
+    summary: Vec<u64>,
+}
+
+/// Sorts distinct indices: through a two-level bitmap over their range (a bit per index and
+/// a summary bit per 64-index word, so the scan touches only the words that hold indices)
+/// when the range is at most 32,768 times their number (a horizon's neighbourhood in
+/// row-major or Morton order), else by a comparison sort. The bitmaps live in `s`.
+fn sort_distinct(v: &mut [u32], s: &mut SortScratch) {
     let (Some(&lo), Some(&hi)) = (v.iter().min(), v.iter().max()) else {
         return;
     };
+    sort_distinct_in(v, lo, hi, s);
+}
+
+/// [`sort_distinct`] of indices known to lie in `lo..=hi` (anything when `v` is empty).
+fn sort_distinct_in(v: &mut [u32], lo: u32, hi: u32, s: &mut SortScratch) {
+    if v.len() < 2 {
+        return;
+    }
+    assert!(lo <= hi);
     let span = (hi - lo) as usize + 1;
-    if span > 64 * v.len() {
+    if span > 32_768 * v.len() {
         v.sort_unstable();
         return;
     }
-    let mut bits = vec![0u64; span.div_ceil(64)];
-    for &i in v.iter() {
-        let o = (i - lo) as usize;
-        bits[o / 64] |= 1 << (o % 64);
+    let nw = span.div_ceil(64);
+    let ns = nw.div_ceil(64);
+    if s.words.len() < nw {
+        s.words.resize(nw, 0);
     }
-    let mut k = 0;
-    for (w, &word) in bits.iter().enumerate() {
-        let mut word = word;
-        while word != 0 {
-            v[k] = lo + (64 * w) as u32 + word.trailing_zeros();
-            word &= word - 1;
-            k += 1;
+    if s.summary.len() < ns {
+        s.summary.resize(ns, 0);
+    }
+    let (words, summary) = (&mut s.words[..nw], &mut s.summary[..ns]);
+    for &i in v.iter() {
+        assert!(i >= lo && i <= hi, "index out of the given range");
+        let o = (i - lo) as usize;
+        // SAFETY: o < span, so o / 64 < nw and o / 4096 < ns
+        unsafe {
+            *words.get_unchecked_mut(o / 64) |= 1 << (o % 64);
+            *summary.get_unchecked_mut(o / 4096) |= 1 << ((o / 64) % 64);
         }
     }
-    debug_assert_eq!(k, v.len(), "indices must be distinct");
+    let mut k = 0;
+    for (si, sw) in summary.iter_mut().enumerate() {
+        let mut sw = std::mem::take(sw);
+        while sw != 0 {
+            let wi = 64 * si + sw.trailing_zeros() as usize;
+            sw &= sw - 1;
+            let mut word = std::mem::take(&mut words[wi]);
+            while word != 0 {
+                v[k] = lo + (64 * wi) as u32 + word.trailing_zeros();
+                word &= word - 1;
+                k += 1;
+            }
+        }
+    }
+    assert_eq!(k, v.len(), "indices must be distinct");
 }
 
 /// Splits a per-bond array into one mutable row per particle.
@@ -272,30 +309,63 @@ fn split_rows<'a, X>(mut data: &'a mut [X], offsets: &[usize]) -> Vec<&'a mut [X
     rows
 }
 
-/// Builds the PD families (§2.1; the paper's "Linklist").
+/// How [`build_families_with`] finds the candidate neighbours of each member (the bonds do
+/// not depend on it).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum FamilySearch {
+    /// The cell grid when its dense cell array is small (at most [`GRID_CELLS_PER_MEMBER`]
+    /// cells per member, as for any filled body), else the R-tree (sparse clouds).
+    #[default]
+    Auto,
+    /// A dense grid of cells of side δ_max / [`GRID_REACH`] and a stencil of the cell rows
+    /// within reach ([`search_grid`]).
+    Grid,
+    /// An rstar R-tree over the bounding boxes of cells of side δ_max ([`search_rtree`]).
+    RTree,
+}
+
+/// Cell sides per horizon of the grid search: cells of side δ_max (1 + tolerance) / 2.99,
+/// just over a third of the reach, so that cells three sides away from a block are out of
+/// reach. The stencil of a block of 3³ cells is then 697 cells in 3D (the R-tree search's
+/// 27 cells of side δ are 729 such cells, plus the boxes' overlaps).
+pub const GRID_REACH: f64 = 2.99;
+
+/// Largest ratio of grid cells to members for which [`FamilySearch::Auto`] uses the grid.
+pub const GRID_CELLS_PER_MEMBER: usize = 16;
+
+/// Builds the PD families (§2.1; the paper's "Linklist") with [`FamilySearch::Auto`].
 ///
 /// A bond A–B exists when both are members, A ≠ B, X_A ≠ X_B and
 /// |X_B − X_A| ≤ ½(δ_A + δ_B)(1 + [`HORIZON_TOLERANCE`]); its weight is ω(|ξ|, δ_AB) V_B.
 /// Non-members get empty families; coincident particles are not bonded (a zero-length bond
-/// has no direction).
-///
-/// The members are binned into cells of side δ_max; an rstar R-tree is bulk-loaded once over
-/// the cells' bounding boxes (a bucket R-tree: ~1,000 boxes for the TNT cube instead of
-/// 29,448 points). Each cell makes one envelope query (its box grown by its largest pair
-/// horizon) that returns the ~27 cells around it; their members, sorted by index, are the
-/// candidates, which are tested for every member of the cell with a vectorisable distance
-/// loop and then the exact symmetric test, so the rows come out sorted by neighbour index.
-/// Cells are processed in parallel, the rows are copied out in parallel after a prefix sum
-/// of the counts, the bond geometry goes straight into the table of distinct (ξ, ω V_B)
-/// (parallel per block of particles, merged in block order; see [`Families::geo_table`]),
-/// and the reverse index is a serial CSR transpose (O(bonds)). The result does not depend on
-/// the binning or the thread count. `RUST_LOG=debug` prints the time of each phase.
+/// has no direction). See [`build_families_with`].
 pub fn build_families<T: Real, const D: usize>(
     x0: &[Vector<T, D>],
     volume: &[T],
     horizon: &[T],
     member: &[bool],
     influence: Influence,
+) -> Families<T, D> {
+    build_families_with(x0, volume, horizon, member, influence, FamilySearch::Auto)
+}
+
+/// Builds the PD families as [`build_families`] defines them, finding the candidates with
+/// `search`.
+///
+/// The search ([`search_grid`] or [`search_rtree`]) gives each member its row sorted by
+/// neighbour index; the rows are copied out in parallel after a prefix sum of the counts,
+/// the bond geometry goes straight into the table of distinct (ξ, ω V_B) (parallel per block
+/// of particles, merged in block order; see [`Families::geo_table`]), and the reverse index
+/// is a CSR transpose run in parallel over contiguous blocks of rows ([`reverse_index`]).
+/// The result does not depend on the search, the binning or the thread count.
+/// `RUST_LOG=debug` prints the time of each phase.
+pub fn build_families_with<T: Real, const D: usize>(
+    x0: &[Vector<T, D>],
+    volume: &[T],
+    horizon: &[T],
+    member: &[bool],
+    influence: Influence,
+    search: FamilySearch,
 ) -> Families<T, D> {
     let n = x0.len();
     assert_eq!(volume.len(), n, "volume: one entry per particle");
@@ -314,139 +384,26 @@ pub fn build_families<T: Real, const D: usize>(
         .iter()
         .map(|&i| h[i as usize])
         .fold(0.0_f64, f64::max);
-    let tol = 1.0 + HORIZON_TOLERANCE;
 
     let mut groups_out: Vec<GroupOut> = Vec::new();
     let mut src = vec![(0u32, 0u32, 0u32); n]; // (group, start, count) per particle
+    let mut used = "none";
     if !members.is_empty() && hmax > 0.0 && hmax.is_finite() {
-        // bin the members into cells of side δ_max (only for locality of the queries)
-        let cell = hmax * tol;
-        let mut lo = [f64::INFINITY; D];
-        for &i in &members {
-            for k in 0..D {
-                lo[k] = lo[k].min(pts[i as usize][k]);
+        let grid = match search {
+            FamilySearch::RTree => None,
+            FamilySearch::Grid => Grid::new(&pts, &h, &members, hmax, usize::MAX),
+            FamilySearch::Auto => Grid::new(&pts, &h, &members, hmax, GRID_CELLS_PER_MEMBER),
+        };
+        (groups_out, src) = match grid {
+            Some(grid) => {
+                used = "grid";
+                search_grid(&grid, &pts, &h, hmax)
             }
-        }
-        let mut keyed: Vec<([u64; D], u32)> = members
-            .iter()
-            .map(|&i| {
-                let p = &pts[i as usize];
-                let mut key = [0u64; D];
-                for k in 0..D {
-                    // reversed axes: the slowest lattice axis first
-                    key[D - 1 - k] = ((p[k] - lo[k]) / cell) as u64;
-                }
-                (key, i)
-            })
-            .collect();
-        keyed.sort_unstable();
-        let mut ranges = Vec::new();
-        let mut start = 0;
-        for k in 1..=keyed.len() {
-            if k == keyed.len() || keyed[k].0 != keyed[start].0 {
-                ranges.push((start, k));
-                start = k;
+            None => {
+                used = "R-tree";
+                search_rtree(&pts, &h, &members, hmax)
             }
-        }
-        let order: Vec<u32> = keyed.iter().map(|e| e.1).collect();
-        drop(keyed);
-        // the R-tree indexes the cells by the bounding boxes of their members (a bucket
-        // R-tree: a query returns ~27 cells instead of ~700 points)
-        let bbox: Vec<([f64; D], [f64; D])> = ranges
-            .iter()
-            .map(|&(s, e)| {
-                let mut blo = [f64::INFINITY; D];
-                let mut bhi = [f64::NEG_INFINITY; D];
-                for &a in &order[s..e] {
-                    let p = &pts[a as usize];
-                    for k in 0..D {
-                        blo[k] = blo[k].min(p[k]);
-                        bhi[k] = bhi[k].max(p[k]);
-                    }
-                }
-                (blo, bhi)
-            })
-            .collect();
-        let tree = RTree::bulk_load(
-            bbox.iter()
-                .enumerate()
-                .map(|(c, (blo, bhi))| {
-                    GeomWithData::new(Rectangle::from_corners(P(*blo), P(*bhi)), c as u32)
-                })
-                .collect(),
-        );
-
-        // Pass 1: one envelope query per cell, exact filtering per member.
-        groups_out = (0..ranges.len()).map(|_| GroupOut::default()).collect();
-        let (tree, pts, h, order, ranges, bbox) = (&tree, &pts, &h, &order, &ranges, &bbox);
-        for_each_task_mut(&mut groups_out, |g, out| {
-            let ids = &order[ranges[g].0..ranges[g].1];
-            let (blo, bhi) = bbox[g];
-            let rq = ids
-                .iter()
-                .map(|&a| 0.5 * (h[a as usize] + hmax))
-                .fold(0.0_f64, f64::max);
-            // generous margin; the exact symmetric test is applied below
-            let rq = rq * tol * (1.0 + 1e-6);
-            let env = rstar::AABB::from_corners(
-                P(std::array::from_fn(|k| blo[k] - rq)),
-                P(std::array::from_fn(|k| bhi[k] + rq)),
-            );
-            // every member inside the envelope is in a cell whose box meets it
-            let mut cand: Vec<u32> = Vec::new();
-            for c in tree.locate_in_envelope_intersecting(&env) {
-                let (s, e) = ranges[c.data as usize];
-                cand.extend_from_slice(&order[s..e]);
-            }
-            sort_distinct(&mut cand);
-            // the candidates' coordinates by axis (structure of arrays, padded to whole
-            // words with +∞, which no test accepts), so that the distance test vectorises
-            let nc = cand.len();
-            let ncp = nc.next_multiple_of(8);
-            let cs: [Vec<f64>; D] = std::array::from_fn(|k| {
-                let mut c: Vec<f64> = cand.iter().map(|&j| pts[j as usize][k]).collect();
-                c.resize(ncp, f64::INFINITY);
-                c
-            });
-            let ch: Vec<f64> = cand.iter().map(|&j| h[j as usize]).collect();
-            let mut d2s = vec![0.0_f64; ncp];
-            let mut hit = vec![0u8; ncp];
-            out.counts.reserve(ids.len());
-            // a ball fills ≥ 15 % of its bounding cube of side 3r (3D; 35 % in 2D)
-            out.flat.reserve(ids.len() * (nc / 5 + 1));
-            for &a in ids {
-                let before = out.flat.len();
-                let pa = &pts[a as usize];
-                let ha = h[a as usize];
-                let rmax = 0.5 * (ha + hmax) * tol; // bound on every pair horizon of a
-                let rmax2 = rmax * rmax;
-                // |ξ|² as `dist2` sums it ((b − a)² is (a − b)² bitwise), against the bound
-                distance_test(&cs, pa, rmax2, &mut d2s, &mut hit);
-                // the exact symmetric test on the few that pass, in candidate (index) order
-                for (w, bytes) in hit.chunks_exact(8).enumerate() {
-                    let mut word = u64::from_le_bytes(bytes.try_into().unwrap());
-                    while word != 0 {
-                        let byte = word.trailing_zeros() / 8;
-                        word &= !(0xff_u64 << (8 * byte));
-                        let k = 8 * w + byte as usize;
-                        let d2 = d2s[k];
-                        let rab = 0.5 * (ha + ch[k]) * tol;
-                        if d2 > 0.0 && d2 <= rab * rab && cand[k] != a {
-                            out.flat.push(cand[k]);
-                        }
-                    }
-                }
-                out.counts.push((out.flat.len() - before) as u32);
-            }
-        });
-        for (g, r) in ranges.iter().enumerate() {
-            let mut st = 0u32;
-            for (k, &a) in order[r.0..r.1].iter().enumerate() {
-                let c = groups_out[g].counts[k];
-                src[a as usize] = (g as u32, st, c);
-                st += c;
-            }
-        }
+        };
     }
 
     let mut offsets = Vec::with_capacity(n + 1);
@@ -458,7 +415,7 @@ pub fn build_families<T: Real, const D: usize>(
     assert!(nb < u32::MAX as usize, "too many bonds for u32 indices");
     let t_search = t0.elapsed();
 
-    // Pass 2: the neighbour rows (a parallel copy out of the cells' lists).
+    // Pass 2: the neighbour rows (a parallel copy out of the search's lists).
     let mut neighbour = vec![0u32; nb];
     {
         let mut rows = split_rows(&mut neighbour, &offsets);
@@ -502,24 +459,14 @@ pub fn build_families<T: Real, const D: usize>(
     };
     let t_geo = t0.elapsed();
 
-    // Pass 4: reverse index, a CSR transpose. Rows are sorted, so visiting the particles A in
-    // increasing order meets each B's neighbours in the order of B's row: the bond B→A is at
-    // offsets[B] + (number of times B was met so far). Serial, O(bonds), cache-friendly.
-    let mut reverse = vec![0u32; nb];
-    let mut cursor: Vec<u32> = offsets[..n].iter().map(|&o| o as u32).collect();
-    for a in 0..n {
-        for b in offsets[a]..offsets[a + 1] {
-            let j = neighbour[b] as usize;
-            reverse[b] = cursor[j];
-            cursor[j] += 1;
-        }
-    }
-    debug_assert!((0..n).all(|j| cursor[j] as usize == offsets[j + 1]));
+    // Pass 4: the reverse index.
+    let reverse = reverse_index(&offsets, &neighbour);
     let initial_count = src.iter().map(|s| s.2).collect();
     let t_rev = t0.elapsed();
     log::debug!(
-        "family build: {} bonds, search {:.1} ms, rows {:.1} ms, geometry {:.1} ms ({} distinct (ξ, ωV)), reverse {:.1} ms",
+        "family build: {} bonds, search ({}) {:.1} ms, rows {:.1} ms, geometry {:.1} ms ({} distinct (ξ, ωV)), reverse {:.1} ms",
         nb,
+        used,
         1e3 * t_search.as_secs_f64(),
         1e3 * (t_rows - t_search).as_secs_f64(),
         1e3 * (t_geo - t_rows).as_secs_f64(),
@@ -536,6 +483,449 @@ pub fn build_families<T: Real, const D: usize>(
         initial_count,
         geo_table,
         geo,
+    }
+}
+
+/// The exact bond test of a candidate `b` of `a` at squared distance `d2` (as [`dist2`]
+/// sums it): not coincident, and within the pair horizon ½(δ_A + δ_B)(1 + tolerance).
+#[inline(always)]
+fn in_horizon(d2: f64, ha: f64, hb: f64) -> bool {
+    let rab = 0.5 * (ha + hb) * (1.0 + HORIZON_TOLERANCE);
+    d2 > 0.0 && d2 <= rab * rab
+}
+
+/// A dense grid of cells over the members' bounding box, the members sorted by cell (axis 0
+/// fastest; by index within a cell), and the stencil of the cell rows within reach.
+struct Grid<const D: usize> {
+    /// Reference corner (the members' lower bound).
+    lo: [f64; D],
+    /// Cell side: δ_max (1 + tolerance) / [`GRID_REACH`].
+    side: f64,
+    /// Cells per axis.
+    nc: [usize; D],
+    /// Linear-index stride of each axis (axis 0 fastest).
+    stride: [usize; D],
+    /// Per cell `c`, its members are `start[c]..start[c + 1]` of the sorted arrays.
+    start: Vec<u32>,
+    /// The members' coordinates in cell order, one array per axis.
+    xs: [Vec<f64>; D],
+    /// Their horizons and indices, in cell order.
+    hs: Vec<f64>,
+    ids: Vec<u32>,
+    /// The stencil: per row of cells along axis 0, its offset on the other axes (entry 0
+    /// unused) and its half-length e along axis 0 (cells c₀ − e ..= c₀ + e). It holds every
+    /// cell whose closest approach to the centre cell is within δ_max (1 + tolerance)
+    /// (1 + 10⁻⁶).
+    stencil: Vec<([i64; D], i64)>,
+}
+
+impl<const D: usize> Grid<D> {
+    /// The grid of the members, or `None` when it would have more than `per_member` cells
+    /// per member (or more than 2³² cells).
+    fn new(
+        pts: &[[f64; D]],
+        h: &[f64],
+        members: &[u32],
+        hmax: f64,
+        per_member: usize,
+    ) -> Option<Self> {
+        let reach = hmax * (1.0 + HORIZON_TOLERANCE);
+        // just over reach / 3: the cells three sides away are out of reach
+        let side = reach / GRID_REACH;
+        let mut lo = [f64::INFINITY; D];
+        let mut hi = [f64::NEG_INFINITY; D];
+        for &i in members {
+            for k in 0..D {
+                lo[k] = lo[k].min(pts[i as usize][k]);
+                hi[k] = hi[k].max(pts[i as usize][k]);
+            }
+        }
+        let mut total = 1.0_f64;
+        let mut nc = [1usize; D];
+        for k in 0..D {
+            let c = ((hi[k] - lo[k]) / side).floor() + 1.0;
+            if !c.is_finite() {
+                return None;
+            }
+            total *= c;
+            nc[k] = c as usize;
+        }
+        let limit = (per_member as f64 * members.len() as f64).max(4096.0);
+        if total > limit || total >= u32::MAX as f64 {
+            return None;
+        }
+        let mut stride = [1usize; D];
+        for k in 1..D {
+            stride[k] = stride[k - 1] * nc[k - 1];
+        }
+        let ncell = total as usize;
+        let mut grid = Grid {
+            lo,
+            side,
+            nc,
+            stride,
+            start: vec![0u32; ncell + 1],
+            xs: std::array::from_fn(|_| vec![0.0; members.len()]),
+            hs: vec![0.0; members.len()],
+            ids: vec![0; members.len()],
+            stencil: Vec::new(),
+        };
+        // counting sort of the members by cell (stable: by index within a cell)
+        let cells: Vec<u32> = members
+            .iter()
+            .map(|&i| grid.cell_index(&grid.cell(&pts[i as usize])) as u32)
+            .collect();
+        for &c in &cells {
+            grid.start[c as usize + 1] += 1;
+        }
+        for c in 0..ncell {
+            grid.start[c + 1] += grid.start[c];
+        }
+        let mut fill = grid.start[..ncell].to_vec();
+        for (&i, &c) in members.iter().zip(&cells) {
+            let r = fill[c as usize] as usize;
+            fill[c as usize] += 1;
+            for k in 0..D {
+                grid.xs[k][r] = pts[i as usize][k];
+            }
+            grid.hs[r] = h[i as usize];
+            grid.ids[r] = i;
+        }
+        grid.stencil = stencil::<D>(reach * (1.0 + 1e-6) / side, GROUP);
+        Some(grid)
+    }
+
+    /// The cell coordinates of point `p` (clamped into the grid).
+    #[inline(always)]
+    fn cell(&self, p: &[f64; D]) -> [usize; D] {
+        std::array::from_fn(|k| {
+            let c = ((p[k] - self.lo[k]) / self.side).max(0.0) as usize;
+            c.min(self.nc[k] - 1)
+        })
+    }
+
+    /// The linear index of cell `c`.
+    #[inline(always)]
+    fn cell_index(&self, c: &[usize; D]) -> usize {
+        (0..D).map(|k| c[k] * self.stride[k]).sum()
+    }
+}
+
+/// The stencil of a block of `block`^D cells (cells 0..block on every axis) in a grid whose
+/// reach is `r` cell sides: every cell o with Σ_k g_k² ≤ r², where g_k is the number of
+/// cells between o_k and the block (so that the closest approach between the block and cell
+/// o, in cell sides, is within r). Returned as rows of cells along axis 0: for every outer
+/// offset (o₁, …, o_{D−1}) (entry 0 unused), the e such that the row's cells are
+/// o₀ = −e ..= block − 1 + e; rows with no such cell are left out. Rows are in increasing
+/// order of their linear offset.
+fn stencil<const D: usize>(r: f64, block: usize) -> Vec<([i64; D], i64)> {
+    let m = r.ceil() as i64 + 1;
+    let nb = block as i64;
+    let r2 = r * r;
+    // cells between cell o and the block 0..nb along one axis
+    let gap = |o: i64| ((-o - 1).max(o - nb).max(0) as f64).powi(2);
+    let mut out = Vec::new();
+    let mut o = [0i64; D];
+    for k in 1..D {
+        o[k] = -m;
+    }
+    loop {
+        let g: f64 = (1..D).map(|k| gap(o[k])).sum();
+        if g <= r2 {
+            // at most √(r² − g) cells between o₀ and the block
+            let e = 1 + (r2 - g).sqrt().floor() as i64;
+            out.push((o, e));
+        }
+        // next offset, axis 1 fastest
+        let mut k = 1;
+        while k < D {
+            o[k] += 1;
+            if o[k] <= nb - 1 + m {
+                break;
+            }
+            o[k] = -m;
+            k += 1;
+        }
+        if k >= D {
+            break;
+        }
+    }
+    out.sort_by_key(|(o, _)| {
+        let mut lin = 0i64;
+        for k in (1..D).rev() {
+            lin = lin * (nb + 2 * m) + o[k];
+        }
+        lin
+    });
+    out
+}
+
+/// Fine cells per axis of a group of the grid search: the members of a block of 3 × 3 × 3
+/// cells (about a horizon wide) share one sorted candidate list.
+const GROUP: usize = 3;
+
+/// The grid search: the members are grouped by blocks of [`GROUP`]^D cells, one task per
+/// group. A group's candidates are the members of the cells of its stencil (each row of
+/// cells a contiguous range of the cell-sorted members), sorted by index
+/// ([`sort_distinct`]), and [`filter_group`] gives its members' rows. Returns the groups'
+/// rows with (group, start, count) per particle.
+#[allow(clippy::type_complexity)]
+fn search_grid<const D: usize>(
+    grid: &Grid<D>,
+    pts: &[[f64; D]],
+    h: &[f64],
+    hmax: f64,
+) -> (Vec<GroupOut>, Vec<(u32, u32, u32)>) {
+    let n = pts.len();
+    let ng: [usize; D] = std::array::from_fn(|k| grid.nc[k].div_ceil(GROUP));
+    let ngroups: usize = ng.iter().product();
+    let mut out: Vec<GroupOut> = (0..ngroups).map(|_| GroupOut::default()).collect();
+    let mut members: Vec<Vec<u32>> = vec![Vec::new(); ngroups];
+    // the ranks of the cell-sorted members in rows of cells [x0, x1] at the outer cell
+    // coordinates `o` (entry 0 unused), or `None` when the row is outside the grid
+    let row = |o: &[i64; D], x0: i64, x1: i64| -> Option<std::ops::Range<usize>> {
+        let mut base = 0usize;
+        for k in 1..D {
+            if o[k] < 0 || o[k] >= grid.nc[k] as i64 {
+                return None;
+            }
+            base += o[k] as usize * grid.stride[k];
+        }
+        let x0 = x0.max(0) as usize;
+        let x1 = x1.min(grid.nc[0] as i64 - 1);
+        if x1 < x0 as i64 {
+            return None;
+        }
+        let x1 = x1 as usize;
+        Some(grid.start[base + x0] as usize..grid.start[base + x1 + 1] as usize)
+    };
+    {
+        let row = &row;
+        let mut tasks: Vec<(&mut GroupOut, &mut Vec<u32>)> =
+            out.iter_mut().zip(members.iter_mut()).collect();
+        for_each_task_mut(&mut tasks, |g, (out, ids)| {
+            // the group's block of cells
+            let mut rem = g;
+            let b: [i64; D] = std::array::from_fn(|k| {
+                let c = rem % ng[k];
+                rem /= ng[k];
+                (c * GROUP) as i64
+            });
+            let g0 = GROUP as i64;
+            // its members, row by row
+            let mut t = [0i64; D];
+            loop {
+                let o: [i64; D] = std::array::from_fn(|k| b[k] + t[k]);
+                if let Some(r) = row(&o, b[0], b[0] + g0 - 1) {
+                    ids.extend_from_slice(&grid.ids[r]);
+                }
+                let mut k = 1;
+                while k < D {
+                    t[k] += 1;
+                    if t[k] < g0 {
+                        break;
+                    }
+                    t[k] = 0;
+                    k += 1;
+                }
+                if k >= D {
+                    break;
+                }
+            }
+            if ids.is_empty() {
+                return;
+            }
+            // its candidates: the rows of the stencil
+            let mut cand: Vec<u32> = Vec::new();
+            for (so, e) in &grid.stencil {
+                let o: [i64; D] = std::array::from_fn(|k| b[k] + so[k]);
+                if let Some(r) = row(&o, b[0] - e, b[0] + g0 - 1 + e) {
+                    cand.extend_from_slice(&grid.ids[r]);
+                }
+            }
+            let mut scratch = SortScratch::default();
+            sort_distinct(&mut cand, &mut scratch);
+            filter_group(ids, &cand, pts, h, hmax, out);
+        });
+    }
+    let mut src = vec![(0u32, 0u32, 0u32); n];
+    for (g, (o, ids)) in out.iter().zip(&members).enumerate() {
+        let mut st = 0u32;
+        for (&a, &c) in ids.iter().zip(&o.counts) {
+            src[a as usize] = (g as u32, st, c);
+            st += c;
+        }
+    }
+    (out, src)
+}
+
+/// The R-tree search. The members are binned into cells of side δ_max; an rstar R-tree is
+/// bulk-loaded once over the cells' bounding boxes (a bucket R-tree: ~1,000 boxes for the
+/// TNT cube instead of 29,448 points). Each cell makes one envelope query (its box grown by
+/// its largest pair horizon) that returns the ~27 cells around it; their members, sorted by
+/// index, are the candidates, which are tested for every member of the cell with a
+/// vectorisable distance loop and then the exact test [`in_horizon`], so the rows come out
+/// sorted by neighbour index. Cells are processed in parallel; returns each cell's rows with
+/// (cell, start, count) per particle.
+#[allow(clippy::type_complexity)]
+fn search_rtree<const D: usize>(
+    pts: &[[f64; D]],
+    h: &[f64],
+    members: &[u32],
+    hmax: f64,
+) -> (Vec<GroupOut>, Vec<(u32, u32, u32)>) {
+    let n = pts.len();
+    let tol = 1.0 + HORIZON_TOLERANCE;
+    let mut src = vec![(0u32, 0u32, 0u32); n];
+    // bin the members into cells of side δ_max (only for locality of the queries)
+    let cell = hmax * tol;
+    let mut lo = [f64::INFINITY; D];
+    for &i in members {
+        for k in 0..D {
+            lo[k] = lo[k].min(pts[i as usize][k]);
+        }
+    }
+    let mut keyed: Vec<([u64; D], u32)> = members
+        .iter()
+        .map(|&i| {
+            let p = &pts[i as usize];
+            let mut key = [0u64; D];
+            for k in 0..D {
+                // reversed axes: the slowest lattice axis first
+                key[D - 1 - k] = ((p[k] - lo[k]) / cell) as u64;
+            }
+            (key, i)
+        })
+        .collect();
+    keyed.sort_unstable();
+    let mut ranges = Vec::new();
+    let mut start = 0;
+    for k in 1..=keyed.len() {
+        if k == keyed.len() || keyed[k].0 != keyed[start].0 {
+            ranges.push((start, k));
+            start = k;
+        }
+    }
+    let order: Vec<u32> = keyed.iter().map(|e| e.1).collect();
+    drop(keyed);
+    // the R-tree indexes the cells by the bounding boxes of their members (a bucket
+    // R-tree: a query returns ~27 cells instead of ~700 points)
+    let bbox: Vec<([f64; D], [f64; D])> = ranges
+        .iter()
+        .map(|&(s, e)| {
+            let mut blo = [f64::INFINITY; D];
+            let mut bhi = [f64::NEG_INFINITY; D];
+            for &a in &order[s..e] {
+                let p = &pts[a as usize];
+                for k in 0..D {
+                    blo[k] = blo[k].min(p[k]);
+                    bhi[k] = bhi[k].max(p[k]);
+                }
+            }
+            (blo, bhi)
+        })
+        .collect();
+    let tree = RTree::bulk_load(
+        bbox.iter()
+            .enumerate()
+            .map(|(c, (blo, bhi))| {
+                GeomWithData::new(Rectangle::from_corners(P(*blo), P(*bhi)), c as u32)
+            })
+            .collect(),
+    );
+
+    // Pass 1: one envelope query per cell, exact filtering per member.
+    let mut groups_out: Vec<GroupOut> = (0..ranges.len()).map(|_| GroupOut::default()).collect();
+    let (tree, order, ranges, bbox) = (&tree, &order, &ranges, &bbox);
+    for_each_task_mut(&mut groups_out, |g, out| {
+        let ids = &order[ranges[g].0..ranges[g].1];
+        let (blo, bhi) = bbox[g];
+        let rq = ids
+            .iter()
+            .map(|&a| 0.5 * (h[a as usize] + hmax))
+            .fold(0.0_f64, f64::max);
+        // generous margin; the exact symmetric test is applied below
+        let rq = rq * tol * (1.0 + 1e-6);
+        let env = rstar::AABB::from_corners(
+            P(std::array::from_fn(|k| blo[k] - rq)),
+            P(std::array::from_fn(|k| bhi[k] + rq)),
+        );
+        // every member inside the envelope is in a cell whose box meets it
+        let mut cand: Vec<u32> = Vec::new();
+        let mut scratch = SortScratch::default();
+        for c in tree.locate_in_envelope_intersecting(&env) {
+            let (s, e) = ranges[c.data as usize];
+            cand.extend_from_slice(&order[s..e]);
+        }
+        sort_distinct(&mut cand, &mut scratch);
+        filter_group(ids, &cand, pts, h, hmax, out);
+    });
+    for (g, r) in ranges.iter().enumerate() {
+        let mut st = 0u32;
+        for (k, &a) in order[r.0..r.1].iter().enumerate() {
+            let c = groups_out[g].counts[k];
+            src[a as usize] = (g as u32, st, c);
+            st += c;
+        }
+    }
+    (groups_out, src)
+}
+
+/// The rows of the members `ids` of a group whose candidates (every member within reach of
+/// any of them, and maybe more) are `cand`, sorted by index: for each member, a vectorisable
+/// distance loop against the bound ½(δ_A + δ_max)(1 + tolerance) over all candidates, then
+/// the exact test [`in_horizon`] on the few that pass, in candidate (index) order, so the
+/// rows come out sorted. Appends the rows to `out.flat` and their lengths to `out.counts`.
+fn filter_group<const D: usize>(
+    ids: &[u32],
+    cand: &[u32],
+    pts: &[[f64; D]],
+    h: &[f64],
+    hmax: f64,
+    out: &mut GroupOut,
+) {
+    let tol = 1.0 + HORIZON_TOLERANCE;
+    // the candidates' coordinates by axis (structure of arrays, padded to whole
+    // words with +∞, which no test accepts), so that the distance test vectorises
+    let nc = cand.len();
+    let ncp = nc.next_multiple_of(8);
+    let cs: [Vec<f64>; D] = std::array::from_fn(|k| {
+        let mut c: Vec<f64> = cand.iter().map(|&j| pts[j as usize][k]).collect();
+        c.resize(ncp, f64::INFINITY);
+        c
+    });
+    let ch: Vec<f64> = cand.iter().map(|&j| h[j as usize]).collect();
+    let mut d2s = vec![0.0_f64; ncp];
+    let mut hit = vec![0u8; ncp];
+    out.counts.reserve(ids.len());
+    // a ball fills ≥ 15 % of its bounding cube of side 3r (3D; 35 % in 2D)
+    out.flat.reserve(ids.len() * (nc / 5 + 1));
+    // one member's row, written through a local slice (room for every candidate)
+    let mut row = vec![0u32; nc];
+    for &a in ids {
+        let mut m = 0;
+        let pa = &pts[a as usize];
+        let ha = h[a as usize];
+        let rmax = 0.5 * (ha + hmax) * tol; // bound on every pair horizon of a
+        let rmax2 = rmax * rmax;
+        // |ξ|² as `dist2` sums it ((b − a)² is (a − b)² bitwise), against the bound
+        distance_test(&cs, pa, rmax2, &mut d2s, &mut hit);
+        // the exact symmetric test on the few that pass, in candidate (index) order
+        for (w, bytes) in hit.chunks_exact(8).enumerate() {
+            let mut word = u64::from_le_bytes(bytes.try_into().unwrap());
+            while word != 0 {
+                let byte = word.trailing_zeros() / 8;
+                word &= !(0xff_u64 << (8 * byte));
+                let k = 8 * w + byte as usize;
+                let d2 = d2s[k];
+                if in_horizon(d2, ha, ch[k]) && cand[k] != a {
+                    row[m] = cand[k];
+                    m += 1;
+                }
+            }
+        }
+        out.flat.extend_from_slice(&row[..m]);
+        out.counts.push(m as u32);
     }
 }
 
@@ -605,26 +995,29 @@ impl KeyIds {
         }
     }
 
+    /// The home slot of `key`: a multiplicative hash of its words, rotated apart.
     #[inline(always)]
     fn slot(shift: u32, key: &[u64; 4]) -> usize {
         const C: u64 = 0x9E37_79B9_7F4A_7C15;
-        let h = (key[0] ^ key[1].rotate_left(21) ^ key[2].rotate_left(42)).wrapping_mul(C);
-        let h = (h ^ key[3]).wrapping_mul(C);
-        (h >> shift) as usize
+        let h = key[0] ^ key[1].rotate_left(21) ^ key[2].rotate_left(42) ^ key[3].rotate_left(11);
+        (h.wrapping_mul(C) >> shift) as usize
     }
 
-    /// The id of `key`, inserting it (as the next id) when absent; `true` when new.
+    /// The id of `key`, inserting it (as the next id) when absent; `true` when new. The key
+    /// must not be all zero (a free slot's key): a bond's ξ is never zero.
     #[inline(always)]
     fn id(&mut self, key: [u64; 4]) -> (u32, bool) {
+        debug_assert!(key != [0; 4]);
         let mask = self.slots.len() - 1;
-        let mut s = Self::slot(self.shift, &key);
+        let mut s = Self::slot(self.shift, &key) & mask;
         loop {
             let (k, id) = &self.slots[s];
+            // branch-free comparison of the four words (a free slot never matches)
+            if (k[0] ^ key[0]) | (k[1] ^ key[1]) | (k[2] ^ key[2]) | (k[3] ^ key[3]) == 0 {
+                return (*id, false);
+            }
             if *id == Self::EMPTY {
                 break;
-            }
-            if *k == key {
-                return (*id, false);
             }
             s = (s + 1) & mask;
         }
@@ -643,13 +1036,70 @@ impl KeyIds {
         self.slots = vec![([0; 4], Self::EMPTY); 1 << bits];
         let mask = self.slots.len() - 1;
         for (id, key) in self.keys.iter().enumerate() {
-            let mut s = Self::slot(self.shift, key);
+            let mut s = Self::slot(self.shift, key) & mask;
             while self.slots[s].1 != Self::EMPTY {
                 s = (s + 1) & mask;
             }
             self.slots[s] = (*key, id as u32);
         }
     }
+}
+
+/// The reverse index of sorted, symmetric CSR rows: for each bond a→j, the slot of j→a in
+/// j's row, i.e. `offsets[j]` plus the number of j's neighbours below a.
+///
+/// A CSR transpose over contiguous blocks of rows, one task per block (one block per thread,
+/// bonds balanced): visiting the rows a of a block in increasing order meets each j's
+/// neighbours of that block in the order of j's row, so the bond j→a is at the block's cursor
+/// of j, which starts at `offsets[j]` plus the number of j's neighbours below the block's
+/// first row (a binary search in j's sorted row). The result is unique, so it does not depend
+/// on the blocking or the thread count.
+fn reverse_index(offsets: &[usize], neighbour: &[u32]) -> Vec<u32> {
+    let nblk = if crate::exec::serial() {
+        1
+    } else {
+        crate::exec::num_threads().clamp(1, 64)
+    };
+    reverse_index_blocks(offsets, neighbour, nblk)
+}
+
+/// [`reverse_index`] over `nblk` blocks of rows.
+fn reverse_index_blocks(offsets: &[usize], neighbour: &[u32], nblk: usize) -> Vec<u32> {
+    let n = offsets.len() - 1;
+    let nb = neighbour.len();
+    let mut reverse = vec![0u32; nb];
+    let nblk = nblk.max(1);
+    // block k holds the rows first[k]..first[k + 1], with about nb / nblk bonds each
+    let mut first: Vec<usize> = (0..nblk)
+        .map(|k| offsets.partition_point(|&o| o < k * nb / nblk).min(n))
+        .collect();
+    first[0] = 0;
+    first.push(n);
+    for k in 1..=nblk {
+        first[k] = first[k].max(first[k - 1]);
+    }
+    let blk_off: Vec<usize> = first.iter().map(|&a| offsets[a]).collect();
+    let mut blocks = split_rows(&mut reverse, &blk_off);
+    let first = &first;
+    for_each_task_mut(&mut blocks, |k, rev| {
+        let (a0, a1) = (first[k], first[k + 1]);
+        if a0 == a1 {
+            return;
+        }
+        let mut cursor: Vec<u32> = (0..n)
+            .map(|j| {
+                let row = &neighbour[offsets[j]..offsets[j + 1]];
+                (offsets[j] + row.partition_point(|&i| (i as usize) < a0)) as u32
+            })
+            .collect();
+        let base = offsets[a0];
+        for (b, &j) in neighbour[base..offsets[a1]].iter().enumerate() {
+            let c = &mut cursor[j as usize];
+            rev[b] = *c;
+            *c += 1;
+        }
+    });
+    reverse
 }
 
 /// Largest number of distinct (ξ, ω V_B) the table holds (the ids are `u16`).
@@ -1034,8 +1484,10 @@ mod tests {
     #[test]
     fn sort_distinct_sorts_by_bitmap_and_by_comparison() {
         let mut rng = super::lattice::Rng(3);
+        let mut scratch = SortScratch::default();
         for n in [0usize, 1, 5, 300] {
-            for spread in [1u32, 10, 100_000] {
+            // 1 000: a span of 64 summary bits and more; 100 000: the comparison sort
+            for spread in [1u32, 10, 1_000, 100_000] {
                 let mut v: Vec<u32> = (0..n as u32).map(|i| 7 + i * spread).collect();
                 for i in (1..v.len()).rev() {
                     let j = ((rng.next() + 1.0) * 0.5 * (i + 1) as f64) as usize;
@@ -1043,8 +1495,13 @@ mod tests {
                 }
                 let mut want = v.clone();
                 want.sort_unstable();
-                sort_distinct(&mut v);
+                sort_distinct(&mut v, &mut scratch);
                 assert_eq!(v, want);
+                assert!(scratch
+                    .words
+                    .iter()
+                    .chain(&scratch.summary)
+                    .all(|&w| w == 0));
             }
         }
     }
@@ -1062,6 +1519,184 @@ mod tests {
             .collect();
         let m = vec![true; lat.len()];
         check_geometry(&x0, &lat.volume, &lat.horizon, &m, Influence::Linear, false);
+    }
+
+    #[test]
+    fn stencil_holds_exactly_the_cells_within_reach() {
+        fn check<const D: usize>(r: f64, nb: i64) {
+            let st = stencil::<D>(r, nb as usize);
+            let m = r.ceil() as i64 + 2;
+            // closest approach between the unit cell o and the block [0, nb)^D, brute force
+            let gap = |o: i64| {
+                let (lo, hi) = (o as f64, o as f64 + 1.0);
+                let d = (0.0 - hi).max(lo - nb as f64).max(0.0);
+                d * d
+            };
+            let w = nb + 2 * m;
+            let total = w.pow(D as u32);
+            let mut want = 0;
+            for lin in 0..total {
+                let mut rem = lin;
+                let o: [i64; D] = std::array::from_fn(|_| {
+                    let v = rem % w - m;
+                    rem /= w;
+                    v
+                });
+                let near = (0..D).map(|k| gap(o[k])).sum::<f64>() <= r * r;
+                let found = st
+                    .iter()
+                    .any(|(s, e)| (1..D).all(|k| s[k] == o[k]) && o[0] >= -e && o[0] <= nb - 1 + e);
+                assert_eq!(near, found, "offset {o:?}, reach {r}, block {nb}");
+                want += near as usize;
+            }
+            let cells: i64 = st.iter().map(|(_, e)| 2 * e + nb).sum();
+            assert_eq!(cells as usize, want);
+        }
+        for r in [0.5, 1.0, 2.0, 2.990003, 3.000003, 4.7] {
+            for nb in [1, 2, 3] {
+                check::<1>(r, nb);
+                check::<2>(r, nb);
+                check::<3>(r, nb);
+            }
+        }
+        // the grid search's stencils: 480 cells around a block of 2³, 697 around 3³
+        for (nb, cells) in [(2, 480), (3, 697)] {
+            let st = stencil::<3>(GRID_REACH * (1.0 + 1e-6), nb as usize);
+            assert_eq!(st.iter().map(|(_, e)| 2 * e + nb).sum::<i64>(), cells);
+        }
+    }
+
+    /// Brute-force families: every member pair within the pair horizon, sorted rows.
+    fn brute_rows<const D: usize>(
+        x0: &[Vector<f64, D>],
+        h: &[f64],
+        member: &[bool],
+    ) -> Vec<Vec<u32>> {
+        let n = x0.len();
+        (0..n)
+            .map(|a| {
+                if !member[a] {
+                    return Vec::new();
+                }
+                (0..n as u32)
+                    .filter(|&b| {
+                        let b = b as usize;
+                        let pa: [f64; D] = std::array::from_fn(|k| x0[a][k]);
+                        let pb: [f64; D] = std::array::from_fn(|k| x0[b][k]);
+                        b != a && member[b] && in_horizon(dist2(&pa, &pb), h[a], h[b])
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
+    /// Grid and R-tree searches give bitwise the same families as brute force.
+    fn check_searches<const D: usize>(
+        x0: &[Vector<f64, D>],
+        v: &[f64],
+        h: &[f64],
+        member: &[bool],
+        inf: Influence,
+    ) {
+        let want = brute_rows(x0, h, member);
+        let fs: Vec<Families<f64, D>> =
+            [FamilySearch::Grid, FamilySearch::RTree, FamilySearch::Auto]
+                .iter()
+                .map(|&s| build_families_with(x0, v, h, member, inf, s))
+                .collect();
+        for f in &fs {
+            for a in 0..x0.len() {
+                assert_eq!(&f.neighbour[f.bonds(a)], &want[a][..], "row {a}");
+            }
+            assert_eq!(f.offsets, fs[0].offsets);
+            assert_eq!(f.reverse, fs[0].reverse);
+            assert_eq!(f.geo, fs[0].geo);
+            for b in 0..f.n_bonds() {
+                let (x, w) = f.xw(b);
+                let (y, u) = fs[0].xw(b);
+                assert!((0..D).all(|k| x[k].to_bits() == y[k].to_bits()));
+                assert_eq!(w.to_bits(), u.to_bits());
+            }
+            check_symmetry(f);
+        }
+    }
+
+    #[test]
+    fn grid_and_rtree_searches_match_brute_force_on_random_clouds() {
+        let mut rng = super::lattice::Rng(11);
+        // 3D: uniform random points (no lattice), variable horizons, some non-members and
+        // a coincident pair
+        let n = 1500;
+        let mut x0: Vec<Vector<f64, 3>> = (0..n)
+            .map(|_| Vector::<f64, 3>::from_fn(|k, _| (1.0 + k as f64) * rng.next()))
+            .collect();
+        x0[7] = x0[3];
+        let h: Vec<f64> = (0..n).map(|_| 0.35 + 0.1 * rng.next()).collect();
+        // equal volumes: `check_symmetry` compares ω V of A→B and B→A
+        let v = vec![1.3; n];
+        let member: Vec<bool> = (0..n).map(|i| i % 11 != 5).collect();
+        check_searches(&x0, &v, &h, &member, Influence::Linear);
+        let hu = vec![0.4; n];
+        check_searches(&x0, &v, &hu, &vec![true; n], Influence::Constant);
+        // 2D: a jittered lattice in shuffled order, and a thin strip
+        let lat = Lattice::<f64, 2>::new([30, 25], 1.0, 3.015);
+        let mut x0: Vec<Vector<f64, 2>> = lat
+            .x0
+            .iter()
+            .map(|x| x + Vector::<f64, 2>::from_fn(|_, _| 0.2 * rng.next()))
+            .collect();
+        for i in (1..x0.len()).rev() {
+            let j = ((rng.next() + 1.0) * 0.5 * (i + 1) as f64) as usize;
+            x0.swap(i, j.min(i));
+        }
+        let m = lat.len();
+        let h: Vec<f64> = (0..m).map(|_| 3.015 + rng.next()).collect();
+        check_searches(&x0, &lat.volume, &h, &vec![true; m], Influence::Inverse);
+        let strip: Vec<Vector<f64, 2>> = (0..400)
+            .map(|i| Vector::<f64, 2>::new(0.1 * i as f64, 0.01 * rng.next()))
+            .collect();
+        check_searches(
+            &strip,
+            &vec![1.0; 400],
+            &vec![0.3; 400],
+            &vec![true; 400],
+            Influence::Constant,
+        );
+    }
+
+    #[test]
+    fn sparse_cloud_uses_the_rtree_and_matches_the_grid() {
+        // two far-apart clusters: the dense grid would have far too many cells
+        let mut rng = super::lattice::Rng(5);
+        let x0: Vec<Vector<f64, 3>> = (0..400)
+            .map(|i| {
+                let c = if i % 2 == 0 { 0.0 } else { 1e4 };
+                Vector::<f64, 3>::from_fn(|_, _| c + rng.next())
+            })
+            .collect();
+        let member = vec![true; 400];
+        let (v, h) = (vec![1.0; 400], vec![0.5; 400]);
+        let pts: Vec<[f64; 3]> = x0.iter().map(|x| [x[0], x[1], x[2]]).collect();
+        let members: Vec<u32> = (0..400).collect();
+        assert!(Grid::new(&pts, &h, &members, 0.5, GRID_CELLS_PER_MEMBER).is_none());
+        check_searches(&x0, &v, &h, &member, Influence::Constant);
+    }
+
+    #[test]
+    fn reverse_index_is_the_same_for_any_blocking() {
+        let lat = Lattice::<f64, 3>::new([12, 11, 10], 1.0, 3.015);
+        let f = lat.families(Influence::Constant);
+        for nblk in [1, 2, 3, 7, 64, 5000] {
+            let rev = reverse_index_blocks(&f.offsets, &f.neighbour, nblk);
+            assert_eq!(rev, f.reverse, "{nblk} blocks");
+        }
+        for a in 0..f.len() {
+            for b in f.bonds(a) {
+                let r = f.reverse[b] as usize;
+                assert_eq!(f.reverse[r] as usize, b);
+                assert_eq!(f.neighbour[r] as usize, a);
+            }
+        }
     }
 
     #[test]
