@@ -210,7 +210,7 @@ fn dist2<const D: usize>(a: &[f64; D], b: &[f64; D]) -> f64 {
 /// |c_k − p|² of every candidate k, summed as [`dist2`] sums it ((c − p)² is (p − c)²
 /// bitwise), into `d2`, and whether it is ≤ `r2` into `hit`; written as one flat loop over
 /// equal-length slices so that it vectorises.
-#[inline]
+#[inline(always)]
 fn distance_test<const D: usize>(
     c: &[Vec<f64>; D],
     p: &[f64; D],
@@ -229,6 +229,57 @@ fn distance_test<const D: usize>(
         }
         d2[k] = s;
         hit[k] = (s <= r2) as u8;
+    }
+}
+
+/// [`distance_test`] compiled for AVX2 (four candidates per instruction instead of SSE2's
+/// two). The same IEEE subtractions, products, sums (no FMA: Rust never contracts) and
+/// comparisons in the same order, so the results are bitwise those of [`distance_test`];
+/// that is why it needs no `simd` feature.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn distance_test_avx2<const D: usize>(
+    c: &[Vec<f64>; D],
+    p: &[f64; D],
+    r2: f64,
+    d2: &mut [f64],
+    hit: &mut [u8],
+) {
+    distance_test(c, p, r2, d2, hit)
+}
+
+/// [`distance_test`] through [`distance_test_avx2`] when `avx2` (the CPU supports it).
+#[inline(always)]
+fn distance_test_best<const D: usize>(
+    avx2: bool,
+    c: &[Vec<f64>; D],
+    p: &[f64; D],
+    r2: f64,
+    d2: &mut [f64],
+    hit: &mut [u8],
+) {
+    #[cfg(target_arch = "x86_64")]
+    if avx2 {
+        // SAFETY: `avx2` is only true when the CPU supports AVX2 (see `has_avx2`)
+        unsafe { distance_test_avx2(c, p, r2, d2, hit) };
+        return;
+    }
+    let _ = avx2;
+    distance_test(c, p, r2, d2, hit)
+}
+
+/// Whether this CPU supports AVX2 (false off x86-64).
+fn has_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
     }
 }
 
@@ -900,6 +951,7 @@ fn filter_group<const D: usize>(
     out.counts.reserve(ids.len());
     // a ball fills ≥ 15 % of its bounding cube of side 3r (3D; 35 % in 2D)
     out.flat.reserve(ids.len() * (nc / 5 + 1));
+    let avx2 = has_avx2();
     // one member's row, written through a local slice (room for every candidate)
     let mut row = vec![0u32; nc];
     for &a in ids {
@@ -909,7 +961,7 @@ fn filter_group<const D: usize>(
         let rmax = 0.5 * (ha + hmax) * tol; // bound on every pair horizon of a
         let rmax2 = rmax * rmax;
         // |ξ|² as `dist2` sums it ((b − a)² is (a − b)² bitwise), against the bound
-        distance_test(&cs, pa, rmax2, &mut d2s, &mut hit);
+        distance_test_best(avx2, &cs, pa, rmax2, &mut d2s, &mut hit);
         // the exact symmetric test on the few that pass, in candidate (index) order
         for (w, bytes) in hit.chunks_exact(8).enumerate() {
             let mut word = u64::from_le_bytes(bytes.try_into().unwrap());
@@ -1695,6 +1747,25 @@ mod tests {
                 let r = f.reverse[b] as usize;
                 assert_eq!(f.reverse[r] as usize, b);
                 assert_eq!(f.neighbour[r] as usize, a);
+            }
+        }
+    }
+
+    #[test]
+    fn avx2_distance_test_is_bitwise_the_scalar_one() {
+        let mut rng = super::lattice::Rng(17);
+        for n in [0usize, 1, 7, 8, 33, 700] {
+            let c: [Vec<f64>; 3] = std::array::from_fn(|_| (0..n).map(|_| rng.next()).collect());
+            let p = [rng.next(), rng.next(), rng.next()];
+            let (mut d1, mut h1) = (vec![0.0; n], vec![0u8; n]);
+            let (mut d2, mut h2) = (vec![0.0; n], vec![0u8; n]);
+            distance_test(&c, &p, 0.5, &mut d1, &mut h1);
+            distance_test_best(has_avx2(), &c, &p, 0.5, &mut d2, &mut h2);
+            assert_eq!(h1, h2);
+            assert!(d1.iter().zip(&d2).all(|(a, b)| a.to_bits() == b.to_bits()));
+            for k in 0..n {
+                let ck = [c[0][k], c[1][k], c[2][k]];
+                assert_eq!(d1[k].to_bits(), dist2(&p, &ck).to_bits());
             }
         }
     }
