@@ -1514,7 +1514,9 @@ mod tests {
         if table {
             assert_eq!(next, f.geo_table.len());
         }
-        check_symmetry(&f);
+        if volume.windows(2).all(|w| w[0] == w[1]) {
+            check_symmetry(&f);
+        }
     }
 
     #[test]
@@ -1767,6 +1769,30 @@ mod tests {
                 let ck = [c[0][k], c[1][k], c[2][k]];
                 assert_eq!(d1[k].to_bits(), dist2(&p, &ck).to_bits());
             }
+        }
+    }
+
+    #[test]
+    fn geometry_table_with_unequal_volumes_and_negative_zeros() {
+        // ωV of A→B and B→A differ with unequal volumes, and −0 coordinates give other ξ
+        // bit patterns: the table must still be bitwise the per-bond geometry
+        for inf in [Influence::Constant, Influence::Linear] {
+            let lat = Lattice::<f64, 3>::new([9, 8, 7], 1.0, 3.015);
+            let m = vec![true; lat.len()];
+            let v: Vec<f64> = (0..lat.len())
+                .map(|i| 1.0 + (i % 3) as f64 * 0.25)
+                .collect();
+            check_geometry(&lat.x0, &v, &lat.horizon, &m, inf, true);
+            let mut x0 = lat.x0.clone();
+            x0[0] = Vector::<f64, 3>::new(-0.0, -0.0, -0.0);
+            x0[1][1] = -0.0;
+            check_geometry(&x0, &lat.volume, &lat.horizon, &m, inf, true);
+            let lat = Lattice::<f32, 2>::new([15, 14], 0.5, 3.015);
+            let m = vec![true; lat.len()];
+            let v: Vec<f32> = (0..lat.len())
+                .map(|i| if i % 5 == 0 { 0.3 } else { 0.25 })
+                .collect();
+            check_geometry(&lat.x0, &v, &lat.horizon, &m, inf, true);
         }
     }
 
