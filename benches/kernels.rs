@@ -5,6 +5,7 @@
 //! RAYON_NUM_THREADS=1 cargo bench --bench kernels      # one thread
 //! RAYON_NUM_THREADS=2 cargo bench --bench kernels      # two threads
 //! cargo bench --features simd --bench kernels -- pd_update   # the SIMD levels too
+//! cargo bench --features simd --bench kernels -- sph_rates   # SPH rates per level
 //! ```
 //!
 //! Each benchmark sets an items counter, so divan prints the throughput; the time per item
@@ -101,11 +102,51 @@ fn sph_neighbour_update<T: Real>(bencher: Bencher, method: &str) {
         .bench_local(|| v.update(&s.x, &s.reach, &s.query, &s.member));
 }
 
-/// SPH rates (correction matrices + continuity, momentum, energy), per neighbour entry.
-#[divan::bench(types = [f32, f64], sample_count = 20, sample_size = 1)]
-fn sph_rates<T: Real>(bencher: Bencher) {
-    let sim = tnt::<T>(3);
-    let s = sph_inputs(&sim);
+/// SPH rates (correction matrices + continuity, momentum, energy), per neighbour entry, on
+/// the TNT cube at each SIMD level the CPU has (`scalar` only without the `simd` feature;
+/// the level is passed to `prepare_at` / `rates_at`, no process-wide state).
+#[divan::bench(types = [f32, f64], args = ["scalar", "avx2", "avx512"], sample_count = 20, sample_size = 1)]
+fn sph_rates<T: Real>(bencher: Bencher, level: &str) {
+    let Some(level) = bench_level(level) else {
+        return;
+    };
+    sph_rates_on(bencher, &tnt::<T>(3), level);
+}
+
+/// SPH rates per neighbour entry on the 3D gas cube (`cases/gas_ball_3d.toml`, 1331 gas
+/// particles, after 20 steps), at each SIMD level the CPU has: the issue's "ns per
+/// neighbour-step" case.
+#[divan::bench(types = [f32, f64], args = ["scalar", "avx2", "avx512"], sample_count = 20, sample_size = 5)]
+fn sph_rates_gas_cube<T: Real>(bencher: Bencher, level: &str) {
+    let Some(level) = bench_level(level) else {
+        return;
+    };
+    let overrides = vec![
+        format!("precision=\"{}\"", T::NAME),
+        "output.vtk=false".to_string(),
+    ];
+    let case = Case::from_str_with(
+        "gas_ball_3d.toml",
+        include_str!("../cases/gas_ball_3d.toml"),
+        &overrides,
+    )
+    .expect("case");
+    let mut sim = Simulation::<T, 3>::from_case(&case, "gas_ball_3d.toml").expect("sim");
+    for _ in 0..20 {
+        sim.step().expect("step");
+    }
+    sph_rates_on(bencher, &sim, level);
+}
+
+/// The level named by a bench argument, `None` where this CPU or build has no such path.
+fn bench_level(name: &str) -> Option<pdsph::simd::SimdLevel> {
+    use pdsph::simd::{detected, SimdLevel};
+    let level = SimdLevel::parse(name).unwrap();
+    (level <= detected() && (level == SimdLevel::Scalar || cfg!(feature = "simd"))).then_some(level)
+}
+
+fn sph_rates_on<T: Real>(bencher: Bencher, sim: &Simulation<T, 3>, level: pdsph::simd::SimdLevel) {
+    let s = sph_inputs(sim);
     let mut v = VerletList::new(make_search::<T, 3>(SearchMethod::Grid), T::zero());
     v.update(&s.x, &s.reach, &s.query, &s.member);
     let p = &sim.particles;
@@ -125,8 +166,8 @@ fn sph_rates<T: Real>(bencher: Bencher) {
     bencher
         .counter(ItemsCount::new(v.list.len()))
         .bench_local(|| {
-            work.prepare(&view, &v.list, &params);
-            work.rates(&v.list, &params, false, &mut out);
+            work.prepare_at(level, &view, &v.list, &params);
+            work.rates_at(level, &v.list, &params, false, &mut out);
         });
 }
 

@@ -228,12 +228,7 @@ impl<T: Real, const D: usize> SphWork<T, D> {
                 )
             };
             let corr = params.corrected_gradient && part[i].gas;
-            let pr = PrepRow {
-                xh,
-                part,
-                row,
-                i,
-            };
+            let pr = PrepRow { xh, part, row, i };
             // SAFETY: every index was checked < n above, f_row and n_row have the row's
             // length; the SIMD paths run only at a level ≤ detected()
             let (k, mut m) = unsafe { prep_level(level, &pr, corr, f_row, n_row) };
@@ -1062,7 +1057,12 @@ mod tests {
             for level in levels() {
                 let a = eval(&s, level, 1, paper);
                 let b = eval(&s, level, 2, paper);
-                assert_eq!(bits(&a), bits(&b), "{} D={D} {level:?}: 1 vs 2 threads", T::NAME);
+                assert_eq!(
+                    bits(&a),
+                    bits(&b),
+                    "{} D={D} {level:?}: 1 vs 2 threads",
+                    T::NAME
+                );
                 assert_eq!(a.0, reference.0, "guarded count");
                 assert_eq!(a.3, reference.3, "entries kept");
                 let mut worst = [0.0f64; 4];
