@@ -983,7 +983,14 @@ mod tests {
         }
     }
 
-    type Out<T, const D: usize> = (usize, Vec<Matrix<T, D>>, Vec<SphRate<T, D>>, Vec<u32>);
+    /// Guarded count, M⁻ᵀ, rates, live entries per row, and the kept (F, B) of every row.
+    type Out<T, const D: usize> = (
+        usize,
+        Vec<Matrix<T, D>>,
+        Vec<SphRate<T, D>>,
+        Vec<u32>,
+        Vec<(T, u32)>,
+    );
 
     fn eval<T: Real, const D: usize>(
         s: &Set<T, D>,
@@ -1016,7 +1023,13 @@ mod tests {
             w.rates_at(level, &s.list, &params, paper, &mut out);
             g
         });
-        (g, w.minv_t.clone(), out, w.live.clone())
+        let kept = (0..s.x.len())
+            .flat_map(|i| {
+                let a = s.list.offsets[i];
+                (a..a + w.live[i] as usize).map(|e| (w.fac[e], w.nbr[e]))
+            })
+            .collect();
+        (g, w.minv_t.clone(), out, w.live.clone(), kept)
     }
 
     fn bits<T: Real, const D: usize>(o: &Out<T, D>) -> Vec<u64> {
@@ -1065,6 +1078,12 @@ mod tests {
                 );
                 assert_eq!(a.0, reference.0, "guarded count");
                 assert_eq!(a.3, reference.3, "entries kept");
+                // the kernel factors are bitwise those of the scalar loop
+                assert!(
+                    a.4 == reference.4,
+                    "{} D={D} {level:?}: kernel factors",
+                    T::NAME
+                );
                 let mut worst = [0.0f64; 4];
                 for i in 0..s.x.len() {
                     let (p, q) = (&a.2[i], &reference.2[i]);
