@@ -278,7 +278,8 @@ impl<T: Real, const D: usize> SphWork<T, D> {
     /// μ = h v_AB·x_AB/(r² + εh²).
     ///
     /// With ∇_A W_AB = F_AB x_AB, M_A⁻ᵀ ∇W = F_AB (M_A⁻ᵀ x_AB): two mat-vecs and no
-    /// division per pair, except in Π_AB for an approaching pair.
+    /// division per pair, except in Π_AB for an approaching pair (the scalar level; the SIMD
+    /// levels form Π_AB on every lane and keep it where v_AB·x_AB < 0).
     ///
     /// Runs at [`crate::simd::active`]; see [`Self::rates_at`].
     pub fn rates(
@@ -1098,7 +1099,6 @@ mod tests {
                         worst[3] = worst[3].max((*x - *y).to_f64().abs() / mn);
                     }
                 }
-                eprintln!("{} D={D} {level:?} paper={paper}: {worst:?}", T::NAME);
                 assert!(
                     worst.iter().all(|&w| w <= tol),
                     "{} D={D} {level:?}: acc/drho/de/M⁻ᵀ relative differences {worst:?} > {tol:e}",
