@@ -467,9 +467,10 @@ unsafe fn prep_avx512<T: Real, const D: usize>(
 
 /// The lane loop of [`prep_level`]: chunks of `W` entries, the support test and the kernel
 /// factor as selects (the same unfused arithmetic as [`kernel::grad_factor`], so the factors
-/// and the entries kept are bitwise those of the scalar loop), a branch-free compaction, and
-/// per-lane partial sums of M (fused, added in lane order at the end; the last chunk is
-/// padded with the particle itself, r = 0, F = 0).
+/// and the entries kept are bitwise those of the scalar loop), a branch-free compaction (the
+/// last chunk is padded with the particle itself, r = 0, F = 0), then per-lane partial sums
+/// of M over the compacted entries (fused, added in lane order at the end), so that M does
+/// not depend on the skin entries of the list.
 ///
 /// # Safety
 /// As [`prep_level`], and the CPU has FMA.
@@ -521,18 +522,41 @@ unsafe fn prep_lanes<T: Real, const D: usize, const W: usize, const CORR: bool>(
             *n_row.get_unchecked_mut(k) = jl[l];
             k += (fl[l] != zero) as usize;
         }
-        if CORR {
+        s += W;
+    }
+    if CORR {
+        // M over the kept entries only, in chunks of the compacted row, so that its lanes
+        // (and its round-off) do not depend on the skin entries a Verlet list carries (the
+        // list is rebuilt at different steps, e.g. after a restart); the padding lanes of
+        // the last chunk are the particle itself with F = 0
+        let mut s = 0;
+        while s < k {
+            let cnt = (k - s).min(W);
+            let mut jl = [pr.i as u32; W];
+            let mut fl = [zero; W];
+            for l in 0..cnt {
+                jl[l] = *n_row.get_unchecked(s + l);
+                fl[l] = *f_row.get_unchecked(s + l);
+            }
+            let mut xl = [[zero; W]; D];
+            let mut w = [zero; W];
             for l in 0..W {
-                let w = fl[l] * part.get_unchecked(jl[l] as usize).vol;
+                let (xj, _) = *xh.get_unchecked(jl[l] as usize);
+                for c in 0..D {
+                    xl[c][l] = xi[c] - xj[c];
+                }
+                w[l] = fl[l] * part.get_unchecked(jl[l] as usize).vol;
+            }
+            for l in 0..W {
                 for a in 0..D {
-                    let wa = w * xl[a][l];
+                    let wa = w[l] * xl[a][l];
                     for b in a..D {
                         ms[a][b][l] = (-wa).mul_add(xl[b][l], ms[a][b][l]);
                     }
                 }
             }
+            s += W;
         }
-        s += W;
     }
     let mut m = Matrix::<T, D>::zeros();
     if CORR {
@@ -929,7 +953,7 @@ mod tests {
         list: NeighbourList,
     }
 
-    fn set<T: Real, const D: usize>(n: usize) -> Set<T, D> {
+    fn set<T: Real, const D: usize>(n: usize, skin: f64) -> Set<T, D> {
         let dx = 1e-3;
         let total = n.pow(D as u32);
         let mut r = Rng(7);
@@ -964,7 +988,7 @@ mod tests {
         let mut index = Vec::new();
         for i in 0..total {
             for j in 0..total {
-                let reach = T::lit(1.15) * (h[i] + h[j]);
+                let reach = T::lit(skin) * (h[i] + h[j]);
                 if j != i && (x[i] - x[j]).norm_squared() < reach * reach {
                     index.push(j as u32);
                 }
@@ -1054,9 +1078,12 @@ mod tests {
 
     /// Every SIMD level the CPU has against the scalar level: the same entries kept and
     /// guarded particles, and every rate within `tol` × the field's max-norm; each level
-    /// bitwise the same on 1 and 2 threads.
+    /// bitwise the same on 1 and 2 threads and with a wider skin in the list.
     fn agree<T: Real, const D: usize>(n: usize, tol: f64) {
-        let s = set::<T, D>(n);
+        let s = set::<T, D>(n, 1.15);
+        // the same particles with a wider skin in the list
+        let wide = set::<T, D>(n, 1.4);
+        assert!(wide.list.len() > s.list.len());
         for paper in [false, true] {
             let reference = eval(&s, SimdLevel::Scalar, 1, paper);
             assert!(D == 1 || reference.0 > 0, "some particles are guarded");
@@ -1077,6 +1104,10 @@ mod tests {
                     "{} D={D} {level:?}: 1 vs 2 threads",
                     T::NAME
                 );
+                // the skin entries of a list change nothing (a Verlet list is rebuilt at
+                // different steps, e.g. after a restart)
+                let c = eval(&wide, level, 1, paper);
+                assert_eq!(bits(&a), bits(&c), "{} D={D} {level:?}: skin", T::NAME);
                 assert_eq!(a.0, reference.0, "guarded count");
                 assert_eq!(a.3, reference.3, "entries kept");
                 // the kernel factors are bitwise those of the scalar loop
