@@ -190,7 +190,7 @@ fn pd_update<T: Real>(bencher: Bencher, level: &str) {
     bencher
         .counter(ItemsCount::new(pd.families.n_bonds()))
         .bench_local(|| pd.update(particles, &v, eta));
-    set_level(SimdLevel::Avx512);
+    set_level(SimdLevel::Avx2); // the default cap
 }
 
 /// One full coupled velocity–Verlet step, per particle.

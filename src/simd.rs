@@ -40,8 +40,12 @@ impl SimdLevel {
     }
 }
 
-/// `u8::MAX`: no cap set (use the widest level detected).
-static CAP: AtomicU8 = AtomicU8::new(u8::MAX);
+/// The cap on the level; by default AVX2, so AVX-512 runs only on request
+/// (`--simd avx512`): on the project's AVX-512 machine the 512-bit paths ran both the PD bond
+/// loops and the SPH rates slower than the 256-bit ones (TNT cube, 3375 charge, 1 thread,
+/// 100 steps, 3 alternating runs: PD 3.3–3.9 s AVX2, 4.8–5.4 s AVX-512, 4.1–5.3 s scalar;
+/// BENCHMARKS.md).
+static CAP: AtomicU8 = AtomicU8::new(SimdLevel::Avx2 as u8);
 
 /// The widest level this CPU supports (independent of the feature).
 pub fn detected() -> SimdLevel {
@@ -68,7 +72,8 @@ pub fn set_level(level: SimdLevel) {
 }
 
 /// The level the kernels use now: [`SimdLevel::Scalar`] without the `simd` feature,
-/// otherwise the smaller of [`detected`] and the cap set by [`set_level`].
+/// otherwise the smaller of [`detected`] and the cap set by [`set_level`] (AVX2 until one is
+/// set).
 pub fn active() -> SimdLevel {
     if !cfg!(feature = "simd") {
         return SimdLevel::Scalar;

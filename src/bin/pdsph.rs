@@ -47,8 +47,9 @@ enum Command {
         /// Continue a run from a checkpoint (give the same case and overrides).
         #[arg(long, value_name = "FILE")]
         restart: Option<PathBuf>,
-        /// Cap the SIMD level of the bond loops: scalar, avx2 or avx512 (default: the widest
-        /// the CPU supports; only with the `simd` feature, otherwise always scalar).
+        /// Cap the SIMD level of the bond and neighbour loops: scalar, avx2 or avx512
+        /// (default: avx2 where the CPU has it; only with the `simd` feature, otherwise
+        /// always scalar).
         #[arg(long, value_name = "LEVEL")]
         simd: Option<String>,
     },
@@ -66,8 +67,9 @@ enum Command {
         /// Where scaling.csv and scaling.png go.
         #[arg(long, default_value = "out/bench")]
         out: PathBuf,
-        /// Cap the SIMD level of the bond loops: scalar, avx2 or avx512 (default: the widest
-        /// the CPU supports; only with the `simd` feature, otherwise always scalar).
+        /// Cap the SIMD level of the bond and neighbour loops: scalar, avx2 or avx512
+        /// (default: avx2 where the CPU has it; only with the `simd` feature, otherwise
+        /// always scalar).
         #[arg(long, value_name = "LEVEL")]
         simd: Option<String>,
     },
