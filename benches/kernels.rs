@@ -20,6 +20,8 @@ use pdsph::neighbour::{make_search, SearchMethod, VerletList};
 use pdsph::sph::rates::{SphRate, SphView, SphWork};
 use pdsph::{Case, Kind, Real, Simulation};
 
+mod common;
+
 fn main() {
     let sim = tnt::<f64>(0);
     let pd = sim.pd.as_ref().unwrap();
@@ -176,21 +178,7 @@ fn sph_rates_on<T: Real>(bencher: Bencher, sim: &Simulation<T, 3>, level: pdsph:
 /// the level is capped by `pdsph::simd::set_level`, process-wide, restored afterwards).
 #[divan::bench(types = [f32, f64], args = ["scalar", "avx2", "avx512"], sample_count = 20, sample_size = 1)]
 fn pd_update<T: Real>(bencher: Bencher, level: &str) {
-    use pdsph::simd::{detected, set_level, SimdLevel};
-    let level = SimdLevel::parse(level).unwrap();
-    if level > detected() || (level > SimdLevel::Scalar && !cfg!(feature = "simd")) {
-        return;
-    }
-    let mut sim = tnt::<T>(3);
-    let v = sim.particles.v.clone();
-    let eta = sim.settings.sph.eta;
-    let Simulation { pd, particles, .. } = &mut sim;
-    let pd = pd.as_mut().unwrap();
-    set_level(level);
-    bencher
-        .counter(ItemsCount::new(pd.families.n_bonds()))
-        .bench_local(|| pd.update(particles, &v, eta));
-    set_level(SimdLevel::Avx2); // the default cap
+    common::pd_update(bencher, level, || tnt::<T>(3));
 }
 
 /// One full coupled velocity–Verlet step, per particle.

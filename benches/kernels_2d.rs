@@ -16,6 +16,8 @@ use divan::Bencher;
 use pdsph::bonds::{build_families, Influence};
 use pdsph::{Case, Kind, Real, Simulation};
 
+mod common;
+
 fn main() {
     let sim = buried::<f64>(3);
     let pd = sim.pd.as_ref().unwrap();
@@ -59,21 +61,7 @@ fn family_build<T: Real>(bencher: Bencher) {
 /// force), per directed bond, at each SIMD level the CPU has.
 #[divan::bench(types = [f32, f64], args = ["scalar", "avx2", "avx512"], sample_count = 20, sample_size = 1)]
 fn pd_update<T: Real>(bencher: Bencher, level: &str) {
-    use pdsph::simd::{detected, set_level, SimdLevel};
-    let level = SimdLevel::parse(level).unwrap();
-    if level > detected() || (level > SimdLevel::Scalar && !cfg!(feature = "simd")) {
-        return;
-    }
-    let mut sim = buried::<T>(3);
-    let v = sim.particles.v.clone();
-    let eta = sim.settings.sph.eta;
-    let Simulation { pd, particles, .. } = &mut sim;
-    let pd = pd.as_mut().unwrap();
-    set_level(level);
-    bencher
-        .counter(ItemsCount::new(pd.families.n_bonds()))
-        .bench_local(|| pd.update(particles, &v, eta));
-    set_level(SimdLevel::Avx2); // the default cap
+    common::pd_update(bencher, level, || buried::<T>(3));
 }
 
 /// One full coupled velocity–Verlet step (SPH link list and rates, PD update), per particle.

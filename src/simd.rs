@@ -65,6 +65,15 @@ pub fn detected() -> SimdLevel {
     SimdLevel::Scalar
 }
 
+/// Every level this CPU supports, narrowest first (the levels the agreement tests and the
+/// benchmarks compare).
+pub fn supported_levels() -> Vec<SimdLevel> {
+    [SimdLevel::Scalar, SimdLevel::Avx2, SimdLevel::Avx512]
+        .into_iter()
+        .filter(|&l| l <= detected())
+        .collect()
+}
+
 /// Caps the level the kernels may use (`--simd`); a cap above what the CPU supports is
 /// lowered to [`detected`]. Process-wide, like the thread count.
 pub fn set_level(level: SimdLevel) {

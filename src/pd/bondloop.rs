@@ -510,14 +510,7 @@ mod tests {
     use crate::bonds::lattice::{Lattice, Rng};
     use crate::bonds::{Families, Influence};
     use crate::exec::{as_atomic, for_each_mut, with_threads};
-    use crate::simd::detected;
-
-    fn levels() -> Vec<SimdLevel> {
-        [SimdLevel::Scalar, SimdLevel::Avx2, SimdLevel::Avx512]
-            .into_iter()
-            .filter(|&l| l <= detected())
-            .collect()
-    }
+    use crate::simd::supported_levels as levels;
 
     fn table<T: Real, const D: usize>(fam: &Families<T, D>) -> Vec<GeoEntry<T>> {
         fam.geo_table

@@ -966,14 +966,7 @@ mod tests {
     use super::*;
     use crate::bonds::lattice::Rng;
     use crate::exec::with_threads;
-    use crate::simd::detected;
-
-    fn levels() -> Vec<SimdLevel> {
-        [SimdLevel::Scalar, SimdLevel::Avx2, SimdLevel::Avx512]
-            .into_iter()
-            .filter(|&l| l <= detected())
-            .collect()
-    }
+    use crate::simd::supported_levels as levels;
 
     /// A perturbed lattice of `n`^D particles (spacing 1 mm, positions jittered by ±0.3 Δx),
     /// smoothing lengths 1.0–1.6 Δx, random velocities, densities, pressures and sound
