@@ -184,6 +184,10 @@ pub struct NeighbourControl {
     /// curve of X, so that neighbours sit close in memory) or `"none"` (generation order).
     #[serde(default)]
     pub reorder: crate::particles::Reorder,
+    /// Candidate search of the PD family build: `"auto"` (default: the cell grid, or the
+    /// R-tree for a sparse cloud), `"grid"` or `"rtree"`. The families do not depend on it.
+    #[serde(default)]
+    pub families: crate::bonds::FamilySearch,
 }
 
 fn default_method() -> SearchMethod {
@@ -202,6 +206,7 @@ impl Default for NeighbourControl {
             method: SearchMethod::Grid,
             skin: default_skin(),
             reorder: crate::particles::Reorder::default(),
+            families: crate::bonds::FamilySearch::default(),
         }
     }
 }

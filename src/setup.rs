@@ -409,6 +409,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             variable_h: s.variable_h,
             skin: case.neighbour.skin,
             search: case.neighbour.method,
+            family_search: case.neighbour.families,
             paper_coupling: case.coupling == "paper",
         };
         let mut sim = Simulation::new(p, materials, settings)?;

@@ -54,6 +54,8 @@ pub struct Settings<T: Real> {
     pub skin: f64,
     /// Neighbour search structure.
     pub search: SearchMethod,
+    /// Candidate search of the PD family build.
+    pub family_search: crate::bonds::FamilySearch,
     /// The paper's literal coupling (`coupling = "paper"`) instead of the pair coupling.
     pub paper_coupling: bool,
 }
@@ -190,7 +192,12 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                     _ => None,
                 })
                 .collect();
-            let pd = crate::pd::solver::PdState::new(&particles, &soils, settings.paper_coupling);
+            let pd = crate::pd::solver::PdState::new(
+                &particles,
+                &soils,
+                settings.paper_coupling,
+                settings.family_search,
+            );
             sw.lap(&mut linklist);
             Some(pd)
         } else {

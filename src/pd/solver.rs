@@ -2,7 +2,7 @@
 //! acceleration"): bond failure, kinematics, objective stress update, artificial viscosity,
 //! Cauchy → PK1, and the force gather, plus the energy bookkeeping.
 
-use crate::bonds::{build_families, Families, Influence};
+use crate::bonds::{build_families_with, Families, FamilySearch, Influence};
 use crate::exec;
 use crate::linalg::{det, embed3, project, Matrix, Vector};
 use crate::material::{
@@ -115,8 +115,14 @@ pub fn soil_model<T: Real>(s: &SoilMaterial) -> SoilModel<T> {
 impl<T: Real, const D: usize> PdState<T, D> {
     /// Builds the families (the paper's "Linklist") and the initial shape tensors.
     /// With `paper_coupling` the gas particles join the families (the paper's literal
-    /// scheme, DESIGN §5), with the horizon factor of the first soil material.
-    pub fn new(p: &Particles<T, D>, soils: &[Option<&SoilMaterial>], paper_coupling: bool) -> Self {
+    /// scheme, DESIGN §5), with the horizon factor of the first soil material. `search` picks
+    /// the candidate search of the family build (the families do not depend on it).
+    pub fn new(
+        p: &Particles<T, D>,
+        soils: &[Option<&SoilMaterial>],
+        paper_coupling: bool,
+        search: FamilySearch,
+    ) -> Self {
         let n = p.len();
         let member: Vec<bool> = p.kind.iter().map(|&k| k == Kind::Soil).collect();
         let family_member: Vec<bool> = p
@@ -148,7 +154,14 @@ impl<T: Real, const D: usize> PdState<T, D> {
                 _ => Influence::Constant,
             })
             .unwrap_or(Influence::Constant);
-        let families = build_families(&p.x0, &p.volume0, &horizon, &family_member, influence);
+        let families = build_families_with(
+            &p.x0,
+            &p.volume0,
+            &horizon,
+            &family_member,
+            influence,
+            search,
+        );
         let shape = ShapeState::new(&families, &family_member);
         let models: Vec<Option<SoilModel<T>>> =
             soils.iter().map(|s| s.map(soil_model::<T>)).collect();

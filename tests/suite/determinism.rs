@@ -87,3 +87,30 @@ fn morton_order_matches_generation_order_gas_ball() {
 fn morton_order_matches_generation_order_pd_wave_bar() {
     check_reorder_matches_generation_order("cases/pd_wave_bar_3d.toml", "2e-6");
 }
+
+/// `neighbour.families` picks the candidate search of the family build; the families, and so
+/// the whole run, are the same for the grid and the R-tree (bitwise: every bond, its order
+/// and its geometry).
+#[test]
+fn family_search_grid_and_rtree_give_the_same_run() {
+    let run = |search: &str| {
+        let set = format!("neighbour.families=\"{search}\"");
+        let mut s = sim::<2>("buried_charge_2d.toml", &[&set, "time.end=5e-7"]);
+        let pd = s.pd.as_ref().unwrap();
+        let fam = (pd.families.n_bonds(), pd.families.neighbour.clone());
+        s.run_until(5e-7, |_| Ok(())).unwrap();
+        let bits: Vec<u64> = s
+            .particles
+            .u
+            .iter()
+            .flat_map(|u| u.iter().map(|x| x.to_bits()))
+            .collect();
+        (fam, bits)
+    };
+    let grid = run("grid");
+    let rtree = run("rtree");
+    let auto = run("auto");
+    assert!(grid.0 .0 > 0);
+    assert_eq!(grid, rtree);
+    assert_eq!(grid, auto);
+}
