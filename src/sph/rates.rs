@@ -454,12 +454,7 @@ unsafe fn prep_avx2<T: Real, const D: usize>(
     n_row: &mut [u32],
 ) -> (usize, Matrix<T, D>) {
     // SAFETY: the caller's contract (prep_level): indices in range, AVX2 + FMA present
-    match (std::mem::size_of::<T>() == 8, corr) {
-        (true, true) => prep_lanes::<T, D, 4, true>(pr, f_row, n_row),
-        (true, false) => prep_lanes::<T, D, 4, false>(pr, f_row, n_row),
-        (false, true) => prep_lanes::<T, D, 8, true>(pr, f_row, n_row),
-        (false, false) => prep_lanes::<T, D, 8, false>(pr, f_row, n_row),
-    }
+    prep_widths::<T, D, 4, 8>(pr, corr, f_row, n_row)
 }
 
 #[cfg(all(feature = "simd", target_arch = "x86_64"))]
@@ -471,11 +466,27 @@ unsafe fn prep_avx512<T: Real, const D: usize>(
     n_row: &mut [u32],
 ) -> (usize, Matrix<T, D>) {
     // SAFETY: the caller's contract (prep_level): indices in range, AVX-512F + FMA present
+    prep_widths::<T, D, 8, 16>(pr, corr, f_row, n_row)
+}
+
+/// [`prep_lanes`] at the lane width of `T` (`W64` for f64, `W32` for f32) and with the
+/// correction as a constant, inlined into the `#[target_feature]` function that calls it.
+///
+/// # Safety
+/// As [`prep_lanes`].
+#[cfg(all(feature = "simd", target_arch = "x86_64"))]
+#[inline(always)]
+unsafe fn prep_widths<T: Real, const D: usize, const W64: usize, const W32: usize>(
+    pr: &PrepRow<'_, T, D>,
+    corr: bool,
+    f_row: &mut [T],
+    n_row: &mut [u32],
+) -> (usize, Matrix<T, D>) {
     match (std::mem::size_of::<T>() == 8, corr) {
-        (true, true) => prep_lanes::<T, D, 8, true>(pr, f_row, n_row),
-        (true, false) => prep_lanes::<T, D, 8, false>(pr, f_row, n_row),
-        (false, true) => prep_lanes::<T, D, 16, true>(pr, f_row, n_row),
-        (false, false) => prep_lanes::<T, D, 16, false>(pr, f_row, n_row),
+        (true, true) => prep_lanes::<T, D, W64, true>(pr, f_row, n_row),
+        (true, false) => prep_lanes::<T, D, W64, false>(pr, f_row, n_row),
+        (false, true) => prep_lanes::<T, D, W32, true>(pr, f_row, n_row),
+        (false, false) => prep_lanes::<T, D, W32, false>(pr, f_row, n_row),
     }
 }
 
@@ -667,11 +678,7 @@ unsafe fn row_avx2<T: Real, const D: usize>(
     k: &Consts<T>,
 ) -> (Vector<T, D>, T, T) {
     // SAFETY: the caller's contract (row_level): indices in range, AVX2 + FMA present
-    if std::mem::size_of::<T>() == 8 {
-        row_lanes_gas::<T, D, 4>(row, k)
-    } else {
-        row_lanes_gas::<T, D, 8>(row, k)
-    }
+    row_lanes_gas::<T, D, 4, 8>(row, k)
 }
 
 #[cfg(all(feature = "simd", target_arch = "x86_64"))]
@@ -681,27 +688,28 @@ unsafe fn row_avx512<T: Real, const D: usize>(
     k: &Consts<T>,
 ) -> (Vector<T, D>, T, T) {
     // SAFETY: the caller's contract (row_level): indices in range, AVX-512F + FMA present
-    if std::mem::size_of::<T>() == 8 {
-        row_lanes_gas::<T, D, 8>(row, k)
-    } else {
-        row_lanes_gas::<T, D, 16>(row, k)
-    }
+    row_lanes_gas::<T, D, 8, 16>(row, k)
 }
 
-/// [`row_lanes`] with the row's kind as a constant (the lane body has no branch on it).
+/// [`row_lanes`] at the lane width of `T` (`W64` for f64, `W32` for f32) and with the row's
+/// kind as a constant (the lane body has no branch on it).
 ///
 /// # Safety
 /// As [`row_level`].
 #[cfg(all(feature = "simd", target_arch = "x86_64"))]
 #[inline(always)]
-unsafe fn row_lanes_gas<T: Real, const D: usize, const W: usize>(
+unsafe fn row_lanes_gas<T: Real, const D: usize, const W64: usize, const W32: usize>(
     row: &Row<'_, T, D>,
     k: &Consts<T>,
 ) -> (Vector<T, D>, T, T) {
-    if row.part.get_unchecked(row.i).gas {
-        row_lanes::<T, D, W, true>(row, k)
-    } else {
-        row_lanes::<T, D, W, false>(row, k)
+    match (
+        std::mem::size_of::<T>() == 8,
+        row.part.get_unchecked(row.i).gas,
+    ) {
+        (true, true) => row_lanes::<T, D, W64, true>(row, k),
+        (true, false) => row_lanes::<T, D, W64, false>(row, k),
+        (false, true) => row_lanes::<T, D, W32, true>(row, k),
+        (false, false) => row_lanes::<T, D, W32, false>(row, k),
     }
 }
 
