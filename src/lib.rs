@@ -15,6 +15,7 @@ pub mod bench;
 pub mod bonds;
 pub mod case;
 pub mod checkpoint;
+pub mod dist;
 pub mod error;
 pub mod exact;
 pub mod exec;

@@ -189,6 +189,10 @@ impl OutputDir {
     }
 }
 
+/// The header of the final CSV ([`write_final_csv`]).
+pub const FINAL_CSV_HEADER: &str =
+    "id,kind,x,y,z,vx,vy,vz,rho,p,e,h,ux,uy,uz,damage,sxx,syy,szz,sxy,syz,sxz";
+
 /// Writes one row per particle: `id,kind,x,y,z,vx,vy,vz,rho,p,e,h` followed by the soil
 /// columns `ux,uy,uz,damage,sxx,syy,szz,sxy,syz,sxz` (unused dimensions written as 0).
 /// Rows are sorted by id (generation order), whatever the storage order of the run.
@@ -197,40 +201,45 @@ pub fn write_final_csv<T: Real, const D: usize>(sim: &Simulation<T, D>, path: &P
     let mut rows: Vec<usize> = (0..p.len()).collect();
     rows.sort_unstable_by_key(|&i| p.id[i]);
     io::write_atomic(path, |w| {
-        writeln!(w, "id,kind,x,y,z,vx,vy,vz,rho,p,e,h,ux,uy,uz,damage,sxx,syy,szz,sxy,syz,sxz")?;
+        writeln!(w, "{FINAL_CSV_HEADER}")?;
         for &i in &rows {
-            let x = pad3(&p.x(i));
-            let v = pad3(&p.v[i]);
-            let u = pad3(&p.u[i]);
-            let (dmg, s) = sim.soil_state_of(i);
-            writeln!(
-                w,
-                "{},{},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e}",
-                p.id[i],
-                p.kind[i].code(),
-                x[0],
-                x[1],
-                x[2],
-                v[0],
-                v[1],
-                v[2],
-                p.rho[i].to_f64(),
-                p.p[i].to_f64(),
-                p.e[i].to_f64(),
-                p.h[i].to_f64(),
-                u[0],
-                u[1],
-                u[2],
-                dmg,
-                s[0],
-                s[1],
-                s[2],
-                s[3],
-                s[4],
-                s[5]
-            )?;
+            writeln!(w, "{}", final_csv_row(sim, i))?;
         }
         Ok(())
     })
     .map_err(out_err)
+}
+
+/// The final-CSV row of particle `i` (without the line end).
+pub fn final_csv_row<T: Real, const D: usize>(sim: &Simulation<T, D>, i: usize) -> String {
+    let p = &sim.particles;
+    let x = pad3(&p.x(i));
+    let v = pad3(&p.v[i]);
+    let u = pad3(&p.u[i]);
+    let (dmg, s) = sim.soil_state_of(i);
+    format!(
+        "{},{},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e}",
+        p.id[i],
+        p.kind[i].code(),
+        x[0],
+        x[1],
+        x[2],
+        v[0],
+        v[1],
+        v[2],
+        p.rho[i].to_f64(),
+        p.p[i].to_f64(),
+        p.e[i].to_f64(),
+        p.h[i].to_f64(),
+        u[0],
+        u[1],
+        u[2],
+        dmg,
+        s[0],
+        s[1],
+        s[2],
+        s[3],
+        s[4],
+        s[5]
+    )
 }

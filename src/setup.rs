@@ -265,6 +265,19 @@ fn add_mesh_region<T: Real, const D: usize>(
 impl<T: Real, const D: usize> Simulation<T, D> {
     /// Builds the simulation of a validated case (`file` is used in messages).
     pub fn from_case(case: &Case, file: &str) -> Result<Self> {
+        let (p, materials, settings) = Self::case_parts(case, file)?;
+        let mut sim = Simulation::new(p, materials, settings)?;
+        sim.check_initial_cfl()
+            .map_err(|msg| Error::invalid(file, "time.dt", case.time.dt, &msg))?;
+        Ok(sim)
+    }
+
+    /// The particles (in storage order), material table and settings of a validated case:
+    /// what [`Simulation::from_case`] builds its simulation from.
+    pub fn case_parts(
+        case: &Case,
+        file: &str,
+    ) -> Result<(Particles<T, D>, Vec<Material<T>>, Settings<T>)> {
         assert_eq!(case.dimension, D, "dimension dispatch");
         let mut materials = Vec::new();
         for (m, spec) in case.materials.iter().enumerate() {
@@ -412,9 +425,6 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             family_search: case.neighbour.families,
             paper_coupling: case.coupling == "paper",
         };
-        let mut sim = Simulation::new(p, materials, settings)?;
-        sim.check_initial_cfl()
-            .map_err(|msg| Error::invalid(file, "time.dt", case.time.dt, &msg))?;
-        Ok(sim)
+        Ok((p, materials, settings))
     }
 }

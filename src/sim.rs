@@ -138,6 +138,19 @@ pub struct Simulation<T: Real, const D: usize> {
     pub pd: Option<crate::pd::solver::PdState<T, D>>,
     /// Neighbour statistics summed over every rate evaluation (for ns per neighbour-step).
     pub neighbour_stats: NeighbourStats,
+    /// Part of a distributed run ([`crate::dist`]): [`Simulation::step`] leaves the state
+    /// checks to the collective ones of the distributed runner.
+    pub(crate) distributed: bool,
+}
+
+/// Figures of a whole distributed run that a rank's part of the particles cannot compute
+/// from its own particles alone; [`Simulation::new_with`] uses them in place of its own.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PartGlobals {
+    /// Smallest initial h over all particles (sets the Verlet skin).
+    pub hmin: f64,
+    /// Whether the whole run has any gas particle (then every particle joins the SPH search).
+    pub any_gas: bool,
 }
 
 /// Neighbour-list statistics summed over the rate evaluations of a run.
@@ -160,6 +173,30 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         materials: Vec<Material<T>>,
         settings: Settings<T>,
     ) -> Result<Self> {
+        Self::new_with(particles, materials, settings, None)
+    }
+
+    /// The figures of the whole run that [`Simulation::new`] takes from its own particles.
+    pub fn globals_of(particles: &Particles<T, D>, settings: &Settings<T>) -> PartGlobals {
+        PartGlobals {
+            hmin: particles
+                .spacing
+                .iter()
+                .map(|h| h.to_f64())
+                .fold(f64::INFINITY, f64::min)
+                * settings.sph.eta.to_f64(),
+            any_gas: particles.kind.contains(&Kind::Gas),
+        }
+    }
+
+    /// [`Simulation::new`] of a part of a run's particles: `globals` (when given) are the
+    /// whole run's figures, so that the part builds what the whole run would have built.
+    pub fn new_with(
+        particles: Particles<T, D>,
+        materials: Vec<Material<T>>,
+        settings: Settings<T>,
+        globals: Option<PartGlobals>,
+    ) -> Result<Self> {
         let n = particles.len();
         let gas_eos = materials
             .iter()
@@ -168,15 +205,10 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                 _ => None,
             })
             .collect();
-        let hmin = particles
-            .spacing
-            .iter()
-            .map(|h| h.to_f64())
-            .fold(f64::INFINITY, f64::min)
-            * settings.sph.eta.to_f64();
-        let skin = T::lit(settings.skin * hmin);
+        let g = globals.unwrap_or_else(|| Self::globals_of(&particles, &settings));
+        let skin = T::lit(settings.skin * g.hmin);
         let query: Vec<bool> = particles.kind.iter().map(|&k| k == Kind::Gas).collect();
-        let any_gas = query.iter().any(|&q| q);
+        let any_gas = g.any_gas;
         let member: Vec<bool> = particles
             .kind
             .iter()
@@ -228,6 +260,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             particles,
             pd,
             neighbour_stats: NeighbourStats::default(),
+            distributed: false,
         };
         sim.update_state_fields(false);
         sim.compute_rates();
@@ -396,8 +429,11 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                 *ep = *e + de[i] * half;
             });
         }
-        // catch a bad state before the rates spread it to the neighbours
-        self.check_fields(self.step + 1, self.time + dt.to_f64())?;
+        // catch a bad state before the rates spread it to the neighbours (a distributed run
+        // checks collectively after the step instead: one rank alone must not stop)
+        if !self.distributed {
+            self.check_fields(self.step + 1, self.time + dt.to_f64())?;
+        }
         self.update_state_fields(true);
         sw.lap(&mut self.timings.solve_others);
         self.compute_rates();
@@ -414,7 +450,11 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         self.update_state_fields(false);
         self.step += 1;
         self.time += dt.to_f64();
-        let r = self.check_state();
+        let r = if self.distributed {
+            Ok(())
+        } else {
+            self.check_state()
+        };
         sw.lap(&mut self.timings.solve_others);
         r
     }
@@ -423,38 +463,53 @@ impl<T: Real, const D: usize> Simulation<T, D> {
     fn check_state(&mut self) -> Result<()> {
         self.check_fields(self.step, self.time)?;
         let (limit, i) = self.cfl_limit();
+        self.apply_cfl(limit, i)
+    }
+
+    /// With `adapt_dt`, lowers dt to the CFL limit `limit`; otherwise an error when dt
+    /// exceeds it (`i` is the particle that sets it).
+    pub(crate) fn apply_cfl(&mut self, limit: f64, i: usize) -> Result<()> {
         if self.settings.adapt_dt {
             // the case's dt is the largest step; the CFL limit may lower it
             self.dt = T::lit(limit.min(self.settings.dt.to_f64()));
         } else if self.dt.to_f64() > limit {
-            {
-                let p = &self.particles;
-                return Err(Error::Unstable(format!(
-                    "CFL violated at step {} (t = {:.6e} s): dt = {:.3e} s exceeds C h/(c + |v|) = {:.3e} s at particle {} ({:?}) at {:?} (h = {:.3e}, c = {:.3e}, |v| = {:.3e}); reduce time.dt or set time.adapt_dt = true",
-                    self.step,
-                    self.time,
-                    self.dt.to_f64(),
-                    limit,
-                    p.id[i],
-                    p.kind[i],
-                    crate::linalg::pad3(&p.x(i)),
-                    p.h[i].to_f64(),
-                    p.c[i].to_f64(),
-                    p.v[i].norm().to_f64()
-                )));
-            }
+            return Err(Error::Unstable(self.cfl_message(limit, i)));
         }
         Ok(())
+    }
+
+    /// The message of a CFL violation at particle `i` with limit `limit`.
+    pub(crate) fn cfl_message(&self, limit: f64, i: usize) -> String {
+        let p = &self.particles;
+        format!(
+            "CFL violated at step {} (t = {:.6e} s): dt = {:.3e} s exceeds C h/(c + |v|) = {:.3e} s at particle {} ({:?}) at {:?} (h = {:.3e}, c = {:.3e}, |v| = {:.3e}); reduce time.dt or set time.adapt_dt = true",
+            self.step,
+            self.time,
+            self.dt.to_f64(),
+            limit,
+            p.id[i],
+            p.kind[i],
+            crate::linalg::pad3(&p.x(i)),
+            p.h[i].to_f64(),
+            p.c[i].to_f64(),
+            p.v[i].norm().to_f64()
+        )
     }
 
     /// Detects NaN or infinite motion and non-positive density or negative internal energy
     /// of the gas; names the lowest-index offending particle, its field and the number of
     /// bad particles. `step` is the step the state belongs to.
     fn check_fields(&self, step: u64, time: f64) -> Result<()> {
+        self.check_fields_of(step, time, None)
+    }
+
+    /// [`Simulation::check_fields`] over the particles with `of[i]` (all with `None`).
+    pub(crate) fn check_fields_of(&self, step: u64, time: f64, of: Option<&[bool]>) -> Result<()> {
         let p = &self.particles;
         let n = p.len();
         let is_bad = |i: usize| {
-            !(p.u[i].iter().all(|x| x.finite())
+            of.is_none_or(|o| o[i])
+                && !(p.u[i].iter().all(|x| x.finite())
                 && p.v[i].iter().all(|x| x.finite())
                 && (p.kind[i] != Kind::Gas
                     || (p.rho[i] > T::zero() && p.e[i] >= T::zero() && p.e[i].finite())))
@@ -488,10 +543,22 @@ impl<T: Real, const D: usize> Simulation<T, D> {
 
     /// The CFL limit C min h/(c + |v|) over the particles and the particle that sets it.
     pub fn cfl_limit(&self) -> (f64, usize) {
+        let (worst, i) = self.cfl_rate_of(None);
+        if worst <= 0.0 {
+            (f64::INFINITY, i)
+        } else {
+            (self.settings.cfl / worst, i)
+        }
+    }
+
+    /// The largest (c + |v|)/h over the particles with `of[i]` (all with `None`) and the
+    /// first particle reaching it.
+    pub(crate) fn cfl_rate_of(&self, of: Option<&[bool]>) -> (f64, usize) {
         let p = &self.particles;
-        let cfl = self.settings.cfl;
-        // max of (c + |v|)/h, then the first particle reaching it
         let rate = |i: usize| -> f64 {
+            if of.is_some_and(|o| !o[i]) {
+                return -1.0;
+            }
             let s = p.c[i].to_f64() + p.v[i].norm().to_f64();
             let h = if p.kind[i] == Kind::Gas {
                 p.h[i]
@@ -502,11 +569,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         };
         let worst = exec::max_ordered(p.len(), rate);
         let i = (0..p.len()).find(|&i| rate(i) == worst).unwrap_or(0);
-        if worst <= 0.0 {
-            (f64::INFINITY, i)
-        } else {
-            (cfl / worst, i)
-        }
+        (worst, i)
     }
 
     /// Checks dt against the CFL limit of the initial state (a bad case is refused before

@@ -5,6 +5,7 @@ mod bad_input;
 mod common;
 mod coupled;
 mod determinism;
+mod distributed;
 mod mesh_import;
 mod pd_validation;
 mod robustness;

@@ -1,0 +1,952 @@
+//! One rank's part of a distributed run: its owned particles, the ghosts it needs, and the
+//! exchanges that keep the ghosts equal to their owners' particles.
+//!
+//! **Deep ghost layers, one exchange per step.** A rank holds its owned particles and every
+//! particle any of their values depends on within one step: for the SPH, two neighbour
+//! radii R = 2h + skin (an owned particle reads a neighbour's M⁻ᵀ, which sums over that
+//! neighbour's neighbours); for the PD, two horizons in the reference configuration (an owned
+//! particle reads P K⁻¹ of its family, which sums over their families), and the families of
+//! the soil within the SPH layer (their J and stress set the pressure the gas reads). The
+//! rank then runs the unchanged single-process step ([`Simulation::step`]) on all of them.
+//! Owned particles come out exactly as in a single-process run (rows are sorted by index and
+//! local indices keep the global order); ghosts near the layer's outer edge come out wrong,
+//! and the exchange after the step overwrites every ghost's state (u, v, ρ, e, p, c, h and
+//! the rates of the next half kick) with its owner's. History the step keeps on a ghost
+//! (stress, broken bonds) is right wherever an owned particle reads it: every bond's failure
+//! depends only on its two ends' positions, which are exact after each exchange.
+//!
+//! The layers are cut with a margin (one R) so that the same ghosts serve many steps; when
+//! the largest displacement since the last cut could have carried a dependency outside them
+//! (2 R_now + 2 max|x − x_cut| > width), the particles are redistributed: each moves to the
+//! rank whose RCB region now holds it (migration), the RCB is rebuilt when the most loaded
+//! rank carries more than `rebalance` × the mean work, and the layers are cut again.
+
+use super::comm::Comm;
+use super::decomp::{Aabb, GhostBoxes, Rcb};
+use crate::error::{Error, Result};
+use crate::linalg::{pad3, Matrix, Vector};
+use crate::particles::{Kind, Particles};
+use crate::real::Real;
+use crate::sim::{Material, PartGlobals, Settings, Simulation, Summary};
+use nalgebra::Matrix3;
+
+/// Settings of the decomposition.
+#[derive(Clone, Copy, Debug)]
+pub struct DistOptions {
+    /// Extra ghost width beyond the two interaction radii, as a multiple of R = 2h + skin.
+    pub margin: f64,
+    /// Rebuild the RCB when the most loaded rank's work exceeds this multiple of the mean.
+    pub rebalance: f64,
+}
+
+impl Default for DistOptions {
+    fn default() -> Self {
+        DistOptions {
+            margin: 1.0,
+            rebalance: 1.2,
+        }
+    }
+}
+
+/// Counters of the decomposition over a run.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct DistStats {
+    /// Redistributions after the initial one.
+    pub redistributions: u64,
+    /// Of them, the ones that rebuilt the RCB.
+    pub rebalances: u64,
+    /// Particles that changed owner (summed over redistributions; this rank's arrivals).
+    pub migrated: u64,
+    /// Ghost states received per step (this rank, current decomposition).
+    pub ghosts: u64,
+    /// Ghost states sent per step (this rank, current decomposition).
+    pub sent: u64,
+    /// Bytes received by the per-step exchanges so far.
+    pub exchange_bytes: u64,
+    /// Seconds in the per-step exchanges.
+    pub exchange_seconds: f64,
+    /// Seconds in the redistributions.
+    pub redistribute_seconds: f64,
+}
+
+/// One rank's part of a distributed simulation.
+pub struct DistSim<'c, T: Real, const D: usize> {
+    comm: &'c dyn Comm,
+    /// The rank's particles: owned and ghosts, in increasing global index.
+    pub sim: Simulation<T, D>,
+    /// Global index (the single-process storage index) of each local particle.
+    pub gidx: Vec<u32>,
+    /// Whether this rank owns each local particle.
+    pub owned: Vec<bool>,
+    /// Particles in the whole run.
+    pub n_global: usize,
+    opts: DistOptions,
+    materials: Vec<Material<T>>,
+    settings: Settings<T>,
+    globals: PartGlobals,
+    centroid0: [f64; 3],
+    delta: f64,
+    rcb: Rcb,
+    width: f64,
+    send: Vec<Vec<u32>>,
+    recv: Vec<Vec<u32>>,
+    x_cut: Vec<[f64; 3]>,
+    work: f64,
+    viscous: f64,
+    broken: u64,
+    /// Counters.
+    pub stats: DistStats,
+}
+
+/// What every rank knows of every particle when it cuts the layers.
+struct Global {
+    x: Vec<[f64; 3]>,
+    x0: Vec<[f64; 3]>,
+    family_member: Vec<bool>,
+    weight: Vec<f64>,
+}
+
+/// The decomposition of the particles: owners and each rank's local set (sorted).
+struct Plan {
+    owner: Vec<u32>,
+    local: Vec<Vec<u32>>,
+}
+
+fn plan(g: &Global, rcb: &Rcb, width: f64, delta: f64) -> Plan {
+    let ranks = rcb.ranks();
+    let n = g.x.len();
+    let owner: Vec<u32> = g.x.iter().map(|x| rcb.owner(x) as u32).collect();
+    let mut cur = vec![Aabb::EMPTY; ranks];
+    let mut refb = vec![Aabb::EMPTY; ranks];
+    for i in 0..n {
+        let o = owner[i] as usize;
+        cur[o].add(&g.x[i]);
+        if g.family_member[i] {
+            refb[o].add(&g.x0[i]);
+        }
+    }
+    let slack = 1.0 + 1e-9;
+    let boxes = GhostBoxes {
+        current: cur,
+        reference: refb,
+        width,
+        ref_width: 2.0 * delta * slack,
+    };
+    let local = (0..ranks)
+        .map(|r| {
+            // stage 1: within the current width or two horizons of the owned family members
+            let mut keep: Vec<bool> = (0..n)
+                .map(|i| {
+                    owner[i] as usize == r || boxes.needs(r, &g.x[i], &g.x0[i], g.family_member[i])
+                })
+                .collect();
+            // stage 2: the families of the family members kept (one horizon, reference)
+            let mut b2 = Aabb::EMPTY;
+            for i in 0..n {
+                if keep[i] && g.family_member[i] {
+                    b2.add(&g.x0[i]);
+                }
+            }
+            for i in 0..n {
+                if !keep[i] && g.family_member[i] && b2.distance(&g.x0[i]) <= delta * slack {
+                    keep[i] = true;
+                }
+            }
+            (0..n as u32).filter(|&i| keep[i as usize]).collect()
+        })
+        .collect();
+    Plan { owner, local }
+}
+
+/// The largest PD horizon of the particles (0 without families).
+fn horizon_max<T: Real, const D: usize>(
+    p: &Particles<T, D>,
+    materials: &[Material<T>],
+    paper: bool,
+) -> f64 {
+    let first = materials.iter().find_map(|m| match m {
+        Material::Soil(s) => Some(s.horizon_factor),
+        _ => None,
+    });
+    let Some(first) = first else { return 0.0 };
+    (0..p.len())
+        .map(|i| match &materials[p.material[i] as usize] {
+            Material::Soil(s) => s.horizon_factor * p.spacing[i].to_f64(),
+            Material::Gas { .. } if paper => first * p.spacing[i].to_f64(),
+            _ => 0.0,
+        })
+        .fold(0.0, f64::max)
+}
+
+fn subset<T: Real, const D: usize>(p: &Particles<T, D>, rows: &[u32]) -> Particles<T, D> {
+    let mut keep = vec![false; p.len()];
+    for &i in rows {
+        keep[i as usize] = true;
+    }
+    let mut q = p.clone();
+    q.retain(&keep);
+    q
+}
+
+impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
+    /// Sets up this rank's part of the run of `full` (every rank passes the same particles,
+    /// in single-process storage order, e.g. from [`Simulation::case_parts`]).
+    pub fn new(
+        comm: &'c dyn Comm,
+        full: Particles<T, D>,
+        materials: Vec<Material<T>>,
+        settings: Settings<T>,
+        opts: DistOptions,
+    ) -> Result<Self> {
+        let globals = Simulation::<T, D>::globals_of(&full, &settings);
+        let n = full.len();
+        // the soil's initial centroid, summed as the single-process build sums it
+        let (mut c, mut m) = ([0.0; 3], 0.0);
+        for i in 0..n {
+            if full.kind[i] == Kind::Soil {
+                let x = pad3(&full.x0[i]);
+                let w = full.mass[i].to_f64();
+                for k in 0..3 {
+                    c[k] += w * x[k];
+                }
+                m += w;
+            }
+        }
+        if m > 0.0 {
+            c = c.map(|x| x / m);
+        }
+        let paper = settings.paper_coupling;
+        let delta = horizon_max(&full, &materials, paper);
+        let g = Global {
+            x: (0..n).map(|i| pad3(&full.x(i))).collect(),
+            x0: full.x0.iter().map(pad3).collect(),
+            family_member: full
+                .kind
+                .iter()
+                .map(|&k| k == Kind::Soil || paper)
+                .collect(),
+            weight: vec![1.0; n],
+        };
+        let rcb = Rcb::build(&g.x, &g.weight, D, comm.size());
+        let reach = reach_of(&full.h, globals.hmin * settings.skin);
+        let width = (2.0 + opts.margin) * reach;
+        let pl = plan(&g, &rcb, width, delta);
+        let me = comm.rank();
+        let rows = &pl.local[me];
+        let local = subset(&full, rows);
+        let gidx = rows.clone();
+        let owned: Vec<bool> = gidx.iter().map(|&i| pl.owner[i as usize] as usize == me).collect();
+        let mut sim = Simulation::new_with(local, materials.clone(), settings.clone(), Some(globals))?;
+        sim.distributed = true;
+        if let Some(pd) = sim.pd.as_mut() {
+            pd.centroid0 = c;
+        }
+        let (send, recv) = lists(&pl, me, &gidx);
+        let x_cut = (0..gidx.len()).map(|i| pad3(&sim.particles.x(i))).collect();
+        let mut d = DistSim {
+            comm,
+            sim,
+            gidx,
+            owned,
+            n_global: n,
+            opts,
+            materials,
+            settings,
+            globals,
+            centroid0: c,
+            delta,
+            rcb,
+            width,
+            send,
+            recv,
+            x_cut,
+            work: 0.0,
+            viscous: 0.0,
+            broken: 0,
+            stats: DistStats::default(),
+        };
+        d.count_lists();
+        d.exchange();
+        d.accumulate();
+        // the initial CFL check, over all ranks
+        let (worst, _) = d.sim.cfl_rate_of(Some(&d.owned));
+        let mut w = [worst];
+        d.comm.allreduce_max(&mut w);
+        let limit = if w[0] <= 0.0 {
+            f64::INFINITY
+        } else {
+            d.settings.cfl / w[0]
+        };
+        if d.sim.dt.to_f64() > limit {
+            if d.settings.adapt_dt {
+                d.sim.dt = T::lit(limit);
+            } else {
+                return Err(Error::Unstable(format!(
+                    "time.dt = {:e} s exceeds the CFL limit {limit:.3e} s of the initial state; reduce it or set time.adapt_dt = true",
+                    d.sim.dt.to_f64()
+                )));
+            }
+        }
+        Ok(d)
+    }
+
+    fn count_lists(&mut self) {
+        self.stats.ghosts = self.recv.iter().map(|r| r.len() as u64).sum();
+        self.stats.sent = self.send.iter().map(|r| r.len() as u64).sum();
+    }
+
+    /// The communicator.
+    pub fn comm(&self) -> &dyn Comm {
+        self.comm
+    }
+
+    /// Number of owned particles.
+    pub fn n_owned(&self) -> usize {
+        self.owned.iter().filter(|&&o| o).count()
+    }
+
+    /// Overwrites every ghost's state with its owner's (the per-step exchange).
+    pub fn exchange(&mut self) {
+        let t = std::time::Instant::now();
+        let p = &self.sim.particles;
+        let per = 3 * D + 7;
+        let send: Vec<Vec<u8>> = self
+            .send
+            .iter()
+            .map(|rows| {
+                let mut b = Vec::with_capacity(rows.len() * per * 8);
+                let mut put = |x: T| b.extend_from_slice(&x.to_f64().to_le_bytes());
+                for &i in rows {
+                    let i = i as usize;
+                    for k in 0..D {
+                        put(p.u[i][k]);
+                        put(p.v[i][k]);
+                        put(self.sim.acc[i][k]);
+                    }
+                    for x in [
+                        p.rho[i],
+                        p.e[i],
+                        p.p[i],
+                        p.c[i],
+                        p.h[i],
+                        self.sim.drho[i],
+                        self.sim.de[i],
+                    ] {
+                        put(x);
+                    }
+                }
+                b
+            })
+            .collect();
+        let got = self.comm.alltoallv(send);
+        let sim = &mut self.sim;
+        for (from, b) in got.iter().enumerate() {
+            let rows = &self.recv[from];
+            assert_eq!(b.len(), rows.len() * per * 8, "ghost exchange size from rank {from}");
+            self.stats.exchange_bytes += b.len() as u64;
+            let mut vals = super::comm::bytes_to_f64s(b).map(T::lit);
+            let mut next = || vals.next().expect("length checked");
+            let p = &mut sim.particles;
+            for &i in rows {
+                let i = i as usize;
+                for k in 0..D {
+                    p.u[i][k] = next();
+                    p.v[i][k] = next();
+                    sim.acc[i][k] = next();
+                }
+                p.rho[i] = next();
+                p.e[i] = next();
+                p.p[i] = next();
+                p.c[i] = next();
+                p.h[i] = next();
+                sim.drho[i] = next();
+                sim.de[i] = next();
+            }
+        }
+        self.stats.exchange_seconds += t.elapsed().as_secs_f64();
+    }
+
+    /// Adds this step's PD work, viscous dissipation and newly broken bonds of all ranks.
+    fn accumulate(&mut self) {
+        let Some(pd) = self.sim.pd.as_ref() else {
+            return;
+        };
+        let mut s = [0.0; 3];
+        for i in 0..self.owned.len() {
+            if self.owned[i] {
+                s[0] += pd.point[i].work;
+                s[1] += pd.point[i].viscous;
+                s[2] += pd.point[i].newly as f64;
+            }
+        }
+        self.comm.allreduce_sum(&mut s);
+        self.work += s[0];
+        self.viscous += s[1];
+        self.broken += s[2] as u64;
+    }
+
+    /// One step of the whole run: the local step, the ghost exchange, the collective checks
+    /// (fields, CFL) and, when the layers no longer cover the dependencies, a redistribution.
+    pub fn step(&mut self) -> Result<()> {
+        self.sim.step()?;
+        self.exchange();
+        self.accumulate();
+        self.check()?;
+        // do the layers still hold every dependency of the owned particles?
+        let mut d_max: f64 = 0.0;
+        for i in 0..self.owned.len() {
+            if self.owned[i] {
+                let x = pad3(&self.sim.particles.x(i));
+                let c = &self.x_cut[i];
+                let d2 = (0..3).map(|k| (x[k] - c[k]).powi(2)).sum::<f64>();
+                d_max = d_max.max(d2.sqrt());
+            }
+        }
+        let h_owned: Vec<T> = (0..self.owned.len())
+            .filter(|&i| self.owned[i])
+            .map(|i| self.sim.particles.h[i])
+            .collect();
+        let mut m = [d_max, reach_of(&h_owned, self.globals.hmin * self.settings.skin)];
+        self.comm.allreduce_max(&mut m);
+        if 2.0 * m[1] + 2.0 * m[0] > self.width {
+            self.redistribute()?;
+        }
+        Ok(())
+    }
+
+    /// Runs until `end` (within half a step) or `max_steps`, calling `each` after each step.
+    pub fn run_until(
+        &mut self,
+        end: f64,
+        max_steps: u64,
+        mut each: impl FnMut(&mut Self) -> Result<()>,
+    ) -> Result<()> {
+        while self.sim.time + 0.5 * self.sim.dt.to_f64() < end && self.sim.step < max_steps {
+            self.step()?;
+            each(self)?;
+        }
+        Ok(())
+    }
+
+    /// The first non-empty message of all ranks (by rank), on every rank.
+    fn first_message(&self, mine: String) -> Option<String> {
+        let all = self.comm.allgather(mine.into_bytes());
+        all.into_iter()
+            .enumerate()
+            .find(|(_, b)| !b.is_empty())
+            .map(|(r, b)| format!("{} (rank {r})", String::from_utf8_lossy(&b)))
+    }
+
+    fn check(&mut self) -> Result<()> {
+        let sim = &self.sim;
+        let mine = match sim.check_fields_of(sim.step, sim.time, Some(&self.owned)) {
+            Err(Error::Unstable(m)) => m,
+            Err(e) => e.to_string(),
+            Ok(()) => String::new(),
+        };
+        if let Some(m) = self.first_message(mine) {
+            return Err(Error::Unstable(m));
+        }
+        let (worst, i) = self.sim.cfl_rate_of(Some(&self.owned));
+        let mut w = [worst];
+        self.comm.allreduce_max(&mut w);
+        let limit = if w[0] <= 0.0 {
+            f64::INFINITY
+        } else {
+            self.settings.cfl / w[0]
+        };
+        if self.settings.adapt_dt {
+            return self.sim.apply_cfl(limit, i);
+        }
+        let mine = if self.sim.dt.to_f64() > limit && worst == w[0] {
+            self.sim.cfl_message(limit, i)
+        } else {
+            String::new()
+        };
+        match self.first_message(mine) {
+            Some(m) => Err(Error::Unstable(m)),
+            None => Ok(()),
+        }
+    }
+
+    /// The global sums of the whole run (every rank gets the same).
+    pub fn summary(&self) -> Summary {
+        let p = &self.sim.particles;
+        let mut s = [0.0; 8];
+        let mut mx = [0.0f64, 0.0];
+        let pd = self.sim.pd.as_ref();
+        for i in 0..p.len() {
+            if !self.owned[i] {
+                continue;
+            }
+            let m = p.mass[i].to_f64();
+            let v = pad3(&p.v[i]);
+            let v2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+            s[0] += 0.5 * m * v2;
+            if p.kind[i] == Kind::Gas {
+                s[1] += m * p.e[i].to_f64();
+            }
+            for k in 0..3 {
+                s[2 + k] += m * v[k];
+            }
+            s[5] += m * v2.sqrt();
+            mx[0] = mx[0].max(p.v[i].norm().to_f64());
+            if let Some(pd) = pd {
+                if pd.member[i] {
+                    s[6] += (p.volume0[i] * pd.point[i].j).to_f64()
+                        * pd.state[i].plastic_work.to_f64();
+                }
+                if pd.shape.free[i] {
+                    s[7] += 1.0;
+                }
+                if p.kind[i] == Kind::Soil {
+                    let x = pad3(&p.x(i));
+                    let c = self.centroid0;
+                    let d = ((x[0] - c[0]).powi(2) + (x[1] - c[1]).powi(2) + (x[2] - c[2]).powi(2))
+                        .sqrt();
+                    mx[1] = mx[1].max(d);
+                }
+            }
+        }
+        self.comm.allreduce_sum(&mut s);
+        self.comm.allreduce_max(&mut mx);
+        let plastic = s[6];
+        Summary {
+            step: self.sim.step,
+            time: self.sim.time,
+            kinetic: s[0],
+            internal: s[1],
+            momentum: [s[2], s[3], s[4]],
+            momentum_scale: s[5],
+            max_speed: mx[0],
+            stored: if pd.is_some() { self.work - plastic } else { 0.0 },
+            dissipated: if pd.is_some() {
+                plastic + self.viscous
+            } else {
+                0.0
+            },
+            broken_bonds: self.broken,
+            free_particles: s[7] as u64,
+            soil_extent: if pd.is_some() { mx[1] } else { 0.0 },
+        }
+    }
+
+    /// Moves particles to the ranks whose regions now hold them (rebuilding the RCB when the
+    /// work is out of balance) and cuts the ghost layers again.
+    pub fn redistribute(&mut self) -> Result<()> {
+        let t = std::time::Instant::now();
+        let me = self.comm.rank();
+        let ranks = self.comm.size();
+        // every rank learns every particle's position, reference position and work
+        let p = &self.sim.particles;
+        let paper = self.settings.paper_coupling;
+        let pd = self.sim.pd.as_ref();
+        let mut mine = Vec::new();
+        for i in 0..p.len() {
+            if !self.owned[i] {
+                continue;
+            }
+            let work = 1.0
+                + pd.map_or(0, |pd| pd.families.offsets[i + 1] - pd.families.offsets[i]) as f64
+                + self.sim.neighbour_list().row(i).len() as f64;
+            let rec = [
+                self.gidx[i] as f64,
+                work,
+            ]
+            .into_iter()
+            .chain(pad3(&p.x(i)))
+            .chain(pad3(&p.x0[i]))
+            .chain([(p.kind[i] == Kind::Soil || paper) as u8 as f64]);
+            mine.extend(rec);
+        }
+        let all = self.comm.allgather(super::comm::f64s_to_bytes(&mine));
+        let n = self.n_global;
+        let mut g = Global {
+            x: vec![[0.0; 3]; n],
+            x0: vec![[0.0; 3]; n],
+            family_member: vec![false; n],
+            weight: vec![0.0; n],
+        };
+        let mut rank_work = vec![0.0; ranks];
+        for (r, b) in all.iter().enumerate() {
+            let v: Vec<f64> = super::comm::bytes_to_f64s(b).collect();
+            for c in v.chunks_exact(9) {
+                let k = c[0] as usize;
+                g.weight[k] = c[1];
+                g.x[k] = [c[2], c[3], c[4]];
+                g.x0[k] = [c[5], c[6], c[7]];
+                g.family_member[k] = c[8] != 0.0;
+                rank_work[r] += c[1];
+            }
+        }
+        let mean = rank_work.iter().sum::<f64>() / ranks as f64;
+        let most = rank_work.iter().copied().fold(0.0, f64::max);
+        if most > self.opts.rebalance * mean {
+            self.rcb = Rcb::build(&g.x, &g.weight, D, ranks);
+            self.stats.rebalances += 1;
+        }
+        let reach = {
+            let h_owned: Vec<T> = (0..self.owned.len())
+                .filter(|&i| self.owned[i])
+                .map(|i| self.sim.particles.h[i])
+                .collect();
+            let mut r = [reach_of(&h_owned, self.globals.hmin * self.settings.skin)];
+            self.comm.allreduce_max(&mut r);
+            r[0]
+        };
+        self.width = (2.0 + self.opts.margin) * reach;
+        let pl = plan(&g, &self.rcb, self.width, self.delta);
+        // the owners send each particle's whole state to every rank that will hold it
+        let mut send = vec![Vec::new(); ranks];
+        for (r, rows) in pl.local.iter().enumerate() {
+            let mut k = 0;
+            for &gi in rows {
+                // local rows are sorted by global index: walk them alongside
+                while k < self.gidx.len() && self.gidx[k] < gi {
+                    k += 1;
+                }
+                if k < self.gidx.len() && self.gidx[k] == gi && self.owned[k] {
+                    self.write_record(k, &mut send[r]);
+                }
+            }
+        }
+        let got = self.comm.alltoallv(send);
+        let mut recs: Vec<Record> = Vec::new();
+        for b in &got {
+            let mut at = 0;
+            while at < b.len() {
+                recs.push(Record::read::<D>(b, &mut at));
+            }
+        }
+        recs.sort_by_key(|r| r.gidx);
+        let rows = &pl.local[me];
+        if recs.len() != rows.len() || recs.iter().zip(rows).any(|(r, &g)| r.gidx != g) {
+            return Err(Error::Output(format!(
+                "rank {me}: redistribution received {} particle states for {} local particles",
+                recs.len(),
+                rows.len()
+            )));
+        }
+        let arrived = recs
+            .iter()
+            .filter(|r| {
+                pl.owner[r.gidx as usize] as usize == me
+                    && self.gidx.binary_search(&r.gidx).map_or(true, |k| !self.owned[k])
+            })
+            .count();
+        self.stats.migrated += arrived as u64;
+        let mut sim = self.build_from(&recs)?;
+        sim.timings = self.sim.timings;
+        sim.neighbour_stats = self.sim.neighbour_stats;
+        self.sim = sim;
+        self.gidx = rows.clone();
+        self.owned = self
+            .gidx
+            .iter()
+            .map(|&i| pl.owner[i as usize] as usize == me)
+            .collect();
+        let (send, recv) = lists(&pl, me, &self.gidx);
+        self.send = send;
+        self.recv = recv;
+        self.count_lists();
+        self.x_cut = (0..self.gidx.len())
+            .map(|i| pad3(&self.sim.particles.x(i)))
+            .collect();
+        self.stats.redistributions += 1;
+        self.stats.redistribute_seconds += t.elapsed().as_secs_f64();
+        Ok(())
+    }
+
+    fn write_record(&self, i: usize, b: &mut Vec<u8>) {
+        let p = &self.sim.particles;
+        let mut w = |x: f64| b.extend_from_slice(&x.to_le_bytes());
+        w(self.gidx[i] as f64);
+        w(p.id[i] as f64);
+        w(p.kind[i].code() as f64);
+        w(p.material[i] as f64);
+        for k in 0..D {
+            for a in [&p.x0, &p.u, &p.v, &self.sim.acc] {
+                w(a[i][k].to_f64());
+            }
+        }
+        for a in [
+            &p.volume0, &p.rho0, &p.mass, &p.rho, &p.e, &p.p, &p.c, &p.h, &p.spacing,
+            &self.sim.drho, &self.sim.de,
+        ] {
+            w(a[i].to_f64());
+        }
+        match self.sim.pd.as_ref() {
+            None => w(-1.0),
+            Some(pd) => {
+                let f = &pd.families;
+                let (lo, hi) = (f.offsets[i], f.offsets[i + 1]);
+                w((hi - lo) as f64);
+                for b in lo..hi {
+                    let j = f.neighbour[b] as usize;
+                    // the global index and the flag in one number: 2 g + broken
+                    w((2 * self.gidx[j] as u64 + f.broken[b] as u64) as f64);
+                }
+                let s = &pd.state[i];
+                for x in s.stress.iter() {
+                    w(x.to_f64());
+                }
+                for x in [
+                    s.cohesion,
+                    s.friction,
+                    s.dilation,
+                    s.eq_plastic_strain,
+                    s.plastic_work,
+                ] {
+                    w(x.to_f64());
+                }
+                let pt = &pd.point[i];
+                for x in pt.f.iter() {
+                    w(x.to_f64());
+                }
+                w(pt.j.to_f64());
+                w(pt.q.to_f64());
+            }
+        }
+    }
+
+    /// A simulation of the particles of `recs` (sorted by global index) in their states.
+    fn build_from(&self, recs: &[Record]) -> Result<Simulation<T, D>> {
+        let mut p = Particles::<T, D>::default();
+        let vec = |v: &[f64]| Vector::<T, D>::from_fn(|k, _| T::lit(v[k]));
+        for r in recs {
+            let s = &r.scalars;
+            p.push(
+                if r.kind == 0 { Kind::Gas } else { Kind::Soil },
+                r.material,
+                vec(&r.x0),
+                T::lit(s[0]),
+                T::lit(s[1]),
+                T::lit(s[8]),
+                vec(&r.v),
+                T::lit(s[4]),
+            );
+        }
+        let fill = |p: &mut Particles<T, D>| {
+            for (i, r) in recs.iter().enumerate() {
+                let s = &r.scalars;
+                p.id[i] = r.id;
+                p.u[i] = vec(&r.u);
+                p.v[i] = vec(&r.v);
+                p.mass[i] = T::lit(s[2]);
+                p.rho[i] = T::lit(s[3]);
+                p.e[i] = T::lit(s[4]);
+                p.p[i] = T::lit(s[5]);
+                p.c[i] = T::lit(s[6]);
+                p.h[i] = T::lit(s[7]);
+            }
+        };
+        fill(&mut p);
+        let mut sim = Simulation::new_with(
+            p,
+            self.materials.clone(),
+            self.settings.clone(),
+            Some(self.globals),
+        )?;
+        sim.distributed = true;
+        // the first rates of `new_with` changed fields: put the states back
+        fill(&mut sim.particles);
+        for (i, r) in recs.iter().enumerate() {
+            sim.acc[i] = vec(&r.acc);
+            sim.drho[i] = T::lit(r.scalars[9]);
+            sim.de[i] = T::lit(r.scalars[10]);
+        }
+        sim.step = self.sim.step;
+        sim.time = self.sim.time;
+        sim.dt = self.sim.dt;
+        if let Some(pd) = sim.pd.as_mut() {
+            pd.centroid0 = self.centroid0;
+            let gidx: Vec<u32> = recs.iter().map(|r| r.gidx).collect();
+            for (i, r) in recs.iter().enumerate() {
+                let pr = r.pd.as_ref().expect("PD state in every record of a PD run");
+                let f = &mut pd.families;
+                // the local row is the part of the owner's row whose ends are here
+                let mut k = 0;
+                for b in f.offsets[i]..f.offsets[i + 1] {
+                    let g = gidx[f.neighbour[b] as usize] as u64;
+                    while k < pr.row.len() && pr.row[k] / 2 < g {
+                        k += 1;
+                    }
+                    assert!(
+                        k < pr.row.len() && pr.row[k] / 2 == g,
+                        "bond {} → {g} of the local family is not in its owner's",
+                        r.gidx
+                    );
+                    f.broken[b] = pr.row[k] % 2 == 1;
+                }
+                let s = &mut pd.state[i];
+                s.stress = Matrix3::from_iterator(pr.stress.iter().map(|&x| T::lit(x)));
+                [
+                    s.cohesion,
+                    s.friction,
+                    s.dilation,
+                    s.eq_plastic_strain,
+                    s.plastic_work,
+                ] = pr.history.map(T::lit);
+                let pt = &mut pd.point[i];
+                pt.f = Matrix::<T, D>::from_iterator(pr.f.iter().map(|&x| T::lit(x)));
+                pt.j = T::lit(pr.j);
+                pt.q = T::lit(pr.q);
+            }
+            pd.refresh_shape();
+        }
+        Ok(sim)
+    }
+
+    /// The rows of the final CSV of this rank's owned particles, keyed by id.
+    pub fn final_rows(&self) -> Vec<(u32, String)> {
+        (0..self.owned.len())
+            .filter(|&i| self.owned[i])
+            .map(|i| (self.sim.particles.id[i], crate::output::final_csv_row(&self.sim, i)))
+            .collect()
+    }
+
+    /// The final CSV of the whole run, gathered on rank 0 (`None` on the others): the
+    /// same bytes as [`crate::output::write_final_csv`] of a single-process run.
+    pub fn final_csv(&self) -> Option<String> {
+        let mut mine = Vec::new();
+        for (id, row) in self.final_rows() {
+            mine.extend_from_slice(&id.to_le_bytes());
+            mine.extend_from_slice(&(row.len() as u32).to_le_bytes());
+            mine.extend_from_slice(row.as_bytes());
+        }
+        let all = self.comm.allgather(mine);
+        if self.comm.rank() != 0 {
+            return None;
+        }
+        let mut rows = Vec::new();
+        for b in &all {
+            let mut at = 0;
+            while at < b.len() {
+                let id = u32::from_le_bytes(b[at..at + 4].try_into().unwrap());
+                let len = u32::from_le_bytes(b[at + 4..at + 8].try_into().unwrap()) as usize;
+                rows.push((id, String::from_utf8_lossy(&b[at + 8..at + 8 + len]).into_owned()));
+                at += 8 + len;
+            }
+        }
+        rows.sort_by_key(|r| r.0);
+        let mut s = String::from(crate::output::FINAL_CSV_HEADER);
+        s.push('\n');
+        for (_, r) in rows {
+            s.push_str(&r);
+            s.push('\n');
+        }
+        Some(s)
+    }
+}
+
+/// The largest 2h over `h` plus the skin: the reach of a neighbour row.
+fn reach_of<T: Real>(h: &[T], skin: f64) -> f64 {
+    h.iter()
+        .map(|h| crate::sph::kernel::SUPPORT * h.to_f64())
+        .fold(0.0, f64::max)
+        + skin
+}
+
+/// Per rank, the local indices this rank sends (its owned particles in that rank's set) and
+/// receives (its ghosts owned by that rank), both in increasing global index.
+fn lists(pl: &Plan, me: usize, gidx: &[u32]) -> (Vec<Vec<u32>>, Vec<Vec<u32>>) {
+    let ranks = pl.local.len();
+    let mut send = vec![Vec::new(); ranks];
+    for (r, rows) in pl.local.iter().enumerate() {
+        if r == me {
+            continue;
+        }
+        let mut k = 0;
+        for &gi in rows {
+            if pl.owner[gi as usize] as usize != me {
+                continue;
+            }
+            while gidx[k] < gi {
+                k += 1;
+            }
+            send[r].push(k as u32);
+        }
+    }
+    let mut recv = vec![Vec::new(); ranks];
+    for (k, &gi) in gidx.iter().enumerate() {
+        let o = pl.owner[gi as usize] as usize;
+        if o != me {
+            recv[o].push(k as u32);
+        }
+    }
+    (send, recv)
+}
+
+struct PdRecord {
+    row: Vec<u64>,
+    stress: [f64; 9],
+    history: [f64; 5],
+    f: Vec<f64>,
+    j: f64,
+    q: f64,
+}
+
+struct Record {
+    gidx: u32,
+    id: u32,
+    kind: u8,
+    material: u16,
+    x0: [f64; 3],
+    u: [f64; 3],
+    v: [f64; 3],
+    acc: [f64; 3],
+    /// volume0, rho0, mass, rho, e, p, c, h, spacing, drho, de
+    scalars: [f64; 11],
+    pd: Option<PdRecord>,
+}
+
+impl Record {
+    fn read<const D: usize>(b: &[u8], at: &mut usize) -> Record {
+        let mut r = || {
+            let x = f64::from_le_bytes(b[*at..*at + 8].try_into().unwrap());
+            *at += 8;
+            x
+        };
+        let gidx = r() as u32;
+        let id = r() as u32;
+        let kind = r() as u8;
+        let material = r() as u16;
+        let (mut x0, mut u, mut v, mut acc) = ([0.0; 3], [0.0; 3], [0.0; 3], [0.0; 3]);
+        for k in 0..D {
+            x0[k] = r();
+            u[k] = r();
+            v[k] = r();
+            acc[k] = r();
+        }
+        let scalars = std::array::from_fn(|_| r());
+        let nb = r();
+        let pd = (nb >= 0.0).then(|| {
+            let row = (0..nb as usize).map(|_| r() as u64).collect();
+            let stress = std::array::from_fn(|_| r());
+            let history = std::array::from_fn(|_| r());
+            let f = (0..D * D).map(|_| r()).collect();
+            let j = r();
+            let q = r();
+            PdRecord {
+                row,
+                stress,
+                history,
+                f,
+                j,
+                q,
+            }
+        });
+        Record {
+            gidx,
+            id,
+            kind,
+            material,
+            x0,
+            u,
+            v,
+            acc,
+            scalars,
+            pd,
+        }
+    }
+}

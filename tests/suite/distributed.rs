@@ -1,0 +1,124 @@
+//! Distributed runs (ranks as threads of this process, `LocalComm`): the final state is
+//! bitwise the single-process one for 2 and 3 ranks, global sums agree to round-off, and
+//! particles migrate between ranks.
+
+use crate::common::case;
+use pdsph::dist::{Comm, DistOptions, DistSim, DistStats, LocalComm};
+use pdsph::output::{final_csv_row, FINAL_CSV_HEADER};
+use pdsph::{Simulation, Summary};
+
+fn serial<const D: usize>(name: &str, sets: &[&str], steps: u64) -> (String, Summary) {
+    let mut sim: Simulation<f64, D> = Simulation::from_case(&case(name, sets), name).unwrap();
+    for _ in 0..steps {
+        sim.step().unwrap();
+    }
+    let p = &sim.particles;
+    let mut rows: Vec<usize> = (0..p.len()).collect();
+    rows.sort_by_key(|&i| p.id[i]);
+    let mut s = format!("{FINAL_CSV_HEADER}\n");
+    for i in rows {
+        s.push_str(&final_csv_row(&sim, i));
+        s.push('\n');
+    }
+    (s, sim.summary())
+}
+
+fn distributed<const D: usize>(
+    name: &str,
+    sets: &[&str],
+    steps: u64,
+    ranks: usize,
+    opts: DistOptions,
+) -> (String, Summary, Vec<DistStats>) {
+    let c = case(name, sets);
+    let out = LocalComm::run(ranks, |comm| {
+        assert_eq!(comm.size(), ranks);
+        let (p, m, s) = Simulation::<f64, D>::case_parts(&c, name).unwrap();
+        let mut d = DistSim::new(comm, p, m, s, opts).unwrap();
+        for _ in 0..steps {
+            d.step().unwrap();
+        }
+        (d.final_csv(), d.summary(), d.stats)
+    });
+    let csv = out[0].0.clone().expect("rank 0 gathers");
+    let sum = out[0].1;
+    for o in &out {
+        assert_eq!(o.1, sum, "every rank has the same global sums");
+    }
+    (csv, sum, out.into_iter().map(|o| o.2).collect())
+}
+
+fn close(a: f64, b: f64, scale: f64) -> bool {
+    (a - b).abs() <= 1e-12 * scale.max(a.abs()).max(1e-300)
+}
+
+fn assert_sums_agree(a: &Summary, b: &Summary) {
+    let e = a.kinetic + a.internal + a.stored.abs() + a.dissipated;
+    for (x, y, what) in [
+        (a.kinetic, b.kinetic, "kinetic"),
+        (a.internal, b.internal, "internal"),
+        (a.stored, b.stored, "stored"),
+        (a.dissipated, b.dissipated, "dissipated"),
+        (a.max_speed, b.max_speed, "max speed"),
+        (a.soil_extent, b.soil_extent, "soil extent"),
+    ] {
+        assert!(close(x, y, e.max(x.abs())), "{what}: {x:e} vs {y:e}");
+    }
+    // momentum is round-off itself: compare on the scale Σ m|v|
+    for k in 0..3 {
+        assert!(
+            close(a.momentum[k], b.momentum[k], a.momentum_scale),
+            "momentum {k}: {:e} vs {:e} (scale {:e})",
+            a.momentum[k],
+            b.momentum[k],
+            a.momentum_scale
+        );
+    }
+    assert_eq!(a.broken_bonds, b.broken_bonds);
+    assert_eq!(a.free_particles, b.free_particles);
+}
+
+fn check<const D: usize>(name: &str, sets: &[&str], steps: u64, opts: DistOptions) -> Vec<DistStats> {
+    let (want, sum) = serial::<D>(name, sets, steps);
+    let mut stats = Vec::new();
+    for ranks in [2, 3] {
+        let (got, dsum, st) = distributed::<D>(name, sets, steps, ranks, opts);
+        assert!(
+            got == want,
+            "{name}, {ranks} ranks: the final state differs from the single-process run"
+        );
+        assert_sums_agree(&sum, &dsum);
+        stats.extend(st);
+    }
+    stats
+}
+
+#[test]
+fn sph_sedov_2d_is_bitwise_the_single_process_run_on_2_and_3_ranks() {
+    let st = check::<2>("sedov_2d.toml", &[], 40, DistOptions::default());
+    assert!(st.iter().all(|s| s.ghosts > 0));
+}
+
+#[test]
+fn pd_buried_charge_with_bond_failure_across_ranks_is_bitwise() {
+    // the charge straddles x = 0, where the 2-rank RCB cuts: bonds break across the cut
+    let (_, sum) = serial::<2>("buried_charge_2d.toml", &[], 150);
+    assert!(sum.broken_bonds > 0, "the test needs broken bonds");
+    check::<2>("buried_charge_2d.toml", &[], 150, DistOptions::default());
+}
+
+#[test]
+fn gas_migrates_between_ranks_and_stays_bitwise() {
+    // a small margin makes the expanding gas leave the layers early: redistributions with
+    // migration (and a rebalance threshold low enough to rebuild the RCB too)
+    let opts = DistOptions {
+        margin: 0.2,
+        rebalance: 1.01,
+    };
+    let st = check::<2>("sedov_2d.toml", &[], 60, opts);
+    assert!(
+        st.iter().any(|s| s.redistributions > 0),
+        "no redistribution: {st:?}"
+    );
+    assert!(st.iter().any(|s| s.migrated > 0), "no migration: {st:?}");
+}
