@@ -107,6 +107,37 @@ fn set_simd(level: Option<&str>) -> bool {
     true
 }
 
+/// The MPI world when this process was started by an MPI launcher (feature `mpi`): MPI is
+/// initialised, and a panic on any rank aborts the whole job with the rank named.
+#[cfg(feature = "mpi")]
+fn mpi_world() -> Option<Box<dyn pdsph::dist::Comm>> {
+    let launched = ["OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_RANK", "MPI_LOCALNRANKS"]
+        .iter()
+        .any(|v| std::env::var_os(v).is_some());
+    if !launched {
+        return None;
+    }
+    let world = pdsph::dist::mpi::MpiComm::init()?;
+    use pdsph::dist::Comm;
+    let (rank, size) = (world.rank(), world.size());
+    let default_hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        eprintln!("pdsph: rank {rank} of {size} failed; aborting the job");
+        default_hook(info);
+        pdsph::dist::mpi::abort_world(101);
+    }));
+    // a test hook: PDSPH_FAIL_RANK=R makes rank R panic after start-up
+    if std::env::var("PDSPH_FAIL_RANK").ok().and_then(|r| r.parse::<usize>().ok()) == Some(rank) {
+        panic!("PDSPH_FAIL_RANK={rank}: this rank fails on purpose");
+    }
+    Some(Box::new(world))
+}
+
+#[cfg(not(feature = "mpi"))]
+fn mpi_world() -> Option<Box<dyn pdsph::dist::Comm>> {
+    None
+}
+
 fn main() -> ExitCode {
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("info"))
         .format_timestamp(None)
@@ -316,6 +347,9 @@ fn main() -> ExitCode {
                     );
                 }
             };
+            // under an MPI launcher (feature `mpi`), the run is distributed over its ranks
+            let world = mpi_world();
+            let root = world.as_ref().is_none_or(|w| w.rank() == 0);
             let r = if builtin {
                 // the TNT cube is built in, so the main command works from any directory
                 pdsph::Case::from_str_with(
@@ -323,12 +357,41 @@ fn main() -> ExitCode {
                     pdsph::DEFAULT_CASE_TEXT,
                     &set,
                 )
-                .and_then(|c| {
-                    pdsph::run::run_case(&c, "tnt_cube.toml (built-in)", &opts, &mut progress)
+                .and_then(|c| match &world {
+                    Some(w) => pdsph::dist::run_distributed(
+                        &c,
+                        "tnt_cube.toml (built-in)",
+                        &opts,
+                        w.as_ref(),
+                        &mut progress,
+                    ),
+                    None => {
+                        pdsph::run::run_case(&c, "tnt_cube.toml (built-in)", &opts, &mut progress)
+                    }
                 })
             } else {
-                run_file(&case, &set, &opts, &mut progress)
+                match &world {
+                    Some(w) => pdsph::Case::load(&case, &set).and_then(|c| {
+                        pdsph::dist::run_distributed(
+                            &c,
+                            &case.display().to_string(),
+                            &opts,
+                            w.as_ref(),
+                            &mut progress,
+                        )
+                    }),
+                    None => run_file(&case, &set, &opts, &mut progress),
+                }
             };
+            if !root {
+                // rank 0 reports for the whole job
+                return if r.is_ok() {
+                    ExitCode::SUCCESS
+                } else {
+                    ExitCode::FAILURE
+                };
+            }
+            let ranks = world.as_ref().map_or(1, |w| w.size());
             if let Some(b) = &bar {
                 b.finish_and_clear();
             }
@@ -342,15 +405,28 @@ fn main() -> ExitCode {
                             out.join("checkpoint.ckpt").display()
                         );
                     }
-                    println!(
-                        "{}: {} particles ({} gas, {} soil), {} steps on {} thread(s)",
-                        case.display(),
-                        rep.particles.0,
-                        rep.particles.1,
-                        rep.particles.2,
-                        rep.steps,
-                        rep.threads
-                    );
+                    if ranks > 1 {
+                        println!(
+                            "{}: {} particles ({} gas, {} soil), {} steps on {} MPI ranks × {} thread(s)",
+                            case.display(),
+                            rep.particles.0,
+                            rep.particles.1,
+                            rep.particles.2,
+                            rep.steps,
+                            ranks,
+                            rep.threads
+                        );
+                    } else {
+                        println!(
+                            "{}: {} particles ({} gas, {} soil), {} steps on {} thread(s)",
+                            case.display(),
+                            rep.particles.0,
+                            rep.particles.1,
+                            rep.particles.2,
+                            rep.steps,
+                            rep.threads
+                        );
+                    }
                     let e0 = rep.first.kinetic
                         + rep.first.internal
                         + rep.first.stored

@@ -10,8 +10,10 @@ pub mod comm;
 pub mod decomp;
 #[cfg(feature = "mpi")]
 pub mod mpi;
+pub mod run;
 pub mod runner;
 
 pub use comm::{Comm, LocalComm};
 pub use decomp::{ghost_stats, Aabb, GhostStats, Rcb};
+pub use run::run_distributed;
 pub use runner::{DistOptions, DistSim, DistStats};

@@ -178,6 +178,26 @@ fn horizon_max<T: Real, const D: usize>(
         .fold(0.0, f64::max)
 }
 
+fn global_of<T: Real, const D: usize>(p: &Particles<T, D>, paper: bool) -> Global {
+    Global {
+        x: (0..p.len()).map(|i| pad3(&p.x(i))).collect(),
+        x0: p.x0.iter().map(pad3).collect(),
+        family_member: p.kind.iter().map(|&k| k == Kind::Soil || paper).collect(),
+        weight: vec![1.0; p.len()],
+    }
+}
+
+fn read_records<const D: usize>(bufs: &[Vec<u8>]) -> Vec<Record> {
+    let mut recs = Vec::new();
+    for b in bufs {
+        let mut at = 0;
+        while at < b.len() {
+            recs.push(Record::read::<D>(b, &mut at));
+        }
+    }
+    recs
+}
+
 fn subset<T: Real, const D: usize>(p: &Particles<T, D>, rows: &[u32]) -> Particles<T, D> {
     let mut keep = vec![false; p.len()];
     for &i in rows {
@@ -217,16 +237,7 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
         }
         let paper = settings.paper_coupling;
         let delta = horizon_max(&full, &materials, paper);
-        let g = Global {
-            x: (0..n).map(|i| pad3(&full.x(i))).collect(),
-            x0: full.x0.iter().map(pad3).collect(),
-            family_member: full
-                .kind
-                .iter()
-                .map(|&k| k == Kind::Soil || paper)
-                .collect(),
-            weight: vec![1.0; n],
-        };
+        let g = global_of(&full, paper);
         let rcb = Rcb::build(&g.x, &g.weight, D, comm.size());
         let reach = reach_of(&full.h, globals.hmin * settings.skin);
         let width = (2.0 + opts.margin) * reach;
@@ -606,18 +617,12 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
                     k += 1;
                 }
                 if k < self.gidx.len() && self.gidx[k] == gi && self.owned[k] {
-                    self.write_record(k, &mut send[r]);
+                    write_record(&self.sim, &self.gidx, k, &mut send[r]);
                 }
             }
         }
         let got = self.comm.alltoallv(send);
-        let mut recs: Vec<Record> = Vec::new();
-        for b in &got {
-            let mut at = 0;
-            while at < b.len() {
-                recs.push(Record::read::<D>(b, &mut at));
-            }
-        }
+        let mut recs = read_records::<D>(&got);
         recs.sort_by_key(|r| r.gidx);
         let rows = &pl.local[me];
         if recs.len() != rows.len() || recs.iter().zip(rows).any(|(r, &g)| r.gidx != g) {
@@ -657,60 +662,30 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
         Ok(())
     }
 
-    fn write_record(&self, i: usize, b: &mut Vec<u8>) {
-        let p = &self.sim.particles;
-        let mut w = |x: f64| b.extend_from_slice(&x.to_le_bytes());
-        w(self.gidx[i] as f64);
-        w(p.id[i] as f64);
-        w(p.kind[i].code() as f64);
-        w(p.material[i] as f64);
-        for k in 0..D {
-            for a in [&p.x0, &p.u, &p.v, &self.sim.acc] {
-                w(a[i][k].to_f64());
-            }
-        }
-        for a in [
-            &p.volume0, &p.rho0, &p.mass, &p.rho, &p.e, &p.p, &p.c, &p.h, &p.spacing,
-            &self.sim.drho, &self.sim.de,
-        ] {
-            w(a[i].to_f64());
-        }
-        match self.sim.pd.as_ref() {
-            None => w(-1.0),
-            Some(pd) => {
-                let f = &pd.families;
-                let (lo, hi) = (f.offsets[i], f.offsets[i + 1]);
-                w((hi - lo) as f64);
-                for b in lo..hi {
-                    let j = f.neighbour[b] as usize;
-                    // the global index and the flag in one number: 2 g + broken
-                    w((2 * self.gidx[j] as u64 + f.broken[b] as u64) as f64);
-                }
-                let s = &pd.state[i];
-                for x in s.stress.iter() {
-                    w(x.to_f64());
-                }
-                for x in [
-                    s.cohesion,
-                    s.friction,
-                    s.dilation,
-                    s.eq_plastic_strain,
-                    s.plastic_work,
-                ] {
-                    w(x.to_f64());
-                }
-                let pt = &pd.point[i];
-                for x in pt.f.iter() {
-                    w(x.to_f64());
-                }
-                w(pt.j.to_f64());
-                w(pt.q.to_f64());
-            }
-        }
-    }
-
     /// A simulation of the particles of `recs` (sorted by global index) in their states.
     fn build_from(&self, recs: &[Record]) -> Result<Simulation<T, D>> {
+        build_from(
+            recs,
+            &self.materials,
+            &self.settings,
+            self.globals,
+            self.centroid0,
+            (self.sim.step, self.sim.time, self.sim.dt),
+        )
+    }
+}
+
+/// A simulation of the particles of `recs` (sorted by global index) in their states, at
+/// (step, time, dt) `at`.
+fn build_from<T: Real, const D: usize>(
+    recs: &[Record],
+    materials: &[Material<T>],
+    settings: &Settings<T>,
+    globals: PartGlobals,
+    centroid0: [f64; 3],
+    at: (u64, f64, T),
+) -> Result<Simulation<T, D>> {
+    {
         let mut p = Particles::<T, D>::default();
         let vec = |v: &[f64]| Vector::<T, D>::from_fn(|k, _| T::lit(v[k]));
         for r in recs {
@@ -743,9 +718,9 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
         fill(&mut p);
         let mut sim = Simulation::new_with(
             p,
-            self.materials.clone(),
-            self.settings.clone(),
-            Some(self.globals),
+            materials.to_vec(),
+            settings.clone(),
+            Some(globals),
         )?;
         sim.distributed = true;
         // the first rates of `new_with` changed fields: put the states back
@@ -755,11 +730,9 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
             sim.drho[i] = T::lit(r.scalars[9]);
             sim.de[i] = T::lit(r.scalars[10]);
         }
-        sim.step = self.sim.step;
-        sim.time = self.sim.time;
-        sim.dt = self.sim.dt;
+        (sim.step, sim.time, sim.dt) = at;
         if let Some(pd) = sim.pd.as_mut() {
-            pd.centroid0 = self.centroid0;
+            pd.centroid0 = centroid0;
             let gidx: Vec<u32> = recs.iter().map(|r| r.gidx).collect();
             for (i, r) in recs.iter().enumerate() {
                 let pr = r.pd.as_ref().expect("PD state in every record of a PD run");
@@ -795,6 +768,118 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
             pd.refresh_shape();
         }
         Ok(sim)
+    }
+}
+
+impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
+    /// This rank's part of the run whose whole state is `full` (every rank passes the same,
+    /// e.g. a single-process simulation restored from a checkpoint).
+    pub fn from_full(
+        comm: &'c dyn Comm,
+        full: &Simulation<T, D>,
+        materials: Vec<Material<T>>,
+        settings: Settings<T>,
+        opts: DistOptions,
+    ) -> Result<Self> {
+        let p = &full.particles;
+        let n = p.len();
+        let globals = Simulation::<T, D>::globals_of(p, &settings);
+        let paper = settings.paper_coupling;
+        let delta = horizon_max(p, &materials, paper);
+        let g = global_of(p, paper);
+        let rcb = Rcb::build(&g.x, &g.weight, D, comm.size());
+        let width = (2.0 + opts.margin) * reach_of(&p.h, globals.hmin * settings.skin);
+        let pl = plan(&g, &rcb, width, delta);
+        let me = comm.rank();
+        let ident: Vec<u32> = (0..n as u32).collect();
+        let mut buf = Vec::new();
+        for &i in &pl.local[me] {
+            write_record(full, &ident, i as usize, &mut buf);
+        }
+        let recs = read_records::<D>(&[buf]);
+        let centroid0 = full.pd.as_ref().map_or([0.0; 3], |pd| pd.centroid0);
+        let sim = build_from(
+            &recs,
+            &materials,
+            &settings,
+            globals,
+            centroid0,
+            (full.step, full.time, full.dt),
+        )?;
+        let gidx = pl.local[me].clone();
+        let owned = gidx.iter().map(|&i| pl.owner[i as usize] as usize == me).collect();
+        let (send, recv) = lists(&pl, me, &gidx);
+        let x_cut = (0..gidx.len()).map(|i| pad3(&sim.particles.x(i))).collect();
+        let (work, viscous, broken) = full
+            .pd
+            .as_ref()
+            .map_or((0.0, 0.0, 0), |pd| (pd.work, pd.viscous, pd.broken as u64));
+        let mut d = DistSim {
+            comm,
+            sim,
+            gidx,
+            owned,
+            n_global: n,
+            opts,
+            materials,
+            settings,
+            globals,
+            centroid0,
+            delta,
+            rcb,
+            width,
+            send,
+            recv,
+            x_cut,
+            work,
+            viscous,
+            broken,
+            stats: DistStats::default(),
+        };
+        d.count_lists();
+        Ok(d)
+    }
+
+    /// Writes a checkpoint of the whole run in the single-process format (rank 0 gathers the
+    /// states and writes; the others only send). It restarts on any number of ranks.
+    pub fn write_checkpoint(
+        &self,
+        path: &std::path::Path,
+        st: &crate::checkpoint::OutputState,
+    ) -> Result<()> {
+        let mut send = vec![Vec::new(); self.comm.size()];
+        for i in 0..self.owned.len() {
+            if self.owned[i] {
+                write_record(&self.sim, &self.gidx, i, &mut send[0]);
+            }
+        }
+        let got = self.comm.alltoallv(send);
+        if self.comm.rank() != 0 {
+            return Ok(());
+        }
+        let mut recs = read_records::<D>(&got);
+        recs.sort_by_key(|r| r.gidx);
+        if recs.len() != self.n_global {
+            return Err(Error::Output(format!(
+                "checkpoint: gathered {} particle states of {}",
+                recs.len(),
+                self.n_global
+            )));
+        }
+        let mut full = build_from::<T, D>(
+            &recs,
+            &self.materials,
+            &self.settings,
+            self.globals,
+            self.centroid0,
+            (self.sim.step, self.sim.time, self.sim.dt),
+        )?;
+        if let Some(pd) = full.pd.as_mut() {
+            pd.work = self.work;
+            pd.viscous = self.viscous;
+            pd.broken = self.broken as usize;
+        }
+        full.write_checkpoint(path, st)
     }
 
     /// The rows of the final CSV of this rank's owned particles, keyed by id.
@@ -838,6 +923,65 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
         Some(s)
     }
 }
+
+/// Appends the whole state of local particle `i` of `sim` (global indices `gidx`) to `b`.
+fn write_record<T: Real, const D: usize>(
+sim: &Simulation<T, D>,
+gidx: &[u32],
+i: usize,
+b: &mut Vec<u8>,
+) {
+    let p = &sim.particles;
+    let mut w = |x: f64| b.extend_from_slice(&x.to_le_bytes());
+    w(gidx[i] as f64);
+    w(p.id[i] as f64);
+    w(p.kind[i].code() as f64);
+    w(p.material[i] as f64);
+    for k in 0..D {
+        for a in [&p.x0, &p.u, &p.v, &sim.acc] {
+            w(a[i][k].to_f64());
+        }
+    }
+    for a in [
+        &p.volume0, &p.rho0, &p.mass, &p.rho, &p.e, &p.p, &p.c, &p.h, &p.spacing,
+        &sim.drho, &sim.de,
+    ] {
+        w(a[i].to_f64());
+    }
+    match sim.pd.as_ref() {
+        None => w(-1.0),
+        Some(pd) => {
+            let f = &pd.families;
+            let (lo, hi) = (f.offsets[i], f.offsets[i + 1]);
+            w((hi - lo) as f64);
+            for b in lo..hi {
+                let j = f.neighbour[b] as usize;
+                // the global index and the flag in one number: 2 g + broken
+                w((2 * gidx[j] as u64 + f.broken[b] as u64) as f64);
+            }
+            let s = &pd.state[i];
+            for x in s.stress.iter() {
+                w(x.to_f64());
+            }
+            for x in [
+                s.cohesion,
+                s.friction,
+                s.dilation,
+                s.eq_plastic_strain,
+                s.plastic_work,
+            ] {
+                w(x.to_f64());
+            }
+            let pt = &pd.point[i];
+            for x in pt.f.iter() {
+                w(x.to_f64());
+            }
+            w(pt.j.to_f64());
+            w(pt.q.to_f64());
+        }
+    }
+}
+
 
 /// The largest 2h over `h` plus the skin: the reach of a neighbour row.
 fn reach_of<T: Real>(h: &[T], skin: f64) -> f64 {

@@ -9,7 +9,7 @@ pub mod vtk;
 
 pub use atomic::{check_writable_dir, write_atomic};
 pub use render::{render_lines_png, render_scatter_png};
-pub use vtk::{read_vtu, write_vtu, Field, FieldData, Frame, PvdSeries};
+pub use vtk::{pvtu_xml, read_vtu, write_vtu, Field, FieldData, Frame, PvdSeries};
 
 use std::path::{Path, PathBuf};
 

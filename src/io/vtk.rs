@@ -327,6 +327,71 @@ pub fn read_vtu(path: &Path) -> Result<Frame, OutputError> {
     })
 }
 
+impl Frame {
+    /// The frame of the points with `keep[i]` (fields cut alike).
+    pub fn select(&self, keep: &[bool]) -> Frame {
+        assert_eq!(keep.len(), self.points.len());
+        fn pick<X: Clone>(v: &[X], c: usize, keep: &[bool]) -> Vec<X> {
+            v.chunks(c.max(1))
+                .zip(keep)
+                .filter(|(_, &k)| k)
+                .flat_map(|(x, _)| x.iter().cloned())
+                .collect()
+        }
+        Frame {
+            points: pick(&self.points, 1, keep),
+            fields: self
+                .fields
+                .iter()
+                .map(|f| {
+                    let c = f.components;
+                    let data = match &f.data {
+                        FieldData::F32(v) => FieldData::F32(pick(v, c, keep)),
+                        FieldData::F64(v) => FieldData::F64(pick(v, c, keep)),
+                        FieldData::I32(v) => FieldData::I32(pick(v, c, keep)),
+                    };
+                    Field::new(f.name.clone(), c, data)
+                })
+                .collect(),
+            time: self.time,
+        }
+    }
+}
+
+/// The parallel `.pvtu` file of a frame split into `pieces` (`.vtu` files relative to the
+/// `.pvtu`'s directory, each written by [`write_vtu`] from a [`Frame::select`] of `frame`):
+/// ParaView opens it as one dataset with every field.
+pub fn pvtu_xml(frame: &Frame, pieces: &[String], f32_points: bool) -> String {
+    let ty = |d: &FieldData| match d {
+        FieldData::F32(_) => "Float32",
+        FieldData::F64(_) => "Float64",
+        FieldData::I32(_) => "Int32",
+    };
+    let mut s = String::from(
+        "<?xml version=\"1.0\"?>\n\
+         <VTKFile type=\"PUnstructuredGrid\" version=\"0.1\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n\
+         \x20 <PUnstructuredGrid GhostLevel=\"0\">\n\
+         \x20   <PPointData>\n",
+    );
+    for f in &frame.fields {
+        s.push_str(&format!(
+            "      <PDataArray type=\"{}\" Name=\"{}\" NumberOfComponents=\"{}\"/>\n",
+            ty(&f.data),
+            xml_escape(&f.name),
+            f.components
+        ));
+    }
+    s.push_str(&format!(
+        "    </PPointData>\n    <PPoints>\n      <PDataArray type=\"{}\" NumberOfComponents=\"3\"/>\n    </PPoints>\n",
+        if f32_points { "Float32" } else { "Float64" }
+    ));
+    for p in pieces {
+        s.push_str(&format!("    <Piece Source=\"{}\"/>\n", xml_escape(p)));
+    }
+    s.push_str("  </PUnstructuredGrid>\n</VTKFile>\n");
+    s
+}
+
 /// A ParaView collection (`.pvd`): the list of frame files with their times, so ParaView
 /// opens the whole series with a time slider.
 #[derive(Clone, Debug, Default, PartialEq)]

@@ -1,0 +1,380 @@
+//! A case run end to end on several ranks: the distributed counterpart of
+//! [`crate::run::run_case`], with parallel VTK output (one `.vtu` piece per rank and a
+//! `.pvtu` per frame, referenced from `series.pvd`), `summary.csv` of the global sums,
+//! `timings.csv` (the largest time over the ranks per category) with `timings_ranks.csv`
+//! (every rank, with its exchange and redistribution times), the final CSV and checkpoints
+//! in the single-process format (so a run restarts on any number of ranks, or on none).
+
+use super::comm::Comm;
+use super::runner::{DistOptions, DistSim};
+use crate::case::Case;
+use crate::error::{Error, Result};
+use crate::io;
+use crate::output::{frame, summary_row, SUMMARY_HEADER};
+use crate::real::Real;
+use crate::run::{Progress, RunOptions, RunReport};
+use crate::sim::Simulation;
+use crate::timing::{Stopwatch, Timings};
+use std::path::Path;
+
+fn out_err(e: io::OutputError) -> Error {
+    Error::Output(e.to_string())
+}
+
+/// Runs a case on the ranks of `comm` (every rank calls this with the same arguments).
+/// Progress is reported on rank 0 only.
+pub fn run_distributed(
+    case: &Case,
+    file: &str,
+    opts: &RunOptions,
+    comm: &dyn Comm,
+    progress: &mut (dyn FnMut(Progress) + Send),
+) -> Result<RunReport> {
+    if let Some(s) = case.parallel.schedule {
+        crate::exec::set_schedule(s);
+    }
+    crate::exec::with_threads(opts.threads, || {
+        match (case.dimension, case.precision.as_str()) {
+            (1, "f32") => run_generic::<f32, 1>(case, file, opts, comm, progress),
+            (1, _) => run_generic::<f64, 1>(case, file, opts, comm, progress),
+            (2, "f32") => run_generic::<f32, 2>(case, file, opts, comm, progress),
+            (2, _) => run_generic::<f64, 2>(case, file, opts, comm, progress),
+            (3, "f32") => run_generic::<f32, 3>(case, file, opts, comm, progress),
+            _ => run_generic::<f64, 3>(case, file, opts, comm, progress),
+        }
+    })
+}
+
+/// The first error of any rank (by rank), on every rank; `Ok` when no rank has one.
+fn collective(comm: &dyn Comm, r: Result<()>) -> Result<()> {
+    let mine = match &r {
+        Ok(()) => Vec::new(),
+        Err(e) => e.to_string().into_bytes(),
+    };
+    let all = comm.allgather(mine);
+    match all.iter().enumerate().find(|(_, b)| !b.is_empty()) {
+        None => Ok(()),
+        Some((rank, b)) => match r {
+            // a rank keeps its own error; the others report the first one
+            Err(e) if rank == comm.rank() => Err(e),
+            _ => Err(Error::Output(format!(
+                "rank {rank}: {}",
+                String::from_utf8_lossy(b)
+            ))),
+        },
+    }
+}
+
+struct Output {
+    dir: std::path::PathBuf,
+    vtk: bool,
+    series: io::PvdSeries,
+    summary: Vec<String>,
+    frames: usize,
+}
+
+impl Output {
+    fn write_frame<T: Real, const D: usize>(&mut self, d: &DistSim<'_, T, D>) -> Result<()> {
+        let comm = d.comm();
+        let sum = d.summary();
+        let f32s = T::NAME == "f32";
+        if self.vtk {
+            let name = format!("frame_{:06}", self.frames);
+            let piece = format!("{name}_r{}.vtu", comm.rank());
+            let fr = frame(&d.sim);
+            let mine = fr.select(&d.owned);
+            let r = io::write_vtu(&self.dir.join("frames").join(&piece), &mine, f32s)
+                .map_err(out_err);
+            collective(comm, r)?;
+            if comm.rank() == 0 {
+                let pieces: Vec<String> = (0..comm.size())
+                    .map(|r| format!("{name}_r{r}.vtu"))
+                    .collect();
+                let xml = io::pvtu_xml(&fr, &pieces, f32s);
+                let file = format!("frames/{name}.pvtu");
+                let r = io::write_atomic(&self.dir.join(&file), |w| w.write_all(xml.as_bytes()))
+                    .map_err(out_err);
+                self.series.push(d.sim.time, file);
+                let r = r.and_then(|_| {
+                    self.series
+                        .write(&self.dir.join("series.pvd"))
+                        .map_err(out_err)
+                });
+                collective(comm, r)?;
+            } else {
+                collective(comm, Ok(()))?;
+            }
+        }
+        self.summary.push(summary_row(&sum));
+        let r = if comm.rank() == 0 {
+            let rows = &self.summary;
+            io::write_atomic(&self.dir.join("summary.csv"), |w| {
+                writeln!(w, "{SUMMARY_HEADER}")?;
+                for r in rows {
+                    writeln!(w, "{r}")?;
+                }
+                Ok(())
+            })
+            .map_err(out_err)
+        } else {
+            Ok(())
+        };
+        collective(comm, r)?;
+        self.frames += 1;
+        Ok(())
+    }
+}
+
+/// Per rank: the Table 1 categories, then exchange and redistribution seconds.
+fn timings_rows(comm: &dyn Comm, t: &Timings, exchange: f64, redistribute: f64) -> Vec<[f64; 9]> {
+    let mine = [
+        t.linklist,
+        t.preprocess_others,
+        t.initialize,
+        t.sph_link,
+        t.sph_rates,
+        t.pd_acceleration,
+        t.solve_others,
+        exchange,
+        redistribute,
+    ];
+    comm.allgather(super::comm::f64s_to_bytes(&mine))
+        .iter()
+        .map(|b| {
+            let v: Vec<f64> = super::comm::bytes_to_f64s(b).collect();
+            std::array::from_fn(|k| v[k])
+        })
+        .collect()
+}
+
+fn write_timings(dir: &Path, rows: &[[f64; 9]]) -> Result<Timings> {
+    let max = |k: usize| rows.iter().map(|r| r[k]).fold(0.0, f64::max);
+    let t = Timings {
+        linklist: max(0),
+        preprocess_others: max(1),
+        initialize: max(2),
+        sph_link: max(3),
+        sph_rates: max(4),
+        pd_acceleration: max(5),
+        solve_others: max(6),
+    };
+    let text = t.csv();
+    io::write_atomic(&dir.join("timings.csv"), |w| w.write_all(text.as_bytes()))
+        .map_err(out_err)?;
+    io::write_atomic(&dir.join("timings_ranks.csv"), |w| {
+        writeln!(w, "rank,linklist,preprocess_others,initialize,sph_link,sph_rates,pd_acceleration,solve_others,exchange,redistribute,total")?;
+        for (r, v) in rows.iter().enumerate() {
+            write!(w, "{r}")?;
+            for x in v {
+                write!(w, ",{x:.6}")?;
+            }
+            writeln!(w, ",{:.6}", v.iter().sum::<f64>())?;
+        }
+        write!(w, "max")?;
+        for k in 0..9 {
+            write!(w, ",{:.6}", max(k))?;
+        }
+        writeln!(w, ",{:.6}", rows.iter().map(|v| v.iter().sum::<f64>()).fold(0.0, f64::max))
+    })
+    .map_err(out_err)?;
+    Ok(t)
+}
+
+fn run_generic<T: Real, const D: usize>(
+    case: &Case,
+    file: &str,
+    opts: &RunOptions,
+    comm: &dyn Comm,
+    progress: &mut (dyn FnMut(Progress) + Send),
+) -> Result<RunReport> {
+    let mut sw = Stopwatch::start();
+    let root = comm.rank() == 0;
+    let mut out = match &opts.out {
+        Some(dir) => {
+            let r = if root {
+                io::check_writable_dir(dir)
+                    .and_then(|_| {
+                        if case.output.vtk {
+                            io::check_writable_dir(&dir.join("frames"))
+                        } else {
+                            Ok(())
+                        }
+                    })
+                    .map_err(out_err)
+            } else {
+                Ok(())
+            };
+            collective(comm, r)?;
+            Some(Output {
+                dir: dir.clone(),
+                vtk: case.output.vtk,
+                series: io::PvdSeries::new(),
+                summary: Vec::new(),
+                frames: 0,
+            })
+        }
+        None => None,
+    };
+    let (p, materials, settings) = Simulation::<T, D>::case_parts(case, file)?;
+    let counts = (
+        p.len(),
+        p.count(crate::Kind::Gas),
+        p.count(crate::Kind::Soil),
+    );
+    let mut pre = 0.0;
+    sw.lap(&mut pre);
+    let dopts = DistOptions::default();
+    let mut d = match &opts.restart {
+        None => DistSim::new(comm, p, materials, settings, dopts)?,
+        Some(ck) => {
+            let mut full = Simulation::new(p, materials.clone(), settings.clone())?;
+            let st = full.restore_checkpoint(ck)?;
+            if let Some(o) = out.as_mut() {
+                for (t, f) in &st.frames {
+                    o.series.push(*t, f.clone());
+                }
+                o.summary = st.summary.clone();
+                o.frames = st.frames.len().max(st.summary.len());
+            }
+            log::info!(
+                "{}: restarted at step {} (t = {:.6e} s) on {} ranks",
+                ck.display(),
+                full.step,
+                full.time,
+                comm.size()
+            );
+            DistSim::from_full(comm, &full, materials, settings, dopts)?
+        }
+    };
+    d.sim.timings.preprocess_others += pre;
+    if root {
+        log::info!(
+            "{}: {} particles ({} gas, {} soil) on {} ranks, D = {}, {}, dt = {:.3e} s, end = {:.3e} s, {} threads per rank",
+            file,
+            counts.0,
+            counts.1,
+            counts.2,
+            comm.size(),
+            D,
+            T::NAME,
+            d.sim.dt.to_f64(),
+            case.time.end,
+            crate::exec::num_threads()
+        );
+    }
+    let first = d.summary();
+    let end = case.time.end;
+    let interval = case.output.interval;
+    let mut next_frame = if interval > 0.0 {
+        interval
+    } else {
+        f64::INFINITY
+    };
+    let mut last_frame_step = 0;
+    if let (Some(o), None) = (out.as_mut(), &opts.restart) {
+        o.write_frame(&d)?;
+    } else if opts.restart.is_some() {
+        // continue the frame schedule of the checkpointed run
+        while next_frame <= d.sim.time + 0.5 * d.sim.dt.to_f64() {
+            next_frame += interval;
+        }
+        last_frame_step = d.sim.step;
+    }
+    let total_steps = ((end / d.sim.dt.to_f64()).round() as u64).max(1);
+    let max_steps = opts.max_steps.unwrap_or(u64::MAX);
+    let ckpt = opts.out.as_ref().map(|o| o.join("checkpoint.ckpt"));
+    while d.sim.time + 0.5 * d.sim.dt.to_f64() < end && d.sim.step < max_steps {
+        d.step()?;
+        let mut sw = Stopwatch::start();
+        if d.sim.time + 0.5 * d.sim.dt.to_f64() >= next_frame {
+            if let Some(o) = out.as_mut() {
+                o.write_frame(&d)?;
+                last_frame_step = d.sim.step;
+            }
+            while next_frame <= d.sim.time + 0.5 * d.sim.dt.to_f64() {
+                next_frame += interval;
+            }
+        }
+        if opts
+            .checkpoint_every
+            .is_some_and(|k| k > 0 && d.sim.step % k == 0)
+        {
+            if let (Some(path), Some(o)) = (&ckpt, out.as_ref()) {
+                let st = crate::checkpoint::OutputState {
+                    frames: o.series.entries().to_vec(),
+                    summary: o.summary.clone(),
+                    next_frame,
+                    last_frame_step,
+                };
+                let r = d.write_checkpoint(path, &st);
+                collective(comm, r)?;
+            }
+        }
+        sw.lap(&mut d.sim.timings.solve_others);
+        if root {
+            progress(Progress {
+                step: d.sim.step,
+                total_steps,
+                time: d.sim.time,
+                end,
+            });
+        }
+    }
+    if let Some(o) = out.as_mut() {
+        if last_frame_step != d.sim.step {
+            o.write_frame(&d)?;
+        }
+    }
+    if let Some(path) = &opts.final_csv {
+        let csv = d.final_csv();
+        let r = match csv {
+            Some(text) => io::write_atomic(path, |w| w.write_all(text.as_bytes())).map_err(out_err),
+            None => Ok(()),
+        };
+        collective(comm, r)?;
+    }
+    let rows = timings_rows(
+        comm,
+        &d.sim.timings,
+        d.stats.exchange_seconds,
+        d.stats.redistribute_seconds,
+    );
+    let timings = match (&out, root) {
+        (Some(o), true) => {
+            let r = write_timings(&o.dir, &rows);
+            let t = r.as_ref().ok().copied();
+            collective(comm, r.map(|_| ()))?;
+            t.expect("written")
+        }
+        (Some(_), false) => {
+            collective(comm, Ok(()))?;
+            d.sim.timings
+        }
+        (None, _) => d.sim.timings,
+    };
+    let last = d.summary();
+    let mut nb = [
+        d.sim.neighbour_stats.evaluations as f64,
+        d.sim.neighbour_stats.entries as f64,
+        d.sim.neighbour_stats.members as f64,
+    ];
+    comm.allreduce_max(&mut nb[..1]);
+    comm.allreduce_sum(&mut nb[1..]);
+    Ok(RunReport {
+        particles: counts,
+        steps: d.sim.step,
+        first,
+        last,
+        timings,
+        frames: out.as_ref().map_or(0, |o| o.frames),
+        out: opts.out.clone(),
+        threads: crate::exec::num_threads(),
+        interrupted: false,
+        neighbours: crate::sim::NeighbourStats {
+            evaluations: nb[0] as u64,
+            entries: nb[1] as u64,
+            members: nb[2] as u64,
+            max_row: d.sim.neighbour_stats.max_row,
+        },
+    })
+}
