@@ -218,6 +218,15 @@ pub struct ParallelControl {
     /// `"static"` or `"dynamic"` (default).
     #[serde(default)]
     pub schedule: Option<Schedule>,
+    /// Distributed runs: ghost width beyond the two interaction radii, in units of the
+    /// neighbour reach R = 2h + skin (default 0.5; 0 ≤ margin ≤ 10). A larger margin keeps the
+    /// same ghosts for more steps at the cost of more ghosts.
+    #[serde(default)]
+    pub ghost_margin: Option<f64>,
+    /// Distributed runs: rebuild the RCB at a redistribution when the most loaded rank has
+    /// more than this multiple of the mean work (default 1.2; ≥ 1).
+    #[serde(default)]
+    pub rebalance: Option<f64>,
 }
 
 /// `[[material]]`: one flat table; `model` says which keys apply.
@@ -589,6 +598,16 @@ impl Case {
                 &format!("{:?}", self.coupling),
                 "must be \"pair\" or \"paper\"",
             );
+        }
+        if let Some(m) = self.parallel.ghost_margin {
+            if !(0.0..=10.0).contains(&m) {
+                return bad("parallel.ghost_margin", &m, "must be in 0 ..= 10");
+            }
+        }
+        if let Some(r) = self.parallel.rebalance {
+            if !(r >= 1.0 && r.is_finite()) {
+                return bad("parallel.rebalance", &r, "must be ≥ 1");
+            }
         }
         let t = &self.time;
         if !(t.dt > 0.0 && t.dt.is_finite()) {

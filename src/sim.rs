@@ -510,9 +510,9 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         let is_bad = |i: usize| {
             of.is_none_or(|o| o[i])
                 && !(p.u[i].iter().all(|x| x.finite())
-                && p.v[i].iter().all(|x| x.finite())
-                && (p.kind[i] != Kind::Gas
-                    || (p.rho[i] > T::zero() && p.e[i] >= T::zero() && p.e[i].finite())))
+                    && p.v[i].iter().all(|x| x.finite())
+                    && (p.kind[i] != Kind::Gas
+                        || (p.rho[i] > T::zero() && p.e[i] >= T::zero() && p.e[i].finite())))
         };
         // the largest (n − i) over bad particles gives the lowest bad index
         let worst = exec::max_ordered(n, |i| if is_bad(i) { (n - i) as f64 } else { -1.0 });

@@ -111,9 +111,14 @@ fn set_simd(level: Option<&str>) -> bool {
 /// initialised, and a panic on any rank aborts the whole job with the rank named.
 #[cfg(feature = "mpi")]
 fn mpi_world() -> Option<Box<dyn pdsph::dist::Comm>> {
-    let launched = ["OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_RANK", "MPI_LOCALNRANKS"]
-        .iter()
-        .any(|v| std::env::var_os(v).is_some());
+    let launched = [
+        "OMPI_COMM_WORLD_SIZE",
+        "PMI_SIZE",
+        "PMIX_RANK",
+        "MPI_LOCALNRANKS",
+    ]
+    .iter()
+    .any(|v| std::env::var_os(v).is_some());
     if !launched {
         return None;
     }
@@ -127,7 +132,11 @@ fn mpi_world() -> Option<Box<dyn pdsph::dist::Comm>> {
         pdsph::dist::mpi::abort_world(101);
     }));
     // a test hook: PDSPH_FAIL_RANK=R makes rank R panic after start-up
-    if std::env::var("PDSPH_FAIL_RANK").ok().and_then(|r| r.parse::<usize>().ok()) == Some(rank) {
+    if std::env::var("PDSPH_FAIL_RANK")
+        .ok()
+        .and_then(|r| r.parse::<usize>().ok())
+        == Some(rank)
+    {
         panic!("PDSPH_FAIL_RANK={rank}: this rank fails on purpose");
     }
     Some(Box::new(world))

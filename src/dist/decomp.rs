@@ -53,7 +53,12 @@ impl Aabb {
     /// their union's ([`Aabb::from_max6`]), so boxes unite by a max-reduction.
     pub fn to_max6(&self) -> [f64; 6] {
         [
-            -self.lo[0], -self.lo[1], -self.lo[2], self.hi[0], self.hi[1], self.hi[2],
+            -self.lo[0],
+            -self.lo[1],
+            -self.lo[2],
+            self.hi[0],
+            self.hi[1],
+            self.hi[2],
         ]
     }
 
@@ -208,27 +213,194 @@ fn build_node(
     me
 }
 
-/// What a rank needs of the particles it does not own, as boxes: a particle is a ghost of
-/// rank r when its current position lies within `width` of `current[r]`, or (PD family
-/// members) its reference position lies within `ref_width` of `reference[r]`.
-#[derive(Clone, Debug, PartialEq)]
-pub struct GhostBoxes {
-    /// Per rank, the box of its owned particles' current positions.
-    pub current: Vec<Aabb>,
-    /// Per rank, the box of the reference positions of its family members.
-    pub reference: Vec<Aabb>,
-    /// Width around `current`.
-    pub width: f64,
-    /// Width around `reference`.
-    pub ref_width: f64,
+/// Boxes with an index from points to the boxes within a distance of them: a uniform grid
+/// over the inflated boxes, each cell listing the boxes that overlap it.
+struct BoxIndex {
+    boxes: Vec<Aabb>,
+    reach: f64,
+    lo: [f64; 3],
+    cell: [f64; 3],
+    dims: [usize; 3],
+    start: Vec<u32>,
+    items: Vec<u32>,
 }
 
-impl GhostBoxes {
-    /// Whether a particle at `x` (reference `x0`, family member or not) is needed by rank r.
-    pub fn needs(&self, r: usize, x: &[f64; 3], x0: &[f64; 3], family_member: bool) -> bool {
-        self.current[r].distance(x) <= self.width
-            || (family_member && self.reference[r].distance(x0) <= self.ref_width)
+impl BoxIndex {
+    fn new(boxes: Vec<Aabb>, reach: f64, dim: usize) -> BoxIndex {
+        let mut all = Aabb::EMPTY;
+        for b in boxes.iter().filter(|b| !b.is_empty()) {
+            all.add(&b.lo);
+            all.add(&b.hi);
+        }
+        let per_axis = ((boxes.len() as f64).powf(1.0 / dim as f64).ceil() as usize * 2).max(1);
+        let mut dims = [1usize; 3];
+        let (mut lo, mut cell) = ([0.0; 3], [1.0; 3]);
+        if !all.is_empty() {
+            for k in 0..3 {
+                lo[k] = all.lo[k] - reach;
+                let ext = all.hi[k] + reach - lo[k];
+                if k < dim && ext > 0.0 {
+                    dims[k] = per_axis;
+                    cell[k] = ext / per_axis as f64;
+                } else {
+                    cell[k] = ext.max(1.0);
+                }
+            }
+        }
+        let ncell = dims[0] * dims[1] * dims[2];
+        let mut lists: Vec<Vec<u32>> = vec![Vec::new(); ncell];
+        for (r, b) in boxes.iter().enumerate() {
+            if b.is_empty() {
+                continue;
+            }
+            let range = |k: usize| {
+                let a = ((b.lo[k] - reach - lo[k]) / cell[k]).floor().max(0.0) as usize;
+                let z = ((b.hi[k] + reach - lo[k]) / cell[k]).floor().max(0.0) as usize;
+                (a.min(dims[k] - 1), z.min(dims[k] - 1))
+            };
+            let (r0, r1, r2) = (range(0), range(1), range(2));
+            for c2 in r2.0..=r2.1 {
+                for c1 in r1.0..=r1.1 {
+                    for c0 in r0.0..=r0.1 {
+                        lists[(c2 * dims[1] + c1) * dims[0] + c0].push(r as u32);
+                    }
+                }
+            }
+        }
+        let mut start = vec![0u32];
+        let mut items = Vec::new();
+        for l in lists {
+            items.extend(l);
+            start.push(items.len() as u32);
+        }
+        BoxIndex {
+            boxes,
+            reach,
+            lo,
+            cell,
+            dims,
+            start,
+            items,
+        }
     }
+
+    /// The boxes within the index's reach of `x` (in box order).
+    fn near<'a>(&'a self, x: &[f64; 3]) -> impl Iterator<Item = usize> + 'a {
+        let mut c = [0usize; 3];
+        let mut inside = true;
+        for k in 0..3 {
+            let f = ((x[k] - self.lo[k]) / self.cell[k]).floor();
+            if !(f >= 0.0 && (f as usize) < self.dims[k]) {
+                inside = false;
+            } else {
+                c[k] = f as usize;
+            }
+        }
+        let cell = (c[2] * self.dims[1] + c[1]) * self.dims[0] + c[0];
+        let list: &[u32] = if inside {
+            &self.items[self.start[cell] as usize..self.start[cell + 1] as usize]
+        } else {
+            &[]
+        };
+        let x = *x;
+        list.iter()
+            .map(|&r| r as usize)
+            .filter(move |&r| self.boxes[r].distance(&x) <= self.reach)
+    }
+}
+
+/// A decomposition: the owner of every particle and every rank's local set (owned and
+/// ghosts, sorted by index).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Plan {
+    /// Owner rank of each particle.
+    pub owner: Vec<u32>,
+    /// Per rank, the particles it holds, in increasing index.
+    pub local: Vec<Vec<u32>>,
+}
+
+/// The particles each rank needs, for current positions `x`, reference positions `x0`,
+/// PD family membership `family_member`, the owners from `rcb`, the current-position ghost
+/// width `width` and the largest horizon `delta`. A rank holds, besides its own particles:
+/// 1. every particle within `width` of the box of its owned particles' current positions
+///    (the SPH chains: a neighbour's corrected gradient sums over that neighbour's
+///    neighbours);
+/// 2. every family member within 2δ (reference) of the box of its owned family members'
+///    reference positions (an owned particle reads P K⁻¹ of its family, which sums over
+///    theirs);
+/// 3. every family member within δ (reference) of the box of the family members of 1 (their
+///    J and stress set the pressure and volume the SPH reads).
+pub fn plan(
+    x: &[[f64; 3]],
+    x0: &[[f64; 3]],
+    family_member: &[bool],
+    rcb: &Rcb,
+    dim: usize,
+    width: f64,
+    delta: f64,
+) -> Plan {
+    let ranks = rcb.ranks();
+    let n = x.len();
+    let owner: Vec<u32> = x.iter().map(|p| rcb.owner(p) as u32).collect();
+    let mut cur = vec![Aabb::EMPTY; ranks];
+    let mut refb = vec![Aabb::EMPTY; ranks];
+    for i in 0..n {
+        let o = owner[i] as usize;
+        cur[o].add(&x[i]);
+        if family_member[i] {
+            refb[o].add(&x0[i]);
+        }
+    }
+    let slack = 1.0 + 1e-9;
+    let cur = BoxIndex::new(cur, width, dim);
+    let refb = BoxIndex::new(refb, 2.0 * delta * slack, dim);
+    let mut local: Vec<Vec<u32>> = vec![Vec::new(); ranks];
+    let mut b2 = vec![Aabb::EMPTY; ranks];
+    let mut mark = vec![u32::MAX; ranks];
+    for i in 0..n {
+        let o = owner[i] as usize;
+        local[o].push(i as u32);
+        mark[o] = i as u32;
+        if family_member[i] {
+            b2[o].add(&x0[i]);
+        }
+        for r in cur.near(&x[i]) {
+            if mark[r] != i as u32 {
+                mark[r] = i as u32;
+                local[r].push(i as u32);
+                if family_member[i] {
+                    b2[r].add(&x0[i]);
+                }
+            }
+        }
+        if family_member[i] {
+            for r in refb.near(&x0[i]) {
+                if mark[r] != i as u32 {
+                    mark[r] = i as u32;
+                    local[r].push(i as u32);
+                }
+            }
+        }
+    }
+    let b2 = BoxIndex::new(b2, delta * slack, dim);
+    let mut extra: Vec<Vec<u32>> = vec![Vec::new(); ranks];
+    for i in 0..n {
+        if !family_member[i] {
+            continue;
+        }
+        for r in b2.near(&x0[i]) {
+            if local[r].binary_search(&(i as u32)).is_err() {
+                extra[r].push(i as u32);
+            }
+        }
+    }
+    for (l, e) in local.iter_mut().zip(extra) {
+        if !e.is_empty() {
+            l.extend(e);
+            l.sort_unstable();
+        }
+    }
+    Plan { owner, local }
 }
 
 /// Ghost counts of a decomposition, for the communication model.
@@ -244,42 +416,42 @@ pub struct GhostStats {
     pub max_ghosts: usize,
     /// Mean ghosts per rank.
     pub mean_ghosts: f64,
-    /// Largest number of ranks one rank exchanges with.
+    /// Largest number of ranks one rank receives ghosts from.
     pub max_peers: usize,
 }
 
-/// The ghost counts of the RCB of `points` into `ranks` regions with ghost width `width`
-/// (current = reference positions): what [`super::DistSim`] would hold and exchange per
-/// step. `O(N · peers)`; the tree is walked per particle only for the regions whose boxes
-/// are near it.
-pub fn ghost_stats(points: &[[f64; 3]], dim: usize, ranks: usize, width: f64) -> GhostStats {
-    let w = vec![1.0; points.len()];
-    let rcb = Rcb::build(points, &w, dim, ranks);
-    let owner: Vec<usize> = points.iter().map(|x| rcb.owner(x)).collect();
-    let mut boxes = vec![Aabb::EMPTY; ranks];
+/// The ghost counts of [`plan`] for the RCB of `x` (unit weights, current = reference
+/// positions, all family members) into `ranks` regions: what a distributed run would
+/// hold and exchange per step.
+pub fn ghost_stats(x: &[[f64; 3]], dim: usize, ranks: usize, width: f64, delta: f64) -> GhostStats {
+    let rcb = Rcb::build(x, &vec![1.0; x.len()], dim, ranks);
+    let fm = vec![delta > 0.0; x.len()];
+    let pl = plan(x, x, &fm, &rcb, dim, width, delta);
     let mut owned = vec![0usize; ranks];
-    for (x, &o) in points.iter().zip(&owner) {
-        boxes[o].add(x);
-        owned[o] += 1;
+    for &o in &pl.owner {
+        owned[o as usize] += 1;
     }
-    let mut ghosts = vec![0usize; ranks];
-    let mut peers = vec![std::collections::BTreeSet::new(); ranks];
-    for (x, &o) in points.iter().zip(&owner) {
-        for r in 0..ranks {
-            if r != o && boxes[r].distance(x) <= width {
-                ghosts[r] += 1;
-                peers[r].insert(o);
-                peers[o].insert(r);
-            }
-        }
-    }
+    let ghosts: Vec<usize> = (0..ranks).map(|r| pl.local[r].len() - owned[r]).collect();
+    let peers = (0..ranks)
+        .map(|r| {
+            let mut p: Vec<u32> = pl.local[r]
+                .iter()
+                .map(|&i| pl.owner[i as usize])
+                .filter(|&o| o as usize != r)
+                .collect();
+            p.sort_unstable();
+            p.dedup();
+            p.len()
+        })
+        .max()
+        .unwrap_or(0);
     GhostStats {
         ranks,
         max_owned: owned.iter().copied().max().unwrap_or(0),
-        mean_owned: points.len() as f64 / ranks as f64,
+        mean_owned: x.len() as f64 / ranks as f64,
         max_ghosts: ghosts.iter().copied().max().unwrap_or(0),
         mean_ghosts: ghosts.iter().sum::<usize>() as f64 / ranks as f64,
-        max_peers: peers.iter().map(|p| p.len()).max().unwrap_or(0),
+        max_peers: peers,
     }
 }
 
@@ -327,7 +499,10 @@ mod tests {
         let pts: Vec<[f64; 3]> = (0..10).map(|i| [i as f64, 0.0, 0.0]).collect();
         let w: Vec<f64> = (0..10).map(|i| if i < 5 { 3.0 } else { 1.0 }).collect();
         let rcb = Rcb::build(&pts, &w, 1, 2);
-        let left: f64 = (0..10).filter(|&i| rcb.owner(&pts[i]) == 0).map(|i| w[i]).sum();
+        let left: f64 = (0..10)
+            .filter(|&i| rcb.owner(&pts[i]) == 0)
+            .map(|i| w[i])
+            .sum();
         // Σw = 20; the prefix weights are 3, 6, 9, 12, …: 9 is nearest the half
         assert_eq!(left, 9.0);
     }
@@ -347,9 +522,32 @@ mod tests {
     fn ghosts_of_two_slabs_are_the_planes_within_the_width() {
         // 10³ lattice, 2 ranks split at x = 4.5: with width 2 each rank sees 2 planes
         let pts = lattice(10);
-        let g = ghost_stats(&pts, 3, 2, 2.0);
+        let g = ghost_stats(&pts, 3, 2, 2.0, 0.0);
         assert_eq!(g.max_owned, 500);
         assert_eq!(g.max_ghosts, 200);
         assert_eq!(g.max_peers, 1);
+        // with PD, δ = 1.5: two horizons reach 3 planes, and the families of the 2 planes of
+        // the current width reach one plane further: 3 planes either way
+        let g = ghost_stats(&pts, 3, 2, 2.0, 1.5);
+        assert_eq!(g.max_ghosts, 300);
+    }
+
+    #[test]
+    fn the_box_index_finds_exactly_the_boxes_within_reach() {
+        let pts = lattice(12);
+        let rcb = Rcb::build(&pts, &vec![1.0; pts.len()], 3, 7);
+        let mut boxes = vec![Aabb::EMPTY; 7];
+        for x in &pts {
+            boxes[rcb.owner(x)].add(x);
+        }
+        let idx = BoxIndex::new(boxes.clone(), 1.7, 3);
+        for x in pts
+            .iter()
+            .chain([[-5.0, 0.0, 0.0], [20.0, 20.0, 20.0]].iter())
+        {
+            let got: Vec<usize> = idx.near(x).collect();
+            let want: Vec<usize> = (0..7).filter(|&r| boxes[r].distance(x) <= 1.7).collect();
+            assert_eq!(got, want, "at {x:?}");
+        }
     }
 }

@@ -83,8 +83,8 @@ impl Output {
             let piece = format!("{name}_r{}.vtu", comm.rank());
             let fr = frame(&d.sim);
             let mine = fr.select(&d.owned);
-            let r = io::write_vtu(&self.dir.join("frames").join(&piece), &mine, f32s)
-                .map_err(out_err);
+            let r =
+                io::write_vtu(&self.dir.join("frames").join(&piece), &mine, f32s).map_err(out_err);
             collective(comm, r)?;
             if comm.rank() == 0 {
                 let pieces: Vec<String> = (0..comm.size())
@@ -126,7 +126,12 @@ impl Output {
 }
 
 /// Per rank: the Table 1 categories, then exchange and redistribution seconds.
-fn timings_rows(comm: &dyn Comm, t: &Timings, exchange: f64, redistribute: f64) -> Vec<[f64; 9]> {
+fn timings_rows(
+    comm: &dyn Comm,
+    t: &Timings,
+    st: &super::DistStats,
+    owned: usize,
+) -> Vec<[f64; 15]> {
     let mine = [
         t.linklist,
         t.preprocess_others,
@@ -135,8 +140,14 @@ fn timings_rows(comm: &dyn Comm, t: &Timings, exchange: f64, redistribute: f64) 
         t.sph_rates,
         t.pd_acceleration,
         t.solve_others,
-        exchange,
-        redistribute,
+        st.exchange_seconds,
+        st.redistribute_seconds,
+        owned as f64,
+        st.ghosts as f64,
+        st.redistributions as f64,
+        st.migrated as f64,
+        st.exchange_bytes as f64,
+        st.rebalances as f64,
     ];
     comm.allgather(super::comm::f64s_to_bytes(&mine))
         .iter()
@@ -147,7 +158,7 @@ fn timings_rows(comm: &dyn Comm, t: &Timings, exchange: f64, redistribute: f64) 
         .collect()
 }
 
-fn write_timings(dir: &Path, rows: &[[f64; 9]]) -> Result<Timings> {
+fn write_timings(dir: &Path, rows: &[[f64; 15]]) -> Result<Timings> {
     let max = |k: usize| rows.iter().map(|r| r[k]).fold(0.0, f64::max);
     let t = Timings {
         linklist: max(0),
@@ -162,19 +173,31 @@ fn write_timings(dir: &Path, rows: &[[f64; 9]]) -> Result<Timings> {
     io::write_atomic(&dir.join("timings.csv"), |w| w.write_all(text.as_bytes()))
         .map_err(out_err)?;
     io::write_atomic(&dir.join("timings_ranks.csv"), |w| {
-        writeln!(w, "rank,linklist,preprocess_others,initialize,sph_link,sph_rates,pd_acceleration,solve_others,exchange,redistribute,total")?;
+        // times (s), then the decomposition's counters: owned particles, ghosts held now,
+        // redistributions, particles that arrived by migration, bytes received by the ghost
+        // exchanges, RCB rebuilds
+        writeln!(w, "rank,linklist,preprocess_others,initialize,sph_link,sph_rates,pd_acceleration,solve_others,exchange,redistribute,total,owned,ghosts,redistributions,migrated,exchange_bytes,rebalances")?;
+        let total = |v: &[f64; 15]| v[..9].iter().sum::<f64>();
         for (r, v) in rows.iter().enumerate() {
             write!(w, "{r}")?;
-            for x in v {
+            for x in &v[..9] {
                 write!(w, ",{x:.6}")?;
             }
-            writeln!(w, ",{:.6}", v.iter().sum::<f64>())?;
+            write!(w, ",{:.6}", total(v))?;
+            for x in &v[9..] {
+                write!(w, ",{x}")?;
+            }
+            writeln!(w)?;
         }
         write!(w, "max")?;
         for k in 0..9 {
             write!(w, ",{:.6}", max(k))?;
         }
-        writeln!(w, ",{:.6}", rows.iter().map(|v| v.iter().sum::<f64>()).fold(0.0, f64::max))
+        write!(w, ",{:.6}", rows.iter().map(total).fold(0.0, f64::max))?;
+        for k in 9..15 {
+            write!(w, ",{}", max(k))?;
+        }
+        writeln!(w)
     })
     .map_err(out_err)?;
     Ok(t)
@@ -223,7 +246,16 @@ fn run_generic<T: Real, const D: usize>(
     );
     let mut pre = 0.0;
     sw.lap(&mut pre);
-    let dopts = DistOptions::default();
+    let dopts = DistOptions {
+        margin: case
+            .parallel
+            .ghost_margin
+            .unwrap_or(DistOptions::default().margin),
+        rebalance: case
+            .parallel
+            .rebalance
+            .unwrap_or(DistOptions::default().rebalance),
+    };
     let mut d = match &opts.restart {
         None => DistSim::new(comm, p, materials, settings, dopts)?,
         Some(ck) => {
@@ -333,12 +365,7 @@ fn run_generic<T: Real, const D: usize>(
         };
         collective(comm, r)?;
     }
-    let rows = timings_rows(
-        comm,
-        &d.sim.timings,
-        d.stats.exchange_seconds,
-        d.stats.redistribute_seconds,
-    );
+    let rows = timings_rows(comm, &d.sim.timings, &d.stats, d.n_owned());
     let timings = match (&out, root) {
         (Some(o), true) => {
             let r = write_timings(&o.dir, &rows);

@@ -15,14 +15,14 @@
 //! (stress, broken bonds) is right wherever an owned particle reads it: every bond's failure
 //! depends only on its two ends' positions, which are exact after each exchange.
 //!
-//! The layers are cut with a margin (one R) so that the same ghosts serve many steps; when
+//! The layers are cut with a margin (R/2 by default) so that the same ghosts serve many steps; when
 //! the largest displacement since the last cut could have carried a dependency outside them
 //! (2 R_now + 2 max|x − x_cut| > width), the particles are redistributed: each moves to the
 //! rank whose RCB region now holds it (migration), the RCB is rebuilt when the most loaded
 //! rank carries more than `rebalance` × the mean work, and the layers are cut again.
 
 use super::comm::Comm;
-use super::decomp::{Aabb, GhostBoxes, Rcb};
+use super::decomp::{Plan, Rcb};
 use crate::error::{Error, Result};
 use crate::linalg::{pad3, Matrix, Vector};
 use crate::particles::{Kind, Particles};
@@ -33,7 +33,8 @@ use nalgebra::Matrix3;
 /// Settings of the decomposition.
 #[derive(Clone, Copy, Debug)]
 pub struct DistOptions {
-    /// Extra ghost width beyond the two interaction radii, as a multiple of R = 2h + skin.
+    /// Extra ghost width beyond the two interaction radii, as a multiple of R = 2h + skin
+    /// (default 0.5).
     pub margin: f64,
     /// Rebuild the RCB when the most loaded rank's work exceeds this multiple of the mean.
     pub rebalance: f64,
@@ -42,7 +43,7 @@ pub struct DistOptions {
 impl Default for DistOptions {
     fn default() -> Self {
         DistOptions {
-            margin: 1.0,
+            margin: 0.5,
             rebalance: 1.2,
         }
     }
@@ -106,56 +107,8 @@ struct Global {
     weight: Vec<f64>,
 }
 
-/// The decomposition of the particles: owners and each rank's local set (sorted).
-struct Plan {
-    owner: Vec<u32>,
-    local: Vec<Vec<u32>>,
-}
-
-fn plan(g: &Global, rcb: &Rcb, width: f64, delta: f64) -> Plan {
-    let ranks = rcb.ranks();
-    let n = g.x.len();
-    let owner: Vec<u32> = g.x.iter().map(|x| rcb.owner(x) as u32).collect();
-    let mut cur = vec![Aabb::EMPTY; ranks];
-    let mut refb = vec![Aabb::EMPTY; ranks];
-    for i in 0..n {
-        let o = owner[i] as usize;
-        cur[o].add(&g.x[i]);
-        if g.family_member[i] {
-            refb[o].add(&g.x0[i]);
-        }
-    }
-    let slack = 1.0 + 1e-9;
-    let boxes = GhostBoxes {
-        current: cur,
-        reference: refb,
-        width,
-        ref_width: 2.0 * delta * slack,
-    };
-    let local = (0..ranks)
-        .map(|r| {
-            // stage 1: within the current width or two horizons of the owned family members
-            let mut keep: Vec<bool> = (0..n)
-                .map(|i| {
-                    owner[i] as usize == r || boxes.needs(r, &g.x[i], &g.x0[i], g.family_member[i])
-                })
-                .collect();
-            // stage 2: the families of the family members kept (one horizon, reference)
-            let mut b2 = Aabb::EMPTY;
-            for i in 0..n {
-                if keep[i] && g.family_member[i] {
-                    b2.add(&g.x0[i]);
-                }
-            }
-            for i in 0..n {
-                if !keep[i] && g.family_member[i] && b2.distance(&g.x0[i]) <= delta * slack {
-                    keep[i] = true;
-                }
-            }
-            (0..n as u32).filter(|&i| keep[i as usize]).collect()
-        })
-        .collect();
-    Plan { owner, local }
+fn plan<const D: usize>(g: &Global, rcb: &Rcb, width: f64, delta: f64) -> Plan {
+    super::decomp::plan(&g.x, &g.x0, &g.family_member, rcb, D, width, delta)
 }
 
 /// The largest PD horizon of the particles (0 without families).
@@ -241,13 +194,17 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
         let rcb = Rcb::build(&g.x, &g.weight, D, comm.size());
         let reach = reach_of(&full.h, globals.hmin * settings.skin);
         let width = (2.0 + opts.margin) * reach;
-        let pl = plan(&g, &rcb, width, delta);
+        let pl = plan::<D>(&g, &rcb, width, delta);
         let me = comm.rank();
         let rows = &pl.local[me];
         let local = subset(&full, rows);
         let gidx = rows.clone();
-        let owned: Vec<bool> = gidx.iter().map(|&i| pl.owner[i as usize] as usize == me).collect();
-        let mut sim = Simulation::new_with(local, materials.clone(), settings.clone(), Some(globals))?;
+        let owned: Vec<bool> = gidx
+            .iter()
+            .map(|&i| pl.owner[i as usize] as usize == me)
+            .collect();
+        let mut sim =
+            Simulation::new_with(local, materials.clone(), settings.clone(), Some(globals))?;
         sim.distributed = true;
         if let Some(pd) = sim.pd.as_mut() {
             pd.centroid0 = c;
@@ -353,7 +310,11 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
         let sim = &mut self.sim;
         for (from, b) in got.iter().enumerate() {
             let rows = &self.recv[from];
-            assert_eq!(b.len(), rows.len() * per * 8, "ghost exchange size from rank {from}");
+            assert_eq!(
+                b.len(),
+                rows.len() * per * 8,
+                "ghost exchange size from rank {from}"
+            );
             self.stats.exchange_bytes += b.len() as u64;
             let mut vals = super::comm::bytes_to_f64s(b).map(T::lit);
             let mut next = || vals.next().expect("length checked");
@@ -417,7 +378,10 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
             .filter(|&i| self.owned[i])
             .map(|i| self.sim.particles.h[i])
             .collect();
-        let mut m = [d_max, reach_of(&h_owned, self.globals.hmin * self.settings.skin)];
+        let mut m = [
+            d_max,
+            reach_of(&h_owned, self.globals.hmin * self.settings.skin),
+        ];
         self.comm.allreduce_max(&mut m);
         if 2.0 * m[1] + 2.0 * m[0] > self.width {
             self.redistribute()?;
@@ -504,8 +468,8 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
             mx[0] = mx[0].max(p.v[i].norm().to_f64());
             if let Some(pd) = pd {
                 if pd.member[i] {
-                    s[6] += (p.volume0[i] * pd.point[i].j).to_f64()
-                        * pd.state[i].plastic_work.to_f64();
+                    s[6] +=
+                        (p.volume0[i] * pd.point[i].j).to_f64() * pd.state[i].plastic_work.to_f64();
                 }
                 if pd.shape.free[i] {
                     s[7] += 1.0;
@@ -530,7 +494,11 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
             momentum: [s[2], s[3], s[4]],
             momentum_scale: s[5],
             max_speed: mx[0],
-            stored: if pd.is_some() { self.work - plastic } else { 0.0 },
+            stored: if pd.is_some() {
+                self.work - plastic
+            } else {
+                0.0
+            },
             dissipated: if pd.is_some() {
                 plastic + self.viscous
             } else {
@@ -560,14 +528,11 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
             let work = 1.0
                 + pd.map_or(0, |pd| pd.families.offsets[i + 1] - pd.families.offsets[i]) as f64
                 + self.sim.neighbour_list().row(i).len() as f64;
-            let rec = [
-                self.gidx[i] as f64,
-                work,
-            ]
-            .into_iter()
-            .chain(pad3(&p.x(i)))
-            .chain(pad3(&p.x0[i]))
-            .chain([(p.kind[i] == Kind::Soil || paper) as u8 as f64]);
+            let rec = [self.gidx[i] as f64, work]
+                .into_iter()
+                .chain(pad3(&p.x(i)))
+                .chain(pad3(&p.x0[i]))
+                .chain([(p.kind[i] == Kind::Soil || paper) as u8 as f64]);
             mine.extend(rec);
         }
         let all = self.comm.allgather(super::comm::f64s_to_bytes(&mine));
@@ -606,7 +571,7 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
             r[0]
         };
         self.width = (2.0 + self.opts.margin) * reach;
-        let pl = plan(&g, &self.rcb, self.width, self.delta);
+        let pl = plan::<D>(&g, &self.rcb, self.width, self.delta);
         // the owners send each particle's whole state to every rank that will hold it
         let mut send = vec![Vec::new(); ranks];
         for (r, rows) in pl.local.iter().enumerate() {
@@ -636,7 +601,10 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
             .iter()
             .filter(|r| {
                 pl.owner[r.gidx as usize] as usize == me
-                    && self.gidx.binary_search(&r.gidx).map_or(true, |k| !self.owned[k])
+                    && self
+                        .gidx
+                        .binary_search(&r.gidx)
+                        .map_or(true, |k| !self.owned[k])
             })
             .count();
         self.stats.migrated += arrived as u64;
@@ -716,12 +684,7 @@ fn build_from<T: Real, const D: usize>(
             }
         };
         fill(&mut p);
-        let mut sim = Simulation::new_with(
-            p,
-            materials.to_vec(),
-            settings.clone(),
-            Some(globals),
-        )?;
+        let mut sim = Simulation::new_with(p, materials.to_vec(), settings.clone(), Some(globals))?;
         sim.distributed = true;
         // the first rates of `new_with` changed fields: put the states back
         fill(&mut sim.particles);
@@ -789,7 +752,7 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
         let g = global_of(p, paper);
         let rcb = Rcb::build(&g.x, &g.weight, D, comm.size());
         let width = (2.0 + opts.margin) * reach_of(&p.h, globals.hmin * settings.skin);
-        let pl = plan(&g, &rcb, width, delta);
+        let pl = plan::<D>(&g, &rcb, width, delta);
         let me = comm.rank();
         let ident: Vec<u32> = (0..n as u32).collect();
         let mut buf = Vec::new();
@@ -807,7 +770,10 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
             (full.step, full.time, full.dt),
         )?;
         let gidx = pl.local[me].clone();
-        let owned = gidx.iter().map(|&i| pl.owner[i as usize] as usize == me).collect();
+        let owned = gidx
+            .iter()
+            .map(|&i| pl.owner[i as usize] as usize == me)
+            .collect();
         let (send, recv) = lists(&pl, me, &gidx);
         let x_cut = (0..gidx.len()).map(|i| pad3(&sim.particles.x(i))).collect();
         let (work, viscous, broken) = full
@@ -886,7 +852,12 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
     pub fn final_rows(&self) -> Vec<(u32, String)> {
         (0..self.owned.len())
             .filter(|&i| self.owned[i])
-            .map(|i| (self.sim.particles.id[i], crate::output::final_csv_row(&self.sim, i)))
+            .map(|i| {
+                (
+                    self.sim.particles.id[i],
+                    crate::output::final_csv_row(&self.sim, i),
+                )
+            })
             .collect()
     }
 
@@ -909,7 +880,10 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
             while at < b.len() {
                 let id = u32::from_le_bytes(b[at..at + 4].try_into().unwrap());
                 let len = u32::from_le_bytes(b[at + 4..at + 8].try_into().unwrap()) as usize;
-                rows.push((id, String::from_utf8_lossy(&b[at + 8..at + 8 + len]).into_owned()));
+                rows.push((
+                    id,
+                    String::from_utf8_lossy(&b[at + 8..at + 8 + len]).into_owned(),
+                ));
                 at += 8 + len;
             }
         }
@@ -926,10 +900,10 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
 
 /// Appends the whole state of local particle `i` of `sim` (global indices `gidx`) to `b`.
 fn write_record<T: Real, const D: usize>(
-sim: &Simulation<T, D>,
-gidx: &[u32],
-i: usize,
-b: &mut Vec<u8>,
+    sim: &Simulation<T, D>,
+    gidx: &[u32],
+    i: usize,
+    b: &mut Vec<u8>,
 ) {
     let p = &sim.particles;
     let mut w = |x: f64| b.extend_from_slice(&x.to_le_bytes());
@@ -943,8 +917,8 @@ b: &mut Vec<u8>,
         }
     }
     for a in [
-        &p.volume0, &p.rho0, &p.mass, &p.rho, &p.e, &p.p, &p.c, &p.h, &p.spacing,
-        &sim.drho, &sim.de,
+        &p.volume0, &p.rho0, &p.mass, &p.rho, &p.e, &p.p, &p.c, &p.h, &p.spacing, &sim.drho,
+        &sim.de,
     ] {
         w(a[i].to_f64());
     }
@@ -981,7 +955,6 @@ b: &mut Vec<u8>,
         }
     }
 }
-
 
 /// The largest 2h over `h` plus the skin: the reach of a neighbour row.
 fn reach_of<T: Real>(h: &[T], skin: f64) -> f64 {

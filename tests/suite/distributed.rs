@@ -78,7 +78,12 @@ fn assert_sums_agree(a: &Summary, b: &Summary) {
     assert_eq!(a.free_particles, b.free_particles);
 }
 
-fn check<const D: usize>(name: &str, sets: &[&str], steps: u64, opts: DistOptions) -> Vec<DistStats> {
+fn check<const D: usize>(
+    name: &str,
+    sets: &[&str],
+    steps: u64,
+    opts: DistOptions,
+) -> Vec<DistStats> {
     let (want, sum) = serial::<D>(name, sets, steps);
     let mut stats = Vec::new();
     for ranks in [2, 3] {
@@ -109,16 +114,33 @@ fn pd_buried_charge_with_bond_failure_across_ranks_is_bitwise() {
 
 #[test]
 fn gas_migrates_between_ranks_and_stays_bitwise() {
-    // a small margin makes the expanding gas leave the layers early: redistributions with
-    // migration (and a rebalance threshold low enough to rebuild the RCB too)
+    // the blast drifts across the RCB cuts (6 Δx in 60 steps) and a thin margin makes the
+    // ghosts run out often: redistributions with migration, and with the RCB rebuilt at each
+    // (rebalance threshold 1) so that the weighted rebuild is exercised too
     let opts = DistOptions {
         margin: 0.2,
-        rebalance: 1.01,
+        rebalance: 1.0,
     };
-    let st = check::<2>("sedov_2d.toml", &[], 60, opts);
+    let st = check::<2>("sedov_2d.toml", &["region.0.velocity=[3.0, 0.0]"], 60, opts);
+    assert!(st.iter().any(|s| s.rebalances > 0), "no rebalance: {st:?}");
     assert!(
         st.iter().any(|s| s.redistributions > 0),
         "no redistribution: {st:?}"
     );
     assert!(st.iter().any(|s| s.migrated > 0), "no migration: {st:?}");
+}
+
+#[test]
+fn coupled_tnt_cube_is_bitwise_on_2_and_3_ranks() {
+    check::<3>("tnt_cube.toml", &["charge=343"], 6, DistOptions::default());
+}
+
+#[test]
+fn paper_coupling_with_gas_in_the_families_is_bitwise() {
+    check::<2>(
+        "buried_charge_2d.toml",
+        &["coupling=\"paper\""],
+        60,
+        DistOptions::default(),
+    );
 }

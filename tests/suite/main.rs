@@ -7,6 +7,7 @@ mod coupled;
 mod determinism;
 mod distributed;
 mod mesh_import;
+mod mpi;
 mod pd_validation;
 mod robustness;
 mod sph_validation;

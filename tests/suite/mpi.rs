@@ -1,0 +1,359 @@
+//! Distributed runs under a real MPI launcher: `mpirun -np 2` and `-np 3` of the binary
+//! built with the `mpi` feature (built here, into `target/mpi`, on first use).
+//!
+//! Where `mpirun` or the MPI development files are missing the tests say so and pass,
+//! unless `PDSPH_REQUIRE_MPI` is set (CI sets it after installing OpenMPI), so the default
+//! `cargo test` works on a machine without MPI and CI runs every MPI test for real.
+
+use crate::common::{bin, scratch};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+fn mpi_bin() -> Option<PathBuf> {
+    static BIN: OnceLock<Option<PathBuf>> = OnceLock::new();
+    BIN.get_or_init(|| {
+        let required = std::env::var_os("PDSPH_REQUIRE_MPI").is_some();
+        let have = Command::new("mpirun")
+            .arg("--version")
+            .output()
+            .is_ok_and(|o| o.status.success());
+        if !have {
+            assert!(
+                !required,
+                "PDSPH_REQUIRE_MPI is set but mpirun is not available"
+            );
+            eprintln!("mpirun not found: the MPI tests are skipped");
+            return None;
+        }
+        let target = Path::new(env!("CARGO_TARGET_TMPDIR"))
+            .parent()
+            .expect("target dir")
+            .join("mpi");
+        let out = Command::new(env!("CARGO"))
+            .args(["build", "--release", "--features", "mpi", "--bin", "pdsph"])
+            .arg("--target-dir")
+            .arg(&target)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .expect("cargo runs");
+        if !out.status.success() {
+            let err = String::from_utf8_lossy(&out.stderr);
+            assert!(!required, "the mpi build failed:\n{err}");
+            eprintln!(
+                "the mpi feature does not build here (no MPI library?): MPI tests skipped\n{err}"
+            );
+            return None;
+        }
+        Some(target.join("release/pdsph"))
+    })
+    .clone()
+}
+
+/// `mpirun -np N pdsph run ARGS`, killed after `limit`.
+fn mpirun(np: usize, args: &[&str], env: &[(&str, &str)], limit: Duration) -> Output {
+    let b = mpi_bin().expect("checked by the caller");
+    let mut c = Command::new("mpirun");
+    c.args([
+        "--allow-run-as-root",
+        "--oversubscribe",
+        "--bind-to",
+        "none",
+        "-np",
+    ])
+    .arg(np.to_string())
+    .arg(&b)
+    .arg("run")
+    .args(args)
+    .current_dir(env!("CARGO_MANIFEST_DIR"))
+    .stdout(std::process::Stdio::piped())
+    .stderr(std::process::Stdio::piped());
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    let mut child = c.spawn().expect("mpirun starts");
+    let t0 = Instant::now();
+    loop {
+        if child.try_wait().expect("wait").is_some() {
+            return child.wait_with_output().expect("output");
+        }
+        if t0.elapsed() > limit {
+            let _ = child.kill();
+            let o = child.wait_with_output().expect("output");
+            panic!(
+                "mpirun -np {np} {args:?} did not finish in {limit:?}:\n{}",
+                String::from_utf8_lossy(&o.stderr)
+            );
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+fn ok(o: &Output, np: usize) -> String {
+    let out = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(
+        o.status.success(),
+        "mpirun -np {np} failed:\n{out}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    // a binary started by another MPI's launcher runs as independent single ranks: the
+    // report must name the world size asked for
+    assert!(
+        out.contains(&format!("on {np} MPI ranks")),
+        "the job did not run on {np} ranks:\n{out}"
+    );
+    out
+}
+
+fn serial_csv(case: &str, sets: &[&str], steps: &str, dir: &Path) -> Vec<u8> {
+    let csv = dir.join("serial.csv");
+    let mut c = Command::new(bin());
+    c.args(["run", case, "--steps", steps, "--threads", "1", "--out"])
+        .arg(dir.join("serial"))
+        .arg("--final-csv")
+        .arg(&csv)
+        .current_dir(env!("CARGO_MANIFEST_DIR"));
+    for s in sets {
+        c.args(["--set", s]);
+    }
+    let o = c.output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    std::fs::read(csv).unwrap()
+}
+
+fn mpi_csv(np: usize, case: &str, sets: &[&str], steps: &str, dir: &Path) -> (Vec<u8>, PathBuf) {
+    let out = dir.join(format!("np{np}"));
+    let csv = dir.join(format!("np{np}.csv"));
+    let mut args: Vec<String> = vec![
+        case.into(),
+        "--steps".into(),
+        steps.into(),
+        "--threads".into(),
+        "1".into(),
+        "--out".into(),
+        out.display().to_string(),
+        "--final-csv".into(),
+        csv.display().to_string(),
+    ];
+    for s in sets {
+        args.push("--set".into());
+        args.push(s.to_string());
+    }
+    let a: Vec<&str> = args.iter().map(|s| s.as_str()).collect();
+    ok(&mpirun(np, &a, &[], Duration::from_secs(300)), np);
+    (std::fs::read(csv).unwrap(), out)
+}
+
+fn bitwise(case: &str, sets: &[&str], steps: &str, tag: &str) -> Vec<PathBuf> {
+    let dir = scratch(tag);
+    let want = serial_csv(case, sets, steps, &dir);
+    let mut outs = Vec::new();
+    for np in [2, 3] {
+        let (got, out) = mpi_csv(np, case, sets, steps, &dir);
+        assert!(
+            got == want,
+            "{case}: -np {np} differs from the single-process run"
+        );
+        outs.push(out);
+    }
+    outs
+}
+
+/// A column of the `max` row of `timings_ranks.csv`.
+fn ranks_max(out: &Path, column: &str) -> f64 {
+    let t = std::fs::read_to_string(out.join("timings_ranks.csv")).unwrap();
+    let mut lines = t.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let k = head.iter().position(|h| *h == column).expect("column");
+    let max = lines.find(|l| l.starts_with("max,")).expect("max row");
+    max.split(',').nth(k).unwrap().parse().unwrap()
+}
+
+#[test]
+fn mpi_sph_sedov_is_bitwise_the_single_process_run() {
+    if mpi_bin().is_none() {
+        return;
+    }
+    let outs = bitwise("cases/sedov_2d.toml", &[], "40", "mpi_sph");
+    let rows = std::fs::read_to_string(outs[0].parent().unwrap().join("serial.csv"))
+        .unwrap()
+        .lines()
+        .count()
+        - 1;
+    // the parallel VTK: one .pvtu per frame naming one piece per rank, pieces readable,
+    // their points adding up to the run's particles
+    let out = &outs[1];
+    let pvd = std::fs::read_to_string(out.join("series.pvd")).unwrap();
+    assert!(pvd.contains("frames/frame_000000.pvtu"));
+    let pvtu = std::fs::read_to_string(out.join("frames/frame_000000.pvtu")).unwrap();
+    let mut n = 0;
+    for r in 0..3 {
+        let piece = format!("frame_000000_r{r}.vtu");
+        assert!(pvtu.contains(&format!("Source=\"{piece}\"")));
+        n += pdsph::io::read_vtu(&out.join("frames").join(piece))
+            .unwrap()
+            .points
+            .len();
+    }
+    assert_eq!(n, rows);
+}
+
+#[test]
+fn mpi_pd_bond_failure_across_ranks_is_bitwise() {
+    if mpi_bin().is_none() {
+        return;
+    }
+    let outs = bitwise("cases/buried_charge_2d.toml", &[], "150", "mpi_pd");
+    let s = std::fs::read_to_string(outs[0].join("summary.csv")).unwrap();
+    let last = s.lines().last().unwrap();
+    let broken: u64 = last.split(',').nth(11).unwrap().parse().unwrap();
+    assert!(broken > 0, "bonds must break: {last}");
+}
+
+#[test]
+fn mpi_coupled_tnt_cube_is_bitwise() {
+    if mpi_bin().is_none() {
+        return;
+    }
+    bitwise("cases/tnt_cube.toml", &["output.vtk=false"], "8", "mpi_tnt");
+}
+
+#[test]
+fn mpi_particles_migrate_and_the_run_stays_bitwise() {
+    if mpi_bin().is_none() {
+        return;
+    }
+    // the blast drifts at 3 units/s (6 Δx in 60 steps) across the RCB cuts; a thin margin
+    // makes the ghosts run out often; the RCB is never rebuilt, so the owners change only by
+    // migration
+    let outs = bitwise(
+        "cases/sedov_2d.toml",
+        &[
+            "region.0.velocity=[3.0, 0.0]",
+            "parallel.ghost_margin=0.2",
+            "parallel.rebalance=10",
+        ],
+        "60",
+        "mpi_migrate",
+    );
+    for out in &outs {
+        assert!(ranks_max(out, "redistributions") > 0.0);
+        assert_eq!(ranks_max(out, "rebalances"), 0.0);
+        assert!(ranks_max(out, "migrated") > 0.0, "no particle migrated");
+    }
+}
+
+#[test]
+fn mpi_restarts_on_a_different_number_of_ranks() {
+    if mpi_bin().is_none() {
+        return;
+    }
+    let dir = scratch("mpi_restart");
+    let case = "cases/buried_charge_2d.toml";
+    let want = serial_csv(case, &[], "100", &dir);
+    // 2 ranks to step 60 with a checkpoint there, then 3 ranks from it to step 100
+    let first = dir.join("first");
+    let a = first.display().to_string();
+    ok(
+        &mpirun(
+            2,
+            &[
+                case,
+                "--steps",
+                "60",
+                "--checkpoint-every",
+                "60",
+                "--threads",
+                "1",
+                "--out",
+                &a,
+            ],
+            &[],
+            Duration::from_secs(300),
+        ),
+        2,
+    );
+    let ck = first.join("checkpoint.ckpt").display().to_string();
+    let csv = dir.join("restarted.csv").display().to_string();
+    let b = dir.join("second").display().to_string();
+    ok(
+        &mpirun(
+            3,
+            &[
+                case,
+                "--restart",
+                &ck,
+                "--steps",
+                "100",
+                "--threads",
+                "1",
+                "--out",
+                &b,
+                "--final-csv",
+                &csv,
+            ],
+            &[],
+            Duration::from_secs(300),
+        ),
+        3,
+    );
+    assert!(
+        std::fs::read(&csv).unwrap() == want,
+        "3 ranks from a 2-rank checkpoint differ"
+    );
+    // and the single-process build continues the 2-rank checkpoint alike
+    let csv1 = dir.join("serial_restart.csv");
+    let o = Command::new(bin())
+        .args([
+            "run",
+            case,
+            "--restart",
+            &ck,
+            "--steps",
+            "100",
+            "--threads",
+            "1",
+            "--out",
+        ])
+        .arg(dir.join("third"))
+        .arg("--final-csv")
+        .arg(&csv1)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(std::fs::read(csv1).unwrap() == want);
+}
+
+#[test]
+fn mpi_a_failing_rank_ends_the_job_with_its_name() {
+    if mpi_bin().is_none() {
+        return;
+    }
+    let dir = scratch("mpi_fail");
+    let d = dir.display().to_string();
+    let t0 = Instant::now();
+    let o = mpirun(
+        3,
+        &[
+            "cases/buried_charge_2d.toml",
+            "--steps",
+            "2000",
+            "--threads",
+            "1",
+            "--out",
+            &d,
+        ],
+        &[("PDSPH_FAIL_RANK", "1")],
+        Duration::from_secs(120),
+    );
+    assert!(!o.status.success(), "the job must fail");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("rank 1 of 3 failed"), "{err}");
+    assert!(
+        t0.elapsed() < Duration::from_secs(60),
+        "the job took {:?} to end",
+        t0.elapsed()
+    );
+}
