@@ -73,6 +73,23 @@ enum Command {
         #[arg(long, value_name = "LEVEL")]
         simd: Option<String>,
     },
+    /// The communication model of distributed runs: the RCB and ghost layers of a cube
+    /// lattice of N particles at each rank count (the decomposition code itself), with the
+    /// bytes of the per-step ghost exchange. Writes DIR/comm_model.csv.
+    CommModel {
+        /// Particle counts (default: the paper's largest run and 100 M).
+        #[arg(long, value_delimiter = ',', default_value = "4891414,100000000")]
+        particles: Vec<usize>,
+        /// Rank counts.
+        #[arg(long, value_delimiter = ',', default_value = "16,64,256,1024")]
+        ranks: Vec<usize>,
+        /// Ghost margin in units of the neighbour reach (the `[parallel] ghost_margin` key).
+        #[arg(long, default_value_t = 0.5)]
+        margin: f64,
+        /// Where comm_model.csv goes.
+        #[arg(long, default_value = "out/bench")]
+        out: PathBuf,
+    },
     /// Render PNGs of the mid-plane cross-section coloured by |v| (like the paper's Fig. 8)
     /// from the frames of a finished run, into OUT_DIR/render/.
     Render {
@@ -260,6 +277,60 @@ fn main() -> ExitCode {
                 out.join("scaling.csv").display(),
                 out.join("scaling.png").display()
             );
+            ExitCode::SUCCESS
+        }
+        Command::CommModel {
+            particles,
+            ranks,
+            margin,
+            out,
+        } => {
+            if ranks.contains(&0) || particles.contains(&0) || !(0.0..=10.0).contains(&margin) {
+                eprintln!("error: --ranks and --particles must be ≥ 1 and --margin in 0 ..= 10");
+                return ExitCode::from(2);
+            }
+            if let Err(e) = std::fs::create_dir_all(&out) {
+                eprintln!("error: cannot create {}: {e}", out.display());
+                return ExitCode::FAILURE;
+            }
+            println!("particles   ranks  owned/rank  ghosts/rank (mean, max)  ghosts/owned  MB/step (max rank)  peers  thin-layer ghosts (mean, max)");
+            let mut csv = String::from("particles,ranks,owned_per_rank,ghosts_mean,ghosts_max,bytes_per_step_max,peers,thin_ghosts_mean,thin_ghosts_max\n");
+            for &n in &particles {
+                for &r in &ranks {
+                    let m = pdsph::dist::model::comm_model(n, r, margin);
+                    println!(
+                        "{:>10} {:>6} {:>11.0} {:>12.0} {:>10} {:>12.2} {:>18.2} {:>6} {:>14.0} {:>10}",
+                        m.particles,
+                        m.ranks,
+                        m.owned,
+                        m.ghosts.0,
+                        m.ghosts.1,
+                        m.ghosts.0 / m.owned,
+                        m.bytes_per_step as f64 / 1e6,
+                        m.peers,
+                        m.thin_ghosts.0,
+                        m.thin_ghosts.1
+                    );
+                    csv.push_str(&format!(
+                        "{},{},{},{},{},{},{},{},{}\n",
+                        m.particles,
+                        m.ranks,
+                        m.owned,
+                        m.ghosts.0,
+                        m.ghosts.1,
+                        m.bytes_per_step,
+                        m.peers,
+                        m.thin_ghosts.0,
+                        m.thin_ghosts.1
+                    ));
+                }
+            }
+            let path = out.join("comm_model.csv");
+            if let Err(e) = pdsph::io::write_atomic(&path, |w| w.write_all(csv.as_bytes())) {
+                eprintln!("error: {e}");
+                return ExitCode::FAILURE;
+            }
+            println!("wrote {}", path.display());
             ExitCode::SUCCESS
         }
         Command::Render { out_dir, times } => match pdsph::render::render_run(&out_dir, &times) {

@@ -8,6 +8,7 @@
 
 pub mod comm;
 pub mod decomp;
+pub mod model;
 #[cfg(feature = "mpi")]
 pub mod mpi;
 pub mod run;

@@ -1,0 +1,59 @@
+//! The communication model of distributed runs, from the decomposition code itself: the
+//! RCB and ghost layers ([`super::decomp::plan`]) of a cube lattice of N particles at a given
+//! rank count, and the bytes the per-step ghost exchange then moves.
+
+use super::decomp::ghost_stats;
+
+/// Bytes one ghost's state takes in the per-step exchange in 3D f64: u, v and the
+/// acceleration (3 each), ρ, e, p, c, h, dρ/dt, de/dt (see [`super::DistSim::exchange`]).
+pub const GHOST_BYTES_3D: usize = (3 * 3 + 7) * 8;
+
+/// The TNT cube's interaction radii in lattice spacings: the neighbour reach R = 2h + skin
+/// with h = 1.3 Δx and a skin of 0.5 h, and the PD horizon δ = 3.015 Δx.
+pub const REACH: f64 = 2.0 * 1.3 + 0.5 * 1.3;
+/// The PD horizon in lattice spacings.
+pub const HORIZON: f64 = 3.015;
+
+/// One row of the model.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ModelRow {
+    /// Particles (a cube lattice of side ⌊N^⅓⌉).
+    pub particles: usize,
+    /// Ranks.
+    pub ranks: usize,
+    /// Mean owned particles per rank.
+    pub owned: f64,
+    /// Ghosts per rank of this code's deep layers (mean, max).
+    pub ghosts: (f64, usize),
+    /// Bytes received per step by the most loaded rank (deep layers, one exchange).
+    pub bytes_per_step: usize,
+    /// Ranks one rank receives from (max).
+    pub peers: usize,
+    /// Ghosts per rank of a thin layer of max(δ, R) (mean, max), the alternative with an
+    /// exchange before each of the step's three passes (u, P K⁻¹ and M⁻ᵀ with ρ, p).
+    pub thin_ghosts: (f64, usize),
+}
+
+/// The model for `particles` particles on `ranks` ranks with ghost margin `margin` (in R).
+pub fn comm_model(particles: usize, ranks: usize, margin: f64) -> ModelRow {
+    let side = (particles as f64).cbrt().round() as usize;
+    let mut x = Vec::with_capacity(side * side * side);
+    for i in 0..side {
+        for j in 0..side {
+            for k in 0..side {
+                x.push([i as f64, j as f64, k as f64]);
+            }
+        }
+    }
+    let deep = ghost_stats(&x, 3, ranks, (2.0 + margin) * REACH, HORIZON);
+    let thin = ghost_stats(&x, 3, ranks, REACH.max(HORIZON), 0.0);
+    ModelRow {
+        particles: x.len(),
+        ranks,
+        owned: deep.mean_owned,
+        ghosts: (deep.mean_ghosts, deep.max_ghosts),
+        bytes_per_step: deep.max_ghosts * GHOST_BYTES_3D,
+        peers: deep.max_peers,
+        thin_ghosts: (thin.mean_ghosts, thin.max_ghosts),
+    }
+}
