@@ -293,13 +293,13 @@ fn main() -> ExitCode {
                 eprintln!("error: cannot create {}: {e}", out.display());
                 return ExitCode::FAILURE;
             }
-            println!("particles   ranks  owned/rank  ghosts/rank (mean, max)  ghosts/owned  MB/step (max rank)  peers  thin-layer ghosts (mean, max)");
-            let mut csv = String::from("particles,ranks,owned_per_rank,ghosts_mean,ghosts_max,bytes_per_step_max,peers,thin_ghosts_mean,thin_ghosts_max\n");
+            println!("particles   ranks  owned/rank  ghosts/rank at the gas (mean, max)  ghosts/owned  MB/step (max rank)  peers  soil-only ghosts (mean, max)  thin-layer ghosts (mean, max)");
+            let mut csv = String::from("particles,ranks,owned_per_rank,ghosts_mean,ghosts_max,bytes_per_step_max,peers,soil_ghosts_mean,soil_ghosts_max,thin_ghosts_mean,thin_ghosts_max\n");
             for &n in &particles {
                 for &r in &ranks {
                     let m = pdsph::dist::model::comm_model(n, r, margin);
                     println!(
-                        "{:>10} {:>6} {:>11.0} {:>12.0} {:>10} {:>12.2} {:>18.2} {:>6} {:>14.0} {:>10}",
+                        "{:>10} {:>6} {:>11.0} {:>16.0} {:>10} {:>20.2} {:>18.2} {:>6} {:>14.0} {:>10} {:>16.0} {:>10}",
                         m.particles,
                         m.ranks,
                         m.owned,
@@ -308,11 +308,13 @@ fn main() -> ExitCode {
                         m.ghosts.0 / m.owned,
                         m.bytes_per_step as f64 / 1e6,
                         m.peers,
+                        m.soil_ghosts.0,
+                        m.soil_ghosts.1,
                         m.thin_ghosts.0,
                         m.thin_ghosts.1
                     );
                     csv.push_str(&format!(
-                        "{},{},{},{},{},{},{},{},{}\n",
+                        "{},{},{},{},{},{},{},{},{},{},{}\n",
                         m.particles,
                         m.ranks,
                         m.owned,
@@ -320,6 +322,8 @@ fn main() -> ExitCode {
                         m.ghosts.1,
                         m.bytes_per_step,
                         m.peers,
+                        m.soil_ghosts.0,
+                        m.soil_ghosts.1,
                         m.thin_ghosts.0,
                         m.thin_ghosts.1
                     ));

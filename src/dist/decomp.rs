@@ -239,11 +239,13 @@ impl BoxIndex {
             for k in 0..3 {
                 lo[k] = all.lo[k] - reach;
                 let ext = all.hi[k] + reach - lo[k];
+                // cells a little wider than ext / dims, so that a point on the far edge
+                // (exactly `reach` from the outermost box) falls in the last cell
                 if k < dim && ext > 0.0 {
                     dims[k] = per_axis;
-                    cell[k] = ext / per_axis as f64;
+                    cell[k] = ext / per_axis as f64 * (1.0 + 1e-9);
                 } else {
-                    cell[k] = ext.max(1.0);
+                    cell[k] = ext.max(1.0) * (1.0 + 1e-9);
                 }
             }
         }
@@ -320,20 +322,24 @@ pub struct Plan {
 }
 
 /// The particles each rank needs, for current positions `x`, reference positions `x0`,
-/// PD family membership `family_member`, the owners from `rcb`, the current-position ghost
-/// width `width` and the largest horizon `delta`. A rank holds, besides its own particles:
-/// 1. every particle within `width` of the box of its owned particles' current positions
-///    (the SPH chains: a neighbour's corrected gradient sums over that neighbour's
-///    neighbours);
+/// PD family membership `family_member`, gas particles `gas`, the owners from `rcb`, the
+/// current-position ghost width `width` and the largest horizon `delta`. A rank holds,
+/// besides its own particles:
+/// 1. every particle within `width` of the box of its owned SPH-active particles' current
+///    positions (the SPH chains: a neighbour's corrected gradient sums over that neighbour's
+///    neighbours). SPH-active are the gas and everything within `width` of the gas's box: a
+///    particle farther than that has no SPH neighbour until the next cut;
 /// 2. every family member within 2δ (reference) of the box of its owned family members'
 ///    reference positions (an owned particle reads P K⁻¹ of its family, which sums over
 ///    theirs);
 /// 3. every family member within δ (reference) of the box of the family members of 1 (their
 ///    J and stress set the pressure and volume the SPH reads).
+#[allow(clippy::too_many_arguments)]
 pub fn plan(
     x: &[[f64; 3]],
     x0: &[[f64; 3]],
     family_member: &[bool],
+    gas: &[bool],
     rcb: &Rcb,
     dim: usize,
     width: f64,
@@ -342,11 +348,19 @@ pub fn plan(
     let ranks = rcb.ranks();
     let n = x.len();
     let owner: Vec<u32> = x.iter().map(|p| rcb.owner(p) as u32).collect();
+    let mut gas_box = Aabb::EMPTY;
+    for i in 0..n {
+        if gas[i] {
+            gas_box.add(&x[i]);
+        }
+    }
     let mut cur = vec![Aabb::EMPTY; ranks];
     let mut refb = vec![Aabb::EMPTY; ranks];
     for i in 0..n {
         let o = owner[i] as usize;
-        cur[o].add(&x[i]);
+        if gas_box.distance(&x[i]) <= width {
+            cur[o].add(&x[i]);
+        }
         if family_member[i] {
             refb[o].add(&x0[i]);
         }
@@ -421,12 +435,19 @@ pub struct GhostStats {
 }
 
 /// The ghost counts of [`plan`] for the RCB of `x` (unit weights, current = reference
-/// positions, all family members) into `ranks` regions: what a distributed run would
-/// hold and exchange per step.
-pub fn ghost_stats(x: &[[f64; 3]], dim: usize, ranks: usize, width: f64, delta: f64) -> GhostStats {
+/// positions) into `ranks` regions: what a distributed run would hold and exchange per
+/// step. Every particle is a family member when `delta` > 0, and SPH-active where `gas`.
+pub fn ghost_stats(
+    x: &[[f64; 3]],
+    gas: &[bool],
+    dim: usize,
+    ranks: usize,
+    width: f64,
+    delta: f64,
+) -> GhostStats {
     let rcb = Rcb::build(x, &vec![1.0; x.len()], dim, ranks);
     let fm = vec![delta > 0.0; x.len()];
-    let pl = plan(x, x, &fm, &rcb, dim, width, delta);
+    let pl = plan(x, x, &fm, gas, &rcb, dim, width, delta);
     let mut owned = vec![0usize; ranks];
     for &o in &pl.owner {
         owned[o as usize] += 1;
@@ -522,14 +543,30 @@ mod tests {
     fn ghosts_of_two_slabs_are_the_planes_within_the_width() {
         // 10³ lattice, 2 ranks split at x = 4.5: with width 2 each rank sees 2 planes
         let pts = lattice(10);
-        let g = ghost_stats(&pts, 3, 2, 2.0, 0.0);
+        let gas = vec![true; pts.len()];
+        let g = ghost_stats(&pts, &gas, 3, 2, 2.0, 0.0);
         assert_eq!(g.max_owned, 500);
         assert_eq!(g.max_ghosts, 200);
         assert_eq!(g.max_peers, 1);
         // with PD, δ = 1.5: two horizons reach 3 planes, and the families of the 2 planes of
         // the current width reach one plane further: 3 planes either way
-        let g = ghost_stats(&pts, 3, 2, 2.0, 1.5);
+        let g = ghost_stats(&pts, &gas, 3, 2, 2.0, 1.5);
         assert_eq!(g.max_ghosts, 300);
+        // soil only, δ = 1.0: no SPH layer, two horizons = 2 planes
+        let g = ghost_stats(&pts, &vec![false; pts.len()], 3, 2, 2.0, 1.0);
+        assert_eq!(g.max_ghosts, 200);
+        // gas at x ≤ 1 of the cube split at x = 4.5: the SPH-active particles (within 2 of the
+        // gas) are x ≤ 3, all on the left rank, whose layer of width 2 reaches the plane x = 5
+        // (exactly 2 away: the far edge of the box index); the right rank needs nothing
+        let rcb = Rcb::build(&pts, &vec![1.0; pts.len()], 3, 2);
+        assert!(
+            rcb.owner(&[4.0, 0.0, 0.0]) != rcb.owner(&[5.0, 0.0, 0.0]),
+            "split along x"
+        );
+        let gas: Vec<bool> = pts.iter().map(|p| p[0] <= 1.0).collect();
+        let g = ghost_stats(&pts, &gas, 3, 2, 2.0, 0.0);
+        assert_eq!(g.max_ghosts, 100);
+        assert_eq!(g.mean_ghosts, 50.0);
     }
 
     #[test]
@@ -540,14 +577,17 @@ mod tests {
         for x in &pts {
             boxes[rcb.owner(x)].add(x);
         }
-        let idx = BoxIndex::new(boxes.clone(), 1.7, 3);
-        for x in pts
-            .iter()
-            .chain([[-5.0, 0.0, 0.0], [20.0, 20.0, 20.0]].iter())
-        {
-            let got: Vec<usize> = idx.near(x).collect();
-            let want: Vec<usize> = (0..7).filter(|&r| boxes[r].distance(x) <= 1.7).collect();
-            assert_eq!(got, want, "at {x:?}");
+        // 2.0 puts lattice points exactly at the reach, on the far edge of the index
+        for reach in [1.7, 2.0] {
+            let idx = BoxIndex::new(boxes.clone(), reach, 3);
+            for x in pts
+                .iter()
+                .chain([[-5.0, 0.0, 0.0], [20.0, 20.0, 20.0], [-2.0, 0.0, 0.0]].iter())
+            {
+                let got: Vec<usize> = idx.near(x).collect();
+                let want: Vec<usize> = (0..7).filter(|&r| boxes[r].distance(x) <= reach).collect();
+                assert_eq!(got, want, "at {x:?}, reach {reach}");
+            }
         }
     }
 }

@@ -23,7 +23,8 @@ pub struct ModelRow {
     pub ranks: usize,
     /// Mean owned particles per rank.
     pub owned: f64,
-    /// Ghosts per rank of this code's deep layers (mean, max).
+    /// Ghosts per rank of this code's deep layers where every rank is at the gas (mean,
+    /// max): the SPH chains everywhere.
     pub ghosts: (f64, usize),
     /// Bytes received per step by the most loaded rank (deep layers, one exchange).
     pub bytes_per_step: usize,
@@ -32,6 +33,9 @@ pub struct ModelRow {
     /// Ghosts per rank of a thin layer of max(δ, R) (mean, max), the alternative with an
     /// exchange before each of the step's three passes (u, P K⁻¹ and M⁻ᵀ with ρ, p).
     pub thin_ghosts: (f64, usize),
+    /// Ghosts per rank of this code's layers for ranks away from the gas (soil only: two
+    /// horizons) (mean, max).
+    pub soil_ghosts: (f64, usize),
 }
 
 /// The model for `particles` particles on `ranks` ranks with ghost margin `margin` (in R).
@@ -45,8 +49,12 @@ pub fn comm_model(particles: usize, ranks: usize, margin: f64) -> ModelRow {
             }
         }
     }
-    let deep = ghost_stats(&x, 3, ranks, (2.0 + margin) * REACH, HORIZON);
-    let thin = ghost_stats(&x, 3, ranks, REACH.max(HORIZON), 0.0);
+    // the worst case: every rank at the gas (the SPH chains everywhere)
+    let gas = vec![true; x.len()];
+    let deep = ghost_stats(&x, &gas, 3, ranks, (2.0 + margin) * REACH, HORIZON);
+    let thin = ghost_stats(&x, &gas, 3, ranks, REACH.max(HORIZON), 0.0);
+    // soil only: two horizons
+    let soil = ghost_stats(&x, &vec![false; x.len()], 3, ranks, 0.0, HORIZON);
     ModelRow {
         particles: x.len(),
         ranks,
@@ -55,5 +63,6 @@ pub fn comm_model(particles: usize, ranks: usize, margin: f64) -> ModelRow {
         bytes_per_step: deep.max_ghosts * GHOST_BYTES_3D,
         peers: deep.max_peers,
         thin_ghosts: (thin.mean_ghosts, thin.max_ghosts),
+        soil_ghosts: (soil.mean_ghosts, soil.max_ghosts),
     }
 }

@@ -101,6 +101,7 @@ pub struct DistSim<'c, T: Real, const D: usize> {
 
 /// What every rank knows of every particle when it cuts the layers.
 struct Global {
+    gas: Vec<bool>,
     x: Vec<[f64; 3]>,
     x0: Vec<[f64; 3]>,
     family_member: Vec<bool>,
@@ -108,7 +109,7 @@ struct Global {
 }
 
 fn plan<const D: usize>(g: &Global, rcb: &Rcb, width: f64, delta: f64) -> Plan {
-    super::decomp::plan(&g.x, &g.x0, &g.family_member, rcb, D, width, delta)
+    super::decomp::plan(&g.x, &g.x0, &g.family_member, &g.gas, rcb, D, width, delta)
 }
 
 /// The largest PD horizon of the particles (0 without families).
@@ -133,6 +134,7 @@ fn horizon_max<T: Real, const D: usize>(
 
 fn global_of<T: Real, const D: usize>(p: &Particles<T, D>, paper: bool) -> Global {
     Global {
+        gas: p.kind.iter().map(|&k| k == Kind::Gas).collect(),
         x: (0..p.len()).map(|i| pad3(&p.x(i))).collect(),
         x0: p.x0.iter().map(pad3).collect(),
         family_member: p.kind.iter().map(|&k| k == Kind::Soil || paper).collect(),
@@ -532,12 +534,14 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
                 .into_iter()
                 .chain(pad3(&p.x(i)))
                 .chain(pad3(&p.x0[i]))
-                .chain([(p.kind[i] == Kind::Soil || paper) as u8 as f64]);
+                .chain([((p.kind[i] == Kind::Soil || paper) as u8
+                    + 2 * (p.kind[i] == Kind::Gas) as u8) as f64]);
             mine.extend(rec);
         }
         let all = self.comm.allgather(super::comm::f64s_to_bytes(&mine));
         let n = self.n_global;
         let mut g = Global {
+            gas: vec![false; n],
             x: vec![[0.0; 3]; n],
             x0: vec![[0.0; 3]; n],
             family_member: vec![false; n],
@@ -551,7 +555,8 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
                 g.weight[k] = c[1];
                 g.x[k] = [c[2], c[3], c[4]];
                 g.x0[k] = [c[5], c[6], c[7]];
-                g.family_member[k] = c[8] != 0.0;
+                g.family_member[k] = (c[8] as u8) & 1 != 0;
+                g.gas[k] = (c[8] as u8) & 2 != 0;
                 rank_work[r] += c[1];
             }
         }
