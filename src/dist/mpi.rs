@@ -47,20 +47,25 @@ impl Comm for MpiComm {
     fn size(&self) -> usize {
         self.world.size() as usize
     }
-    fn alltoallv(&self, send: Vec<Vec<u8>>) -> Vec<Vec<u8>> {
+    fn alltoallv(&self, mut send: Vec<Vec<u8>>) -> Vec<Vec<u8>> {
         let n = self.size();
+        let me = self.rank();
         assert_eq!(send.len(), n);
-        // every message carries one leading byte, so that no buffer MPI sees is empty
-        let send: Vec<Vec<u8>> = send
-            .into_iter()
-            .map(|b| std::iter::once(0u8).chain(b).collect())
-            .collect();
-        let scounts: Vec<Count> = send.iter().map(|b| b.len() as Count).collect();
+        // this rank's own message does not go through MPI (at a redistribution it is most
+        // of the data); every message carries one leading byte, so that no buffer MPI sees
+        // is empty
+        let own = std::mem::take(&mut send[me]);
+        let scounts: Vec<Count> = send.iter().map(|b| b.len() as Count + 1).collect();
         let mut rcounts = vec![0 as Count; n];
         self.world.all_to_all_into(&scounts[..], &mut rcounts[..]);
         let sdispl = displacements(&scounts);
         let rdispl = displacements(&rcounts);
-        let flat: Vec<u8> = send.concat();
+        let mut flat: Vec<u8> = Vec::with_capacity(scounts.iter().map(|&c| c as usize).sum());
+        for b in &send {
+            flat.push(0);
+            flat.extend_from_slice(b);
+        }
+        drop(send);
         let total: usize = rcounts.iter().map(|&c| c as usize).sum();
         let mut buf = vec![0u8; total];
         {
@@ -68,8 +73,13 @@ impl Comm for MpiComm {
             let mut rp = PartitionMut::new(&mut buf[..], &rcounts[..], &rdispl[..]);
             self.world.all_to_all_varcount_into(&sp, &mut rp);
         }
+        drop(flat);
+        let mut own = Some(own);
         (0..n)
             .map(|r| {
+                if r == me {
+                    return own.take().expect("once");
+                }
                 let a = rdispl[r] as usize;
                 buf[a + 1..a + rcounts[r] as usize].to_vec()
             })
@@ -77,7 +87,11 @@ impl Comm for MpiComm {
     }
     fn allgather(&self, mine: Vec<u8>) -> Vec<Vec<u8>> {
         let n = self.size();
-        let mine: Vec<u8> = std::iter::once(0u8).chain(mine).collect();
+        let mut padded = Vec::with_capacity(mine.len() + 1);
+        padded.push(0u8);
+        padded.extend_from_slice(&mine);
+        drop(mine);
+        let mine = padded;
         let mut counts = vec![0 as Count; n];
         self.world
             .all_gather_into(&(mine.len() as Count), &mut counts[..]);

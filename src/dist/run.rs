@@ -1,7 +1,8 @@
 //! A case run end to end on several ranks: the distributed counterpart of
 //! [`crate::run::run_case`], with parallel VTK output (one `.vtu` piece per rank and a
 //! `.pvtu` per frame, referenced from `series.pvd`), `summary.csv` of the global sums,
-//! `timings.csv` (the largest time over the ranks per category) with `timings_ranks.csv`
+//! `timings.csv` (the largest time over the ranks per category; Solve — Others includes the
+//! ghost exchange and the redistributions) with `timings_ranks.csv`
 //! (every rank, with its exchange and redistribution times), the final CSV and checkpoints
 //! in the single-process format (so a run restarts on any number of ranks, or on none).
 
@@ -167,7 +168,8 @@ fn write_timings(dir: &Path, rows: &[[f64; 15]]) -> Result<Timings> {
         sph_link: max(3),
         sph_rates: max(4),
         pd_acceleration: max(5),
-        solve_others: max(6),
+        // the ghost exchange and the redistributions count as Solve — Others
+        solve_others: rows.iter().map(|r| r[6] + r[7] + r[8]).fold(0.0, f64::max),
     };
     let text = t.csv();
     io::write_atomic(&dir.join("timings.csv"), |w| w.write_all(text.as_bytes()))

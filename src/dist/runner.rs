@@ -576,6 +576,10 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
             r[0]
         };
         self.width = (2.0 + self.opts.margin) * reach;
+        log::debug!(
+            "redistribute: positions gathered at {:.3} s",
+            t.elapsed().as_secs_f64()
+        );
         let pl = plan::<D>(&g, &self.rcb, self.width, self.delta);
         // the owners send each particle's whole state to every rank that will hold it
         let mut send = vec![Vec::new(); ranks];
@@ -591,6 +595,10 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
                 }
             }
         }
+        log::debug!(
+            "redistribute: records written at {:.3} s",
+            t.elapsed().as_secs_f64()
+        );
         let got = self.comm.alltoallv(send);
         let mut recs = read_records::<D>(&got);
         recs.sort_by_key(|r| r.gidx);
@@ -613,6 +621,10 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
             })
             .count();
         self.stats.migrated += arrived as u64;
+        log::debug!(
+            "redistribute: records exchanged and read at {:.3} s",
+            t.elapsed().as_secs_f64()
+        );
         let mut sim = self.build_from(&recs)?;
         sim.timings = self.sim.timings;
         sim.neighbour_stats = self.sim.neighbour_stats;
@@ -632,6 +644,12 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
             .collect();
         self.stats.redistributions += 1;
         self.stats.redistribute_seconds += t.elapsed().as_secs_f64();
+        log::debug!(
+            "redistribute: rank {me} rebuilt ({} owned, {} ghosts) in {:.3} s",
+            self.n_owned(),
+            self.stats.ghosts,
+            t.elapsed().as_secs_f64()
+        );
         Ok(())
     }
 
