@@ -262,6 +262,10 @@ fn add_mesh_region<T: Real, const D: usize>(
     Ok(())
 }
 
+/// What a simulation is built from: the particles (in storage order), the material table
+/// and the settings ([`Simulation::case_parts`]).
+pub type CaseParts<T, const D: usize> = (Particles<T, D>, Vec<Material<T>>, Settings<T>);
+
 impl<T: Real, const D: usize> Simulation<T, D> {
     /// Builds the simulation of a validated case (`file` is used in messages).
     pub fn from_case(case: &Case, file: &str) -> Result<Self> {
@@ -274,10 +278,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
 
     /// The particles (in storage order), material table and settings of a validated case:
     /// what [`Simulation::from_case`] builds its simulation from.
-    pub fn case_parts(
-        case: &Case,
-        file: &str,
-    ) -> Result<(Particles<T, D>, Vec<Material<T>>, Settings<T>)> {
+    pub fn case_parts(case: &Case, file: &str) -> Result<CaseParts<T, D>> {
         assert_eq!(case.dimension, D, "dimension dispatch");
         let mut materials = Vec::new();
         for (m, spec) in case.materials.iter().enumerate() {
