@@ -227,6 +227,10 @@ pub struct ParallelControl {
     /// more than this multiple of the mean work (default 1.2; ≥ 1).
     #[serde(default)]
     pub rebalance: Option<f64>,
+    /// Distributed runs: `"thin"` ghost layers (one interaction radius, three exchanges
+    /// inside each step) or `"deep"` ones (two radii, one exchange after the step).
+    #[serde(default)]
+    pub layers: Option<String>,
 }
 
 /// `[[material]]`: one flat table; `model` says which keys apply.
@@ -602,6 +606,15 @@ impl Case {
         if let Some(m) = self.parallel.ghost_margin {
             if !(0.0..=10.0).contains(&m) {
                 return bad("parallel.ghost_margin", &m, "must be in 0 ..= 10");
+            }
+        }
+        if let Some(l) = &self.parallel.layers {
+            if l != "thin" && l != "deep" {
+                return bad(
+                    "parallel.layers",
+                    &format!("{l:?}"),
+                    "must be \"thin\" or \"deep\"",
+                );
             }
         }
         if let Some(r) = self.parallel.rebalance {

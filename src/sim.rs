@@ -143,6 +143,48 @@ pub struct Simulation<T: Real, const D: usize> {
     pub(crate) distributed: bool,
 }
 
+/// Points inside a step where a distributed run with thin ghost layers replaces the ghosts'
+/// values by their owners' ([`crate::dist`]); the single-process step uses [`NoHook`].
+pub trait StepHook<T: Real, const D: usize> {
+    /// After the drift: u, v, the predicted v*, ρ*, e* and ρ, e.
+    fn after_drift(
+        &mut self,
+        p: &mut Particles<T, D>,
+        v_pred: &mut [Vector<T, D>],
+        rho_pred: &mut [T],
+        e_pred: &mut [T],
+    );
+    /// After the PD kinematics: P K⁻¹ and F, and the SPH view of the soil (ρ, h, p, c).
+    fn after_kinematics(
+        &mut self,
+        p: &mut Particles<T, D>,
+        point: &mut [crate::pd::solver::PdPoint<T, D>],
+    );
+    /// After the SPH correction matrices: M⁻ᵀ.
+    fn after_prepare(&mut self, minv_t: &mut [crate::linalg::Matrix<T, D>]);
+}
+
+/// The hook of a single-process step: nothing to replace.
+pub struct NoHook;
+
+impl<T: Real, const D: usize> StepHook<T, D> for NoHook {
+    fn after_drift(
+        &mut self,
+        _: &mut Particles<T, D>,
+        _: &mut [Vector<T, D>],
+        _: &mut [T],
+        _: &mut [T],
+    ) {
+    }
+    fn after_kinematics(
+        &mut self,
+        _: &mut Particles<T, D>,
+        _: &mut [crate::pd::solver::PdPoint<T, D>],
+    ) {
+    }
+    fn after_prepare(&mut self, _: &mut [crate::linalg::Matrix<T, D>]) {}
+}
+
 /// Figures of a whole distributed run that a rank's part of the particles cannot compute
 /// from its own particles alone; [`Simulation::new_with`] uses them in place of its own.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -321,13 +363,20 @@ impl<T: Real, const D: usize> Simulation<T, D> {
 
     /// The rates at the new time level (Fig. 3): SPH link list, SPH rates, PD acceleration.
     fn compute_rates(&mut self) {
+        self.compute_rates_with(&mut NoHook)
+    }
+
+    /// [`Simulation::compute_rates`] with the ghost hooks of a distributed run.
+    pub(crate) fn compute_rates_with(&mut self, hook: &mut dyn StepHook<T, D>) {
         let mut sw = Stopwatch::start();
         let p = &self.particles;
         let (x0, u) = (&p.x0, &p.u);
         exec::for_each_mut(&mut self.x, |i, xi| *xi = x0[i] + u[i]);
         sw.lap(&mut self.timings.solve_others);
         if let Some(pd) = self.pd.as_mut() {
-            pd.update(&mut self.particles, &self.v_pred, self.settings.sph.eta);
+            pd.update_kinematics(&mut self.particles, &self.v_pred, self.settings.sph.eta);
+            hook.after_kinematics(&mut self.particles, &mut pd.point);
+            pd.update_forces(&self.particles);
             // the soil's SPH view at the new level (its ρ is ρ⁰/J, Eq. 23)
             for i in 0..self.particles.len() {
                 if self.particles.kind[i] == Kind::Soil {
@@ -368,6 +417,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         self.guarded = self
             .sph_work
             .prepare(&view, &self.neighbours.list, &self.settings.sph);
+        hook.after_prepare(&mut self.sph_work.minv_t);
         self.sph_work.rates(
             &self.neighbours.list,
             &self.settings.sph,
@@ -404,6 +454,11 @@ impl<T: Real, const D: usize> Simulation<T, D> {
     /// One velocity–Verlet step (Fig. 3): half kick, drift, new rates at the predicted
     /// state, half kick. ρ and e of the gas are kicked like v.
     pub fn step(&mut self) -> Result<()> {
+        self.step_with(&mut NoHook)
+    }
+
+    /// [`Simulation::step`] with the ghost hooks of a distributed run.
+    pub(crate) fn step_with(&mut self, hook: &mut dyn StepHook<T, D>) -> Result<()> {
         let mut sw = Stopwatch::start();
         let dt = self.dt;
         let half = T::lit(0.5) * dt;
@@ -429,6 +484,12 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                 *ep = *e + de[i] * half;
             });
         }
+        hook.after_drift(
+            &mut self.particles,
+            &mut self.v_pred,
+            &mut self.rho_pred,
+            &mut self.e_pred,
+        );
         // catch a bad state before the rates spread it to the neighbours (a distributed run
         // checks collectively after the step instead: one rank alone must not stop)
         if !self.distributed {
@@ -436,7 +497,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         }
         self.update_state_fields(true);
         sw.lap(&mut self.timings.solve_others);
-        self.compute_rates();
+        self.compute_rates_with(hook);
         let mut sw = Stopwatch::start();
         {
             let p = &mut self.particles;

@@ -334,6 +334,9 @@ pub struct Plan {
 ///    theirs);
 /// 3. every family member within δ (reference) of the box of the family members of 1 (their
 ///    J and stress set the pressure and volume the SPH reads).
+///
+/// With `thin` (the ghosts' P K⁻¹, F, M⁻ᵀ and soil pressure come from their owners in the
+/// step), 1 is one reach wide (the caller's `width`), 2 is one horizon, and 3 is not needed.
 #[allow(clippy::too_many_arguments)]
 pub fn plan(
     x: &[[f64; 3]],
@@ -344,6 +347,7 @@ pub fn plan(
     dim: usize,
     width: f64,
     delta: f64,
+    thin: bool,
 ) -> Plan {
     let ranks = rcb.ranks();
     let n = x.len();
@@ -367,7 +371,7 @@ pub fn plan(
     }
     let slack = 1.0 + 1e-9;
     let cur = BoxIndex::new(cur, width, dim);
-    let refb = BoxIndex::new(refb, 2.0 * delta * slack, dim);
+    let refb = BoxIndex::new(refb, if thin { 1.0 } else { 2.0 } * delta * slack, dim);
     let mut local: Vec<Vec<u32>> = vec![Vec::new(); ranks];
     let mut b2 = vec![Aabb::EMPTY; ranks];
     let mut mark = vec![u32::MAX; ranks];
@@ -399,7 +403,7 @@ pub fn plan(
     let b2 = BoxIndex::new(b2, delta * slack, dim);
     let mut extra: Vec<Vec<u32>> = vec![Vec::new(); ranks];
     for i in 0..n {
-        if !family_member[i] {
+        if !family_member[i] || thin {
             continue;
         }
         for r in b2.near(&x0[i]) {
@@ -444,10 +448,11 @@ pub fn ghost_stats(
     ranks: usize,
     width: f64,
     delta: f64,
+    thin: bool,
 ) -> GhostStats {
     let rcb = Rcb::build(x, &vec![1.0; x.len()], dim, ranks);
     let fm = vec![delta > 0.0; x.len()];
-    let pl = plan(x, x, &fm, gas, &rcb, dim, width, delta);
+    let pl = plan(x, x, &fm, gas, &rcb, dim, width, delta, thin);
     let mut owned = vec![0usize; ranks];
     for &o in &pl.owner {
         owned[o as usize] += 1;
@@ -544,16 +549,16 @@ mod tests {
         // 10³ lattice, 2 ranks split at x = 4.5: with width 2 each rank sees 2 planes
         let pts = lattice(10);
         let gas = vec![true; pts.len()];
-        let g = ghost_stats(&pts, &gas, 3, 2, 2.0, 0.0);
+        let g = ghost_stats(&pts, &gas, 3, 2, 2.0, 0.0, false);
         assert_eq!(g.max_owned, 500);
         assert_eq!(g.max_ghosts, 200);
         assert_eq!(g.max_peers, 1);
         // with PD, δ = 1.5: two horizons reach 3 planes, and the families of the 2 planes of
         // the current width reach one plane further: 3 planes either way
-        let g = ghost_stats(&pts, &gas, 3, 2, 2.0, 1.5);
+        let g = ghost_stats(&pts, &gas, 3, 2, 2.0, 1.5, false);
         assert_eq!(g.max_ghosts, 300);
         // soil only, δ = 1.0: no SPH layer, two horizons = 2 planes
-        let g = ghost_stats(&pts, &vec![false; pts.len()], 3, 2, 2.0, 1.0);
+        let g = ghost_stats(&pts, &vec![false; pts.len()], 3, 2, 2.0, 1.0, false);
         assert_eq!(g.max_ghosts, 200);
         // gas at x ≤ 1 of the cube split at x = 4.5: the SPH-active particles (within 2 of the
         // gas) are x ≤ 3, all on the left rank, whose layer of width 2 reaches the plane x = 5
@@ -564,7 +569,7 @@ mod tests {
             "split along x"
         );
         let gas: Vec<bool> = pts.iter().map(|p| p[0] <= 1.0).collect();
-        let g = ghost_stats(&pts, &gas, 3, 2, 2.0, 0.0);
+        let g = ghost_stats(&pts, &gas, 3, 2, 2.0, 0.0, false);
         assert_eq!(g.max_ghosts, 100);
         assert_eq!(g.mean_ghosts, 50.0);
     }

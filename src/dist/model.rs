@@ -30,8 +30,8 @@ pub struct ModelRow {
     pub bytes_per_step: usize,
     /// Ranks one rank receives from (max).
     pub peers: usize,
-    /// Ghosts per rank of a thin layer of max(δ, R) (mean, max), the alternative with an
-    /// exchange before each of the step's three passes (u, P K⁻¹ and M⁻ᵀ with ρ, p).
+    /// Ghosts per rank of the thin layers (one reach plus the margin, one horizon) (mean,
+    /// max), with three exchanges inside each step (u, v, ρ, e; P K⁻¹, F, ρ, h, p, c; M⁻ᵀ).
     pub thin_ghosts: (f64, usize),
     /// Ghosts per rank of this code's layers for ranks away from the gas (soil only: two
     /// horizons) (mean, max).
@@ -51,10 +51,10 @@ pub fn comm_model(particles: usize, ranks: usize, margin: f64) -> ModelRow {
     }
     // the worst case: every rank at the gas (the SPH chains everywhere)
     let gas = vec![true; x.len()];
-    let deep = ghost_stats(&x, &gas, 3, ranks, (2.0 + margin) * REACH, HORIZON);
-    let thin = ghost_stats(&x, &gas, 3, ranks, REACH.max(HORIZON), 0.0);
+    let deep = ghost_stats(&x, &gas, 3, ranks, (2.0 + margin) * REACH, HORIZON, false);
+    let thin = ghost_stats(&x, &gas, 3, ranks, (1.0 + margin) * REACH, HORIZON, true);
     // soil only: two horizons
-    let soil = ghost_stats(&x, &vec![false; x.len()], 3, ranks, 0.0, HORIZON);
+    let soil = ghost_stats(&x, &vec![false; x.len()], 3, ranks, 0.0, HORIZON, false);
     ModelRow {
         particles: x.len(),
         ranks,

@@ -248,15 +248,15 @@ fn run_generic<T: Real, const D: usize>(
     );
     let mut pre = 0.0;
     sw.lap(&mut pre);
+    let def = DistOptions::default();
     let dopts = DistOptions {
-        margin: case
+        margin: case.parallel.ghost_margin.unwrap_or(def.margin),
+        rebalance: case.parallel.rebalance.unwrap_or(def.rebalance),
+        thin: case
             .parallel
-            .ghost_margin
-            .unwrap_or(DistOptions::default().margin),
-        rebalance: case
-            .parallel
-            .rebalance
-            .unwrap_or(DistOptions::default().rebalance),
+            .layers
+            .as_deref()
+            .map_or(def.thin, |l| l == "thin"),
     };
     let mut d = match &opts.restart {
         None => DistSim::new(comm, p, materials, settings, dopts)?,

@@ -38,6 +38,9 @@ pub struct DistOptions {
     pub margin: f64,
     /// Rebuild the RCB when the most loaded rank's work exceeds this multiple of the mean.
     pub rebalance: f64,
+    /// Thin ghost layers (one interaction radius, three exchanges inside each step) instead
+    /// of the deep ones (two radii, one exchange after the step).
+    pub thin: bool,
 }
 
 impl Default for DistOptions {
@@ -45,6 +48,7 @@ impl Default for DistOptions {
         DistOptions {
             margin: 0.5,
             rebalance: 1.2,
+            thin: false,
         }
     }
 }
@@ -108,8 +112,24 @@ struct Global {
     weight: Vec<f64>,
 }
 
-fn plan<const D: usize>(g: &Global, rcb: &Rcb, width: f64, delta: f64) -> Plan {
-    super::decomp::plan(&g.x, &g.x0, &g.family_member, &g.gas, rcb, D, width, delta)
+fn plan<const D: usize>(g: &Global, rcb: &Rcb, width: f64, delta: f64, thin: bool) -> Plan {
+    super::decomp::plan(
+        &g.x,
+        &g.x0,
+        &g.family_member,
+        &g.gas,
+        rcb,
+        D,
+        width,
+        delta,
+        thin,
+    )
+}
+
+/// The current-position ghost width for the reach `reach`: one radius (thin) or two, plus
+/// the margin.
+fn width_of(opts: &DistOptions, reach: f64) -> f64 {
+    (if opts.thin { 1.0 } else { 2.0 } + opts.margin) * reach
 }
 
 /// The largest PD horizon of the particles (0 without families).
@@ -195,8 +215,8 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
         let g = global_of(&full, paper);
         let rcb = Rcb::build(&g.x, &g.weight, D, comm.size());
         let reach = reach_of(&full.h, globals.hmin * settings.skin);
-        let width = (2.0 + opts.margin) * reach;
-        let pl = plan::<D>(&g, &rcb, width, delta);
+        let width = width_of(&opts, reach);
+        let pl = plan::<D>(&g, &rcb, width, delta, opts.thin);
         let me = comm.rank();
         let rows = &pl.local[me];
         let local = subset(&full, rows);
@@ -236,7 +256,28 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
             stats: DistStats::default(),
         };
         d.count_lists();
-        d.exchange();
+        if d.opts.thin {
+            // the first rates again, with the ghosts' P K⁻¹ and M⁻ᵀ from their owners (the
+            // state is the initial one everywhere, so the second evaluation only replaces the
+            // rates; its PD work is zero, Δu being zero)
+            let DistSim {
+                sim,
+                comm,
+                send,
+                recv,
+                stats,
+                ..
+            } = &mut d;
+            let mut ex = Exchanger {
+                comm: *comm,
+                send,
+                recv,
+                stats,
+            };
+            sim.compute_rates_with(&mut ex);
+        } else {
+            d.exchange();
+        }
         d.accumulate();
         // the initial CFL check, over all ranks
         let (worst, _) = d.sim.cfl_rate_of(Some(&d.owned));
@@ -362,8 +403,26 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
     /// One step of the whole run: the local step, the ghost exchange, the collective checks
     /// (fields, CFL) and, when the layers no longer cover the dependencies, a redistribution.
     pub fn step(&mut self) -> Result<()> {
-        self.sim.step()?;
-        self.exchange();
+        if self.opts.thin {
+            let DistSim {
+                sim,
+                comm,
+                send,
+                recv,
+                stats,
+                ..
+            } = self;
+            let mut ex = Exchanger {
+                comm: *comm,
+                send,
+                recv,
+                stats,
+            };
+            sim.step_with(&mut ex)?;
+        } else {
+            self.sim.step()?;
+            self.exchange();
+        }
         self.accumulate();
         self.check()?;
         // do the layers still hold every dependency of the owned particles?
@@ -385,7 +444,10 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
             reach_of(&h_owned, self.globals.hmin * self.settings.skin),
         ];
         self.comm.allreduce_max(&mut m);
-        if 2.0 * m[1] + 2.0 * m[0] > self.width {
+        // a dependency chain spans one (thin) or two (deep) reaches of the current positions;
+        // each end may have moved by the largest displacement
+        let chain = if self.opts.thin { 1.0 } else { 2.0 } * m[1];
+        if chain + 2.0 * m[0] > self.width {
             self.redistribute()?;
         }
         Ok(())
@@ -575,12 +637,12 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
             self.comm.allreduce_max(&mut r);
             r[0]
         };
-        self.width = (2.0 + self.opts.margin) * reach;
+        self.width = width_of(&self.opts, reach);
         log::debug!(
             "redistribute: positions gathered at {:.3} s",
             t.elapsed().as_secs_f64()
         );
-        let pl = plan::<D>(&g, &self.rcb, self.width, self.delta);
+        let pl = plan::<D>(&g, &self.rcb, self.width, self.delta, self.opts.thin);
         // the owners send each particle's whole state to every rank that will hold it
         let mut send = vec![Vec::new(); ranks];
         for (r, rows) in pl.local.iter().enumerate() {
@@ -774,8 +836,8 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
         let delta = horizon_max(p, &materials, paper);
         let g = global_of(p, paper);
         let rcb = Rcb::build(&g.x, &g.weight, D, comm.size());
-        let width = (2.0 + opts.margin) * reach_of(&p.h, globals.hmin * settings.skin);
-        let pl = plan::<D>(&g, &rcb, width, delta);
+        let width = width_of(&opts, reach_of(&p.h, globals.hmin * settings.skin));
+        let pl = plan::<D>(&g, &rcb, width, delta, opts.thin);
         let me = comm.rank();
         let ident: Vec<u32> = (0..n as u32).collect();
         let mut buf = Vec::new();
@@ -976,6 +1038,137 @@ fn write_record<T: Real, const D: usize>(
             w(pt.j.to_f64());
             w(pt.q.to_f64());
         }
+    }
+}
+
+/// The owner's side of a ghost exchange of `per` numbers per particle: `put` packs each of
+/// its particles on each rank's list (in increasing global index).
+fn pack(send: &[Vec<u32>], per: usize, put: impl Fn(usize, &mut Vec<f64>)) -> Vec<Vec<u8>> {
+    send.iter()
+        .map(|rows| {
+            let mut v = Vec::with_capacity(rows.len() * per);
+            for &i in rows {
+                put(i as usize, &mut v);
+            }
+            super::comm::f64s_to_bytes(&v)
+        })
+        .collect()
+}
+
+/// The receiver's side: `get` unpacks each ghost from its owner's message. Returns the bytes
+/// received.
+fn unpack(
+    got: &[Vec<u8>],
+    recv: &[Vec<u32>],
+    per: usize,
+    mut get: impl FnMut(usize, &mut dyn Iterator<Item = f64>),
+) -> u64 {
+    let mut bytes = 0;
+    for (from, b) in got.iter().enumerate() {
+        assert_eq!(
+            b.len(),
+            recv[from].len() * per * 8,
+            "ghost exchange size from rank {from}"
+        );
+        bytes += b.len() as u64;
+        let mut it = super::comm::bytes_to_f64s(b);
+        for &i in &recv[from] {
+            get(i as usize, &mut it);
+        }
+    }
+    bytes
+}
+
+fn next<T: Real>(it: &mut dyn Iterator<Item = f64>) -> T {
+    T::lit(it.next().expect("length checked"))
+}
+
+/// The three exchanges inside a step with thin ghost layers ([`crate::sim::StepHook`]).
+struct Exchanger<'a> {
+    comm: &'a dyn Comm,
+    send: &'a [Vec<u32>],
+    recv: &'a [Vec<u32>],
+    stats: &'a mut DistStats,
+}
+
+impl Exchanger<'_> {
+    fn all_to_all(&mut self, bufs: Vec<Vec<u8>>) -> Vec<Vec<u8>> {
+        self.comm.alltoallv(bufs)
+    }
+}
+
+impl<T: Real, const D: usize> crate::sim::StepHook<T, D> for Exchanger<'_> {
+    fn after_drift(
+        &mut self,
+        p: &mut Particles<T, D>,
+        v_pred: &mut [Vector<T, D>],
+        rho_pred: &mut [T],
+        e_pred: &mut [T],
+    ) {
+        let t = std::time::Instant::now();
+        let per = 3 * D + 4;
+        let bufs = pack(self.send, per, |i, b| {
+            for k in 0..D {
+                b.extend([p.u[i][k], p.v[i][k], v_pred[i][k]].map(|x| x.to_f64()));
+            }
+            b.extend([p.rho[i], rho_pred[i], p.e[i], e_pred[i]].map(|x| x.to_f64()));
+        });
+        let got = self.all_to_all(bufs);
+        self.stats.exchange_bytes += unpack(&got, self.recv, per, |i, it| {
+            for k in 0..D {
+                p.u[i][k] = next(it);
+                p.v[i][k] = next(it);
+                v_pred[i][k] = next(it);
+            }
+            p.rho[i] = next(it);
+            rho_pred[i] = next(it);
+            p.e[i] = next(it);
+            e_pred[i] = next(it);
+        });
+        self.stats.exchange_seconds += t.elapsed().as_secs_f64();
+    }
+
+    fn after_kinematics(
+        &mut self,
+        p: &mut Particles<T, D>,
+        point: &mut [crate::pd::solver::PdPoint<T, D>],
+    ) {
+        let t = std::time::Instant::now();
+        let per = 2 * D * D + 4;
+        let bufs = pack(self.send, per, |i, b| {
+            b.extend(point[i].pk_inv.iter().map(|x| x.to_f64()));
+            b.extend(point[i].f.iter().map(|x| x.to_f64()));
+            b.extend([p.rho[i], p.h[i], p.p[i], p.c[i]].map(|x| x.to_f64()));
+        });
+        let got = self.all_to_all(bufs);
+        self.stats.exchange_bytes += unpack(&got, self.recv, per, |i, it| {
+            for x in point[i].pk_inv.iter_mut() {
+                *x = next(it);
+            }
+            for x in point[i].f.iter_mut() {
+                *x = next(it);
+            }
+            p.rho[i] = next(it);
+            p.h[i] = next(it);
+            p.p[i] = next(it);
+            p.c[i] = next(it);
+        });
+        self.stats.exchange_seconds += t.elapsed().as_secs_f64();
+    }
+
+    fn after_prepare(&mut self, minv_t: &mut [Matrix<T, D>]) {
+        let t = std::time::Instant::now();
+        let per = D * D;
+        let bufs = pack(self.send, per, |i, b| {
+            b.extend(minv_t[i].iter().map(|x| x.to_f64()));
+        });
+        let got = self.all_to_all(bufs);
+        self.stats.exchange_bytes += unpack(&got, self.recv, per, |i, it| {
+            for x in minv_t[i].iter_mut() {
+                *x = next(it);
+            }
+        });
+        self.stats.exchange_seconds += t.elapsed().as_secs_f64();
     }
 }
 

@@ -276,6 +276,13 @@ impl<T: Real, const D: usize> PdState<T, D> {
     /// `v` (the predicted v at the new level); then updates the soil's SPH view
     /// (ρ = ρ⁰/J (23), p = −tr σ/3 (24), c, h) and computes the PD accelerations.
     pub fn update(&mut self, p: &mut Particles<T, D>, v: &[Vector<T, D>], eta: T) {
+        self.update_kinematics(p, v, eta);
+        self.update_forces(p);
+    }
+
+    /// The first part of [`PdState::update`]: bond failure, kinematics, stress, viscosity,
+    /// P K⁻¹ and the soil's SPH view (ρ, h, p, c).
+    pub fn update_kinematics(&mut self, p: &mut Particles<T, D>, v: &[Vector<T, D>], eta: T) {
         // One fused pass per particle over its own bonds (each particle writes only its own
         // bond slots, K⁻¹ and free flag, so the pass is a gather): bond failure on the new
         // configuration (the bitwise-symmetric test, so A→B and B→A break together), the
@@ -454,6 +461,13 @@ impl<T: Real, const D: usize> PdState<T, D> {
                     .unwrap_or(T::zero());
             }
         });
+    }
+
+    /// The second part of [`PdState::update`]: the PD accelerations (25) from the P K⁻¹ and
+    /// F of [`PdState::update_kinematics`].
+    pub fn update_forces(&mut self, p: &Particles<T, D>) {
+        let level = crate::simd::active();
+        let point = &self.point;
         // PD accelerations (Eq. (25))
         if self.any_stab {
             self.fs.resize(p.len(), Matrix::<T, D>::zeros());

@@ -86,14 +86,18 @@ fn check<const D: usize>(
 ) -> Vec<DistStats> {
     let (want, sum) = serial::<D>(name, sets, steps);
     let mut stats = Vec::new();
-    for ranks in [2, 3] {
-        let (got, dsum, st) = distributed::<D>(name, sets, steps, ranks, opts);
-        assert!(
-            got == want,
-            "{name}, {ranks} ranks: the final state differs from the single-process run"
-        );
-        assert_sums_agree(&sum, &dsum);
-        stats.extend(st);
+    // both ghost-layer schemes
+    for thin in [false, true] {
+        let opts = DistOptions { thin, ..opts };
+        for ranks in [2, 3] {
+            let (got, dsum, st) = distributed::<D>(name, sets, steps, ranks, opts);
+            assert!(
+                got == want,
+                "{name}, {ranks} ranks, thin layers {thin}: the final state differs from the single-process run"
+            );
+            assert_sums_agree(&sum, &dsum);
+            stats.extend(st);
+        }
     }
     stats
 }
@@ -120,6 +124,7 @@ fn gas_migrates_between_ranks_and_stays_bitwise() {
     let opts = DistOptions {
         margin: 0.2,
         rebalance: 1.0,
+        thin: false,
     };
     let st = check::<2>("sedov_2d.toml", &["region.0.velocity=[3.0, 0.0]"], 60, opts);
     assert!(st.iter().any(|s| s.rebalances > 0), "no rebalance: {st:?}");
