@@ -38,8 +38,8 @@ pub struct DistOptions {
     pub margin: f64,
     /// Rebuild the RCB when the most loaded rank's work exceeds this multiple of the mean.
     pub rebalance: f64,
-    /// Thin ghost layers (one interaction radius, three exchanges inside each step) instead
-    /// of the deep ones (two radii, one exchange after the step).
+    /// Thin ghost layers (one interaction radius, three exchanges inside each step; the
+    /// default) instead of the deep ones (two radii, one exchange after the step).
     pub thin: bool,
 }
 
@@ -48,7 +48,7 @@ impl Default for DistOptions {
         DistOptions {
             margin: 0.5,
             rebalance: 1.2,
-            thin: false,
+            thin: true,
         }
     }
 }
