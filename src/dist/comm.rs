@@ -43,6 +43,16 @@ pub trait Comm: Send + Sync {
     }
 }
 
+/// The first non-empty message of all ranks (by rank) and the rank that sent it, on every
+/// rank: how one rank's error becomes every rank's.
+pub fn first_message(comm: &dyn Comm, mine: String) -> Option<(usize, String)> {
+    comm.allgather(mine.into_bytes())
+        .into_iter()
+        .enumerate()
+        .find(|(_, b)| !b.is_empty())
+        .map(|(r, b)| (r, String::from_utf8_lossy(&b).into_owned()))
+}
+
 /// The bytes of a slice of f64 (little-endian).
 pub fn f64s_to_bytes(x: &[f64]) -> Vec<u8> {
     x.iter().flat_map(|v| v.to_le_bytes()).collect()

@@ -49,19 +49,15 @@ pub fn run_distributed(
 /// The first error of any rank (by rank), on every rank; `Ok` when no rank has one.
 fn collective(comm: &dyn Comm, r: Result<()>) -> Result<()> {
     let mine = match &r {
-        Ok(()) => Vec::new(),
-        Err(e) => e.to_string().into_bytes(),
+        Ok(()) => String::new(),
+        Err(e) => e.to_string(),
     };
-    let all = comm.allgather(mine);
-    match all.iter().enumerate().find(|(_, b)| !b.is_empty()) {
+    match super::comm::first_message(comm, mine) {
         None => Ok(()),
-        Some((rank, b)) => match r {
+        Some((rank, m)) => match r {
             // a rank keeps its own error; the others report the first one
             Err(e) if rank == comm.rank() => Err(e),
-            _ => Err(Error::Output(format!(
-                "rank {rank}: {}",
-                String::from_utf8_lossy(b)
-            ))),
+            _ => Err(Error::Output(format!("rank {rank}: {m}"))),
         },
     }
 }

@@ -1,25 +1,28 @@
 //! One rank's part of a distributed run: its owned particles, the ghosts it needs, and the
 //! exchanges that keep the ghosts equal to their owners' particles.
 //!
-//! **Deep ghost layers, one exchange per step.** A rank holds its owned particles and every
-//! particle any of their values depends on within one step: for the SPH, two neighbour
-//! radii R = 2h + skin (an owned particle reads a neighbour's M⁻ᵀ, which sums over that
-//! neighbour's neighbours); for the PD, two horizons in the reference configuration (an owned
-//! particle reads P K⁻¹ of its family, which sums over their families), and the families of
-//! the soil within the SPH layer (their J and stress set the pressure the gas reads). The
-//! rank then runs the unchanged single-process step ([`Simulation::step`]) on all of them.
-//! Owned particles come out exactly as in a single-process run (rows are sorted by index and
-//! local indices keep the global order); ghosts near the layer's outer edge come out wrong,
-//! and the exchange after the step overwrites every ghost's state (u, v, ρ, e, p, c, h and
-//! the rates of the next half kick) with its owner's. History the step keeps on a ghost
-//! (stress, broken bonds) is right wherever an owned particle reads it: every bond's failure
-//! depends only on its two ends' positions, which are exact after each exchange.
+//! A rank runs the unchanged single-process step on its owned particles and ghosts. Owned
+//! particles come out exactly as in a single-process run (rows are sorted by index and local
+//! indices keep the global order); a ghost whose neighbourhood is cut off comes out wrong,
+//! and its owner's value replaces it before an owned particle reads it. Two schemes:
 //!
-//! The layers are cut with a margin (R/2 by default) so that the same ghosts serve many steps; when
-//! the largest displacement since the last cut could have carried a dependency outside them
-//! (2 R_now + 2 max|x − x_cut| > width), the particles are redistributed: each moves to the
-//! rank whose RCB region now holds it (migration), the RCB is rebuilt when the most loaded
-//! rank carries more than `rebalance` × the mean work, and the layers are cut again.
+//! - **Thin layers** (default): one neighbour reach R = 2h + skin (current positions, around
+//!   the owned SPH-active particles) and one horizon δ (reference positions, around the owned
+//!   family members); three exchanges inside the step ([`crate::sim::StepHook`]): u, v, ρ, e
+//!   and their predictions after the drift; P K⁻¹, F and the soil's SPH view after the PD
+//!   kinematics; M⁻ᵀ after the SPH correction matrices.
+//! - **Deep layers**: two reaches and two horizons, plus the families of the soil within the
+//!   first layer, so that every value an owned particle reads is computed on the rank; one
+//!   exchange after the step (u, v, ρ, e, p, c, h and the next half kick's rates). History a
+//!   ghost keeps (stress, broken bonds) is right wherever an owned particle reads it: a bond's
+//!   failure depends only on its two ends' positions, exact after each exchange.
+//!
+//! The layers are cut with a margin (R/2 by default) so that the same ghosts serve many steps;
+//! when the largest displacement since the last cut could have carried a dependency outside
+//! them (R_now (thin) or 2 R_now (deep) + 2 max|x − x_cut| > width), the particles are
+//! redistributed: each moves to the rank whose RCB region now holds it (migration), the RCB is
+//! rebuilt when the most loaded rank carries more than `rebalance` × the mean work, and the
+//! layers are cut again.
 
 use super::comm::Comm;
 use super::decomp::{Plan, Rcb};
@@ -319,65 +322,38 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
     /// Overwrites every ghost's state with its owner's (the per-step exchange).
     pub fn exchange(&mut self) {
         let t = std::time::Instant::now();
-        let p = &self.sim.particles;
         let per = 3 * D + 7;
-        let send: Vec<Vec<u8>> = self
-            .send
-            .iter()
-            .map(|rows| {
-                let mut b = Vec::with_capacity(rows.len() * per * 8);
-                let mut put = |x: T| b.extend_from_slice(&x.to_f64().to_le_bytes());
-                for &i in rows {
-                    let i = i as usize;
-                    for k in 0..D {
-                        put(p.u[i][k]);
-                        put(p.v[i][k]);
-                        put(self.sim.acc[i][k]);
-                    }
-                    for x in [
-                        p.rho[i],
-                        p.e[i],
-                        p.p[i],
-                        p.c[i],
-                        p.h[i],
-                        self.sim.drho[i],
-                        self.sim.de[i],
-                    ] {
-                        put(x);
-                    }
-                }
-                b
-            })
-            .collect();
-        let got = self.comm.alltoallv(send);
-        let sim = &mut self.sim;
-        for (from, b) in got.iter().enumerate() {
-            let rows = &self.recv[from];
-            assert_eq!(
-                b.len(),
-                rows.len() * per * 8,
-                "ghost exchange size from rank {from}"
-            );
-            self.stats.exchange_bytes += b.len() as u64;
-            let mut vals = super::comm::bytes_to_f64s(b).map(T::lit);
-            let mut next = || vals.next().expect("length checked");
-            let p = &mut sim.particles;
-            for &i in rows {
-                let i = i as usize;
-                for k in 0..D {
-                    p.u[i][k] = next();
-                    p.v[i][k] = next();
-                    sim.acc[i][k] = next();
-                }
-                p.rho[i] = next();
-                p.e[i] = next();
-                p.p[i] = next();
-                p.c[i] = next();
-                p.h[i] = next();
-                sim.drho[i] = next();
-                sim.de[i] = next();
+        let (p, acc, drho, de) = (
+            &self.sim.particles,
+            &self.sim.acc,
+            &self.sim.drho,
+            &self.sim.de,
+        );
+        let bufs = pack(&self.send, per, |i, b| {
+            for k in 0..D {
+                b.extend([p.u[i][k], p.v[i][k], acc[i][k]].map(|x| x.to_f64()));
             }
-        }
+            b.extend(
+                [p.rho[i], p.e[i], p.p[i], p.c[i], p.h[i], drho[i], de[i]].map(|x| x.to_f64()),
+            );
+        });
+        let got = self.comm.alltoallv(bufs);
+        let sim = &mut self.sim;
+        let p = &mut sim.particles;
+        self.stats.exchange_bytes += unpack(&got, &self.recv, per, |i, it| {
+            for k in 0..D {
+                p.u[i][k] = next(it);
+                p.v[i][k] = next(it);
+                sim.acc[i][k] = next(it);
+            }
+            p.rho[i] = next(it);
+            p.e[i] = next(it);
+            p.p[i] = next(it);
+            p.c[i] = next(it);
+            p.h[i] = next(it);
+            sim.drho[i] = next(it);
+            sim.de[i] = next(it);
+        });
         self.stats.exchange_seconds += t.elapsed().as_secs_f64();
     }
 
@@ -467,13 +443,9 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
         Ok(())
     }
 
-    /// The first non-empty message of all ranks (by rank), on every rank.
+    /// The first non-empty message of all ranks (by rank), with its rank, on every rank.
     fn first_message(&self, mine: String) -> Option<String> {
-        let all = self.comm.allgather(mine.into_bytes());
-        all.into_iter()
-            .enumerate()
-            .find(|(_, b)| !b.is_empty())
-            .map(|(r, b)| format!("{} (rank {r})", String::from_utf8_lossy(&b)))
+        super::comm::first_message(self.comm, mine).map(|(r, m)| format!("{m} (rank {r})"))
     }
 
     fn check(&mut self) -> Result<()> {
