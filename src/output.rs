@@ -91,6 +91,18 @@ pub fn summary_row(s: &Summary) -> String {
     )
 }
 
+/// Writes `summary.csv` (atomically) with the given rows ([`summary_row`]).
+pub fn write_summary_csv(path: &Path, rows: &[String]) -> Result<()> {
+    io::write_atomic(path, |w| {
+        writeln!(w, "{SUMMARY_HEADER}")?;
+        for r in rows {
+            writeln!(w, "{r}")?;
+        }
+        Ok(())
+    })
+    .map_err(out_err)
+}
+
 /// Writes the output directory of a run frame by frame.
 pub struct OutputDir {
     dir: PathBuf,
@@ -166,15 +178,7 @@ impl OutputDir {
                 .map_err(out_err)?;
         }
         self.summary.push(summary_row(&sim.summary()));
-        let rows = &self.summary;
-        io::write_atomic(&self.dir.join("summary.csv"), |w| {
-            writeln!(w, "{SUMMARY_HEADER}")?;
-            for r in rows {
-                writeln!(w, "{r}")?;
-            }
-            Ok(())
-        })
-        .map_err(out_err)?;
+        write_summary_csv(&self.dir.join("summary.csv"), &self.summary)?;
         self.frames += 1;
         Ok(())
     }

@@ -22,6 +22,35 @@ pub struct Timings {
 }
 
 impl Timings {
+    /// The seven categories in Table 1 order (Linklist, Preprocess others, Initialize,
+    /// SPHlink, SPH rates, PD acceleration, Solve others).
+    pub fn parts(&self) -> [f64; 7] {
+        [
+            self.linklist,
+            self.preprocess_others,
+            self.initialize,
+            self.sph_link,
+            self.sph_rates,
+            self.pd_acceleration,
+            self.solve_others,
+        ]
+    }
+
+    /// The timings of [`Timings::parts`].
+    pub fn from_parts(p: [f64; 7]) -> Timings {
+        let [linklist, preprocess_others, initialize, sph_link, sph_rates, pd_acceleration, solve_others] =
+            p;
+        Timings {
+            linklist,
+            preprocess_others,
+            initialize,
+            sph_link,
+            sph_rates,
+            pd_acceleration,
+            solve_others,
+        }
+    }
+
     /// Solve total.
     pub fn solve(&self) -> f64 {
         self.sph_link + self.sph_rates + self.pd_acceleration + self.solve_others

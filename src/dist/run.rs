@@ -11,7 +11,7 @@ use super::runner::{DistOptions, DistSim};
 use crate::case::Case;
 use crate::error::{Error, Result};
 use crate::io;
-use crate::output::{frame, summary_row, SUMMARY_HEADER};
+use crate::output::{frame, summary_row};
 use crate::real::Real;
 use crate::run::{Progress, RunOptions, RunReport};
 use crate::sim::Simulation;
@@ -104,15 +104,7 @@ impl Output {
         }
         self.summary.push(summary_row(&sum));
         let r = if comm.rank() == 0 {
-            let rows = &self.summary;
-            io::write_atomic(&self.dir.join("summary.csv"), |w| {
-                writeln!(w, "{SUMMARY_HEADER}")?;
-                for r in rows {
-                    writeln!(w, "{r}")?;
-                }
-                Ok(())
-            })
-            .map_err(out_err)
+            crate::output::write_summary_csv(&self.dir.join("summary.csv"), &self.summary)
         } else {
             Ok(())
         };
@@ -129,14 +121,15 @@ fn timings_rows(
     st: &super::DistStats,
     owned: usize,
 ) -> Vec<[f64; 15]> {
+    let [a, b, c, d, e, f, g] = t.parts();
     let mine = [
-        t.linklist,
-        t.preprocess_others,
-        t.initialize,
-        t.sph_link,
-        t.sph_rates,
-        t.pd_acceleration,
-        t.solve_others,
+        a,
+        b,
+        c,
+        d,
+        e,
+        f,
+        g,
         st.exchange_seconds,
         st.redistribute_seconds,
         owned as f64,
@@ -157,16 +150,10 @@ fn timings_rows(
 
 fn write_timings(dir: &Path, rows: &[[f64; 15]]) -> Result<Timings> {
     let max = |k: usize| rows.iter().map(|r| r[k]).fold(0.0, f64::max);
-    let t = Timings {
-        linklist: max(0),
-        preprocess_others: max(1),
-        initialize: max(2),
-        sph_link: max(3),
-        sph_rates: max(4),
-        pd_acceleration: max(5),
-        // the ghost exchange and the redistributions count as Solve — Others
-        solve_others: rows.iter().map(|r| r[6] + r[7] + r[8]).fold(0.0, f64::max),
-    };
+    let mut parts: [f64; 7] = std::array::from_fn(max);
+    // the ghost exchange and the redistributions count as Solve — Others
+    parts[6] = rows.iter().map(|r| r[6] + r[7] + r[8]).fold(0.0, f64::max);
+    let t = Timings::from_parts(parts);
     let text = t.csv();
     io::write_atomic(&dir.join("timings.csv"), |w| w.write_all(text.as_bytes()))
         .map_err(out_err)?;

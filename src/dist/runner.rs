@@ -221,63 +221,25 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
         let width = width_of(&opts, reach);
         let pl = plan::<D>(&g, &rcb, width, delta, opts.thin);
         let me = comm.rank();
-        let rows = &pl.local[me];
-        let local = subset(&full, rows);
-        let gidx = rows.clone();
-        let owned: Vec<bool> = gidx
-            .iter()
-            .map(|&i| pl.owner[i as usize] as usize == me)
-            .collect();
+        let local = subset(&full, &pl.local[me]);
         let mut sim =
             Simulation::new_with(local, materials.clone(), settings.clone(), Some(globals))?;
         sim.distributed = true;
         if let Some(pd) = sim.pd.as_mut() {
             pd.centroid0 = c;
         }
-        let (send, recv) = lists(&pl, me, &gidx);
-        let x_cut = (0..gidx.len()).map(|i| pad3(&sim.particles.x(i))).collect();
-        let mut d = DistSim {
+        let mut d = DistSim::assemble(
             comm,
             sim,
-            gidx,
-            owned,
-            n_global: n,
-            opts,
-            materials,
-            settings,
-            globals,
-            centroid0: c,
-            delta,
-            rcb,
-            width,
-            send,
-            recv,
-            x_cut,
-            work: 0.0,
-            viscous: 0.0,
-            broken: 0,
-            stats: DistStats::default(),
-        };
-        d.count_lists();
+            &pl,
+            (n, opts, materials, settings, globals, c, delta, rcb, width),
+            (0.0, 0.0, 0),
+        );
         if d.opts.thin {
             // the first rates again, with the ghosts' P K⁻¹ and M⁻ᵀ from their owners (the
             // state is the initial one everywhere, so the second evaluation only replaces the
             // rates; its PD work is zero, Δu being zero)
-            let DistSim {
-                sim,
-                comm,
-                send,
-                recv,
-                stats,
-                ..
-            } = &mut d;
-            let mut ex = Exchanger {
-                comm: *comm,
-                send,
-                recv,
-                stats,
-            };
-            sim.compute_rates_with(&mut ex);
+            d.with_exchanger(|sim, ex| sim.compute_rates_with(ex));
         } else {
             d.exchange();
         }
@@ -304,9 +266,90 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
         Ok(d)
     }
 
-    fn count_lists(&mut self) {
+    /// A rank's part from its simulation `sim` of the local set of `pl`, the run's fixed
+    /// parts (particle count, options, materials, settings, globals, centroid, horizon, RCB,
+    /// width) and the global (work, viscous, broken) sums so far.
+    #[allow(clippy::type_complexity)]
+    fn assemble(
+        comm: &'c dyn Comm,
+        sim: Simulation<T, D>,
+        pl: &Plan,
+        fixed: (
+            usize,
+            DistOptions,
+            Vec<Material<T>>,
+            Settings<T>,
+            PartGlobals,
+            [f64; 3],
+            f64,
+            Rcb,
+            f64,
+        ),
+        sums: (f64, f64, u64),
+    ) -> Self {
+        let (n_global, opts, materials, settings, globals, centroid0, delta, rcb, width) = fixed;
+        let mut d = DistSim {
+            comm,
+            sim,
+            gidx: Vec::new(),
+            owned: Vec::new(),
+            n_global,
+            opts,
+            materials,
+            settings,
+            globals,
+            centroid0,
+            delta,
+            rcb,
+            width,
+            send: Vec::new(),
+            recv: Vec::new(),
+            x_cut: Vec::new(),
+            work: sums.0,
+            viscous: sums.1,
+            broken: sums.2,
+            stats: DistStats::default(),
+        };
+        d.set_lists(pl);
+        d
+    }
+
+    /// Takes `sim` (of this rank's local set of `pl`) as the rank's part.
+    fn install(&mut self, sim: Simulation<T, D>, pl: &Plan) {
+        self.sim = sim;
+        self.set_lists(pl);
+    }
+
+    /// The global indices, owned flags, exchange lists and positions of the cut of this
+    /// rank's local set of `pl` (which the simulation holds).
+    fn set_lists(&mut self, pl: &Plan) {
+        let me = self.comm.rank();
+        self.gidx = pl.local[me].clone();
+        self.owned = self
+            .gidx
+            .iter()
+            .map(|&i| pl.owner[i as usize] as usize == me)
+            .collect();
+        (self.send, self.recv) = lists(pl, me, &self.gidx);
+        self.x_cut = (0..self.gidx.len())
+            .map(|i| pad3(&self.sim.particles.x(i)))
+            .collect();
         self.stats.ghosts = self.recv.iter().map(|r| r.len() as u64).sum();
         self.stats.sent = self.send.iter().map(|r| r.len() as u64).sum();
+    }
+
+    /// Runs `f` on the simulation with the thin layers' exchanger.
+    fn with_exchanger<R>(
+        &mut self,
+        f: impl FnOnce(&mut Simulation<T, D>, &mut Exchanger<'_>) -> R,
+    ) -> R {
+        let mut ex = Exchanger {
+            comm: self.comm,
+            send: &self.send,
+            recv: &self.recv,
+            stats: &mut self.stats,
+        };
+        f(&mut self.sim, &mut ex)
     }
 
     /// The communicator.
@@ -380,21 +423,7 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
     /// (fields, CFL) and, when the layers no longer cover the dependencies, a redistribution.
     pub fn step(&mut self) -> Result<()> {
         if self.opts.thin {
-            let DistSim {
-                sim,
-                comm,
-                send,
-                recv,
-                stats,
-                ..
-            } = self;
-            let mut ex = Exchanger {
-                comm: *comm,
-                send,
-                recv,
-                stats,
-            };
-            sim.step_with(&mut ex)?;
+            self.with_exchanger(|sim, ex| sim.step_with(ex))?;
         } else {
             self.sim.step()?;
             self.exchange();
@@ -662,20 +691,7 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
         let mut sim = self.build_from(&recs)?;
         sim.timings = self.sim.timings;
         sim.neighbour_stats = self.sim.neighbour_stats;
-        self.sim = sim;
-        self.gidx = rows.clone();
-        self.owned = self
-            .gidx
-            .iter()
-            .map(|&i| pl.owner[i as usize] as usize == me)
-            .collect();
-        let (send, recv) = lists(&pl, me, &self.gidx);
-        self.send = send;
-        self.recv = recv;
-        self.count_lists();
-        self.x_cut = (0..self.gidx.len())
-            .map(|i| pad3(&self.sim.particles.x(i)))
-            .collect();
+        self.install(sim, &pl);
         self.stats.redistributions += 1;
         self.stats.redistribute_seconds += t.elapsed().as_secs_f64();
         log::debug!(
@@ -826,41 +842,19 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
             centroid0,
             (full.step, full.time, full.dt),
         )?;
-        let gidx = pl.local[me].clone();
-        let owned = gidx
-            .iter()
-            .map(|&i| pl.owner[i as usize] as usize == me)
-            .collect();
-        let (send, recv) = lists(&pl, me, &gidx);
-        let x_cut = (0..gidx.len()).map(|i| pad3(&sim.particles.x(i))).collect();
-        let (work, viscous, broken) = full
+        let sums = full
             .pd
             .as_ref()
             .map_or((0.0, 0.0, 0), |pd| (pd.work, pd.viscous, pd.broken as u64));
-        let mut d = DistSim {
+        Ok(DistSim::assemble(
             comm,
             sim,
-            gidx,
-            owned,
-            n_global: n,
-            opts,
-            materials,
-            settings,
-            globals,
-            centroid0,
-            delta,
-            rcb,
-            width,
-            send,
-            recv,
-            x_cut,
-            work,
-            viscous,
-            broken,
-            stats: DistStats::default(),
-        };
-        d.count_lists();
-        Ok(d)
+            &pl,
+            (
+                n, opts, materials, settings, globals, centroid0, delta, rcb, width,
+            ),
+            sums,
+        ))
     }
 
     /// Writes a checkpoint of the whole run in the single-process format (rank 0 gathers the
