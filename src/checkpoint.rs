@@ -13,7 +13,6 @@ use crate::linalg::{Matrix, Vector};
 use crate::particles::Kind;
 use crate::real::Real;
 use crate::sim::Simulation;
-use nalgebra::Matrix3;
 use std::path::Path;
 
 /// The checkpoint format version this build writes and reads.
@@ -168,17 +167,8 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                     w.0.push(byte);
                 }
                 for s in &pd.state {
-                    for x in s.stress.iter() {
-                        w.f64(x.to_f64());
-                    }
-                    for x in [
-                        s.cohesion,
-                        s.friction,
-                        s.dilation,
-                        s.eq_plastic_strain,
-                        s.plastic_work,
-                    ] {
-                        w.f64(x.to_f64());
+                    for x in s.values() {
+                        w.f64(x);
                     }
                 }
                 for pt in &pd.point {
@@ -311,16 +301,11 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                     *flag = packed[b / 8] >> (b % 8) & 1 == 1;
                 }
                 for s in pd.state.iter_mut() {
-                    let mut m = Matrix3::<T>::zeros();
-                    for x in m.iter_mut() {
-                        *x = T::lit(r.f64()?);
+                    let mut v = [0.0; 14];
+                    for x in v.iter_mut() {
+                        *x = r.f64()?;
                     }
-                    s.stress = m;
-                    s.cohesion = T::lit(r.f64()?);
-                    s.friction = T::lit(r.f64()?);
-                    s.dilation = T::lit(r.f64()?);
-                    s.eq_plastic_strain = T::lit(r.f64()?);
-                    s.plastic_work = T::lit(r.f64()?);
+                    s.set_values(&v);
                 }
                 for pt in pd.point.iter_mut() {
                     let mut f = Matrix::<T, D>::zeros();

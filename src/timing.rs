@@ -64,14 +64,8 @@ impl Timings {
     /// The breakdown as CSV (header + one row).
     pub fn csv(&self) -> String {
         format!(
-            "linklist,preprocess_others,initialize,sph_link,sph_rates,pd_acceleration,solve_others,solve,total\n{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6}\n",
-            self.linklist,
-            self.preprocess_others,
-            self.initialize,
-            self.sph_link,
-            self.sph_rates,
-            self.pd_acceleration,
-            self.solve_others,
+            "linklist,preprocess_others,initialize,sph_link,sph_rates,pd_acceleration,solve_others,solve,total\n{},{:.6},{:.6}\n",
+            self.parts().map(|x| format!("{x:.6}")).join(","),
             self.solve(),
             self.total()
         )

@@ -31,7 +31,6 @@ use crate::linalg::{pad3, Matrix, Vector};
 use crate::particles::{Kind, Particles};
 use crate::real::Real;
 use crate::sim::{Material, PartGlobals, Settings, Simulation, Summary};
-use nalgebra::Matrix3;
 
 /// Settings of the decomposition.
 #[derive(Clone, Copy, Debug)]
@@ -787,15 +786,7 @@ fn build_from<T: Real, const D: usize>(
                     );
                     f.broken[b] = pr.row[k] % 2 == 1;
                 }
-                let s = &mut pd.state[i];
-                s.stress = Matrix3::from_iterator(pr.stress.iter().map(|&x| T::lit(x)));
-                [
-                    s.cohesion,
-                    s.friction,
-                    s.dilation,
-                    s.eq_plastic_strain,
-                    s.plastic_work,
-                ] = pr.history.map(T::lit);
+                pd.state[i].set_values(&pr.state);
                 let pt = &mut pd.point[i];
                 pt.f = Matrix::<T, D>::from_iterator(pr.f.iter().map(|&x| T::lit(x)));
                 pt.j = T::lit(pr.j);
@@ -984,18 +975,8 @@ fn write_record<T: Real, const D: usize>(
                 // the global index and the flag in one number: 2 g + broken
                 w((2 * gidx[j] as u64 + f.broken[b] as u64) as f64);
             }
-            let s = &pd.state[i];
-            for x in s.stress.iter() {
-                w(x.to_f64());
-            }
-            for x in [
-                s.cohesion,
-                s.friction,
-                s.dilation,
-                s.eq_plastic_strain,
-                s.plastic_work,
-            ] {
-                w(x.to_f64());
+            for x in pd.state[i].values() {
+                w(x);
             }
             let pt = &pd.point[i];
             for x in pt.f.iter() {
@@ -1178,8 +1159,8 @@ fn lists(pl: &Plan, me: usize, gidx: &[u32]) -> (Vec<Vec<u32>>, Vec<Vec<u32>>) {
 
 struct PdRecord {
     row: Vec<u64>,
-    stress: [f64; 9],
-    history: [f64; 5],
+    /// [`crate::material::SoilState::values`].
+    state: [f64; 14],
     f: Vec<f64>,
     j: f64,
     q: f64,
@@ -1221,15 +1202,13 @@ impl Record {
         let nb = r();
         let pd = (nb >= 0.0).then(|| {
             let row = (0..nb as usize).map(|_| r() as u64).collect();
-            let stress = std::array::from_fn(|_| r());
-            let history = std::array::from_fn(|_| r());
+            let state = std::array::from_fn(|_| r());
             let f = (0..D * D).map(|_| r()).collect();
             let j = r();
             let q = r();
             PdRecord {
                 row,
-                stress,
-                history,
+                state,
                 f,
                 j,
                 q,

@@ -158,6 +158,41 @@ pub struct SoilState<T: Real> {
 }
 
 impl<T: Real> SoilState<T> {
+    /// Number of values of [`SoilState::values`].
+    pub const N_VALUES: usize = 14;
+
+    /// The state as numbers, in the order checkpoints and distributed runs store it: σ
+    /// (9, column-major), c′, φ′, ψ′, equivalent plastic strain, plastic work.
+    pub fn values(&self) -> [f64; 14] {
+        let mut v = [0.0; 14];
+        for (k, x) in self.stress.iter().enumerate() {
+            v[k] = x.to_f64();
+        }
+        v[9..].copy_from_slice(
+            &[
+                self.cohesion,
+                self.friction,
+                self.dilation,
+                self.eq_plastic_strain,
+                self.plastic_work,
+            ]
+            .map(|x| x.to_f64()),
+        );
+        v
+    }
+
+    /// Sets the state from [`SoilState::values`].
+    pub fn set_values(&mut self, v: &[f64; 14]) {
+        self.stress = Matrix3::from_iterator(v[..9].iter().map(|&x| T::lit(x)));
+        [
+            self.cohesion,
+            self.friction,
+            self.dilation,
+            self.eq_plastic_strain,
+            self.plastic_work,
+        ] = [v[9], v[10], v[11], v[12], v[13]].map(T::lit);
+    }
+
     /// Unstressed virgin state of `model` (its initial c′, φ′, ψ′; zeros for elasticity).
     pub fn new(model: &SoilModel<T>) -> Self {
         Self::with_stress(model, Matrix3::zeros())
