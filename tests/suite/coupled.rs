@@ -181,12 +181,23 @@ fn paper_coupling_runs_but_does_not_conserve_like_the_pair_coupling() {
     assert!(e_paper > e_pair);
 }
 
-/// The largest initial accelerations, in units of p₀/(ρ Δx), of a 20 × 20 mm soil block
-/// pre-stressed to σ = −p₀ I inside a 40 × 40 mm gas at pressure p₀ (gas density 1630, soil
-/// 1900 kg/m³, Δx = 1 mm), over the particles away from the gas's outer free edge:
-/// (gas, soil within 2δ of the interface, soil deeper than 2δ).
-fn interface_accelerations(coupling: &str) -> (f64, f64, f64) {
-    let text = r#"
+/// A 20 × 20 mm soil block pre-stressed to σ = −p₀ I (1900 kg/m³, Δx = 1 mm), inside a
+/// 40 × 40 mm gas at pressure p₀ (1630 kg/m³) when `with_gas`, else alone in vacuum.
+fn interface_block(coupling: &str, with_gas: bool) -> Simulation<f64, 2> {
+    let gas = if with_gas {
+        r#"
+[[region]]
+material = "gas"
+shape = "box"
+min = [-0.02, -0.02]
+max = [0.02, 0.02]
+spacing = 0.001
+"#
+    } else {
+        ""
+    };
+    let text = format!(
+        r#"
 version = 1
 dimension = 2
 [time]
@@ -205,24 +216,29 @@ name = "gas"
 model = "ideal_gas"
 density = 1630.0
 pressure = 1e6
-[[region]]
-material = "gas"
-shape = "box"
-min = [-0.02, -0.02]
-max = [0.02, 0.02]
-spacing = 0.001
+{gas}
 [[region]]
 material = "sand"
 shape = "box"
 min = [-0.01, -0.01]
 max = [0.01, 0.01]
 spacing = 0.001
-"#;
+"#
+    );
     let set = format!("coupling=\"{coupling}\"");
-    let c = pdsph::Case::from_str_with("interface", text, &[set]).unwrap();
-    let sim: Simulation<f64, 2> = Simulation::from_case(&c, "interface").unwrap();
+    let c = pdsph::Case::from_str_with("interface", &text, &[set]).unwrap();
+    Simulation::from_case(&c, "interface").unwrap()
+}
+
+/// The unit of the interface tests' accelerations, p₀/(ρ Δx) of the soil.
+const INTERFACE_SCALE: f64 = 1e6 / (1900.0 * 0.001);
+
+/// The largest initial accelerations, in units of p₀/(ρ Δx), of the block of
+/// [`interface_block`] in its gas, over the particles away from the gas's outer free edge:
+/// (gas, soil within 2δ of the interface, soil deeper than 2δ).
+fn interface_accelerations(coupling: &str) -> (f64, f64, f64) {
+    let sim = interface_block(coupling, true);
     let p = &sim.particles;
-    let scale = 1e6 / (1900.0 * 0.001);
     // a soil particle deeper than 2δ has only complete families around it
     let deep = 0.01 - 2.0 * 3.015 * 0.001;
     let (mut gas, mut surface, mut interior) = (0.0f64, 0.0f64, 0.0f64);
@@ -231,7 +247,7 @@ spacing = 0.001
         if !x.iter().all(|v| v.abs() <= 0.0145) {
             continue; // away from the outer free edge of the gas
         }
-        let a = sim.acc[i].norm() / scale;
+        let a = sim.acc[i].norm() / INTERFACE_SCALE;
         match p.kind[i] {
             Kind::Gas => gas = gas.max(a),
             Kind::Soil if x.iter().all(|v| v.abs() < deep) => interior = interior.max(a),
@@ -251,7 +267,8 @@ spacing = 0.001
 /// the paper's coupling the soil family includes the gas, so the soil holds to round-off too.
 /// Under the pair coupling the soil's surface layer balances a PD surface force (its family
 /// is cut at the interface) against SPH pair forces, two different discretisations of the
-/// same traction, so only the soil deeper than 2δ is at round-off there (ARCHITECTURE.md).
+/// same traction, so only the soil deeper than 2δ is at round-off there; the next test shows
+/// that part of that residual lies out of reach of every gas pair (ARCHITECTURE.md).
 #[test]
 fn coupled_interface_at_rest() {
     let (gas, surface, interior) = interface_accelerations("paper");
@@ -267,4 +284,58 @@ fn coupled_interface_at_rest() {
         interior < 1e-12,
         "pair coupling: soil interior {interior:e}"
     );
+}
+
+/// Why the pair coupling cannot hold the soil's surface layer at rest. The residual there is
+/// the PD free-surface force of the soil's own families, cut at the interface: a soil particle
+/// whose family holds a truncated one feels it down to 2δ = 6 Δx, while the gas reaches the
+/// soil only within its support 2h = 2.6 Δx. A soil particle with no gas particle in its
+/// neighbour row (which includes the Verlet skin, so it is a superset of its gas pairs) feels
+/// exactly what it feels in vacuum, and that is not small: no gas–soil pair force, of any
+/// form, acts on it. Under `paper` the gas completes the soil's families and the same
+/// particles are at round-off (ARCHITECTURE.md, "Interface at rest").
+#[test]
+fn pair_coupling_interface_residual_is_the_pd_free_surface_force() {
+    let in_gas = interface_block("pair", true);
+    let vacuum = interface_block("pair", false);
+    let paper = interface_block("paper", true);
+    let p = &in_gas.particles;
+    let list = in_gas.neighbour_list();
+    // the soil particles of the vacuum block, by reference position
+    let key = |s: &Simulation<f64, 2>, j: usize| {
+        let x = s.particles.x0[j];
+        ((x[0] * 1e4).round() as i64, (x[1] * 1e4).round() as i64)
+    };
+    let find = |s: &Simulation<f64, 2>, at: (i64, i64)| {
+        (0..s.len())
+            .find(|&j| s.particles.kind[j] == Kind::Soil && key(s, j) == at)
+            .unwrap()
+    };
+    let (mut unreached, mut largest, mut differ, mut paper_max) = (0, 0.0f64, 0.0f64, 0.0f64);
+    for i in 0..p.len() {
+        if p.kind[i] != Kind::Soil || list.row(i).iter().any(|&j| p.kind[j as usize] == Kind::Gas) {
+            continue;
+        }
+        unreached += 1;
+        let x = key(&in_gas, i);
+        let a = in_gas.acc[i];
+        let b = vacuum.acc[find(&vacuum, x)];
+        differ = differ.max((a - b).norm() / INTERFACE_SCALE);
+        largest = largest.max(a.norm() / INTERFACE_SCALE);
+        paper_max = paper_max.max(paper.acc[find(&paper, x)].norm() / INTERFACE_SCALE);
+    }
+    eprintln!(
+        "pair coupling: {unreached} soil particles out of every gas pair; max |a| there {largest:.3e} \
+         p₀/(ρΔx), differs from the block in vacuum by {differ:.1e}; paper {paper_max:.1e}"
+    );
+    assert!(unreached > 0 && unreached < p.count(Kind::Soil));
+    assert!(
+        differ < 1e-13,
+        "out of the gas's reach the soil feels what it feels in vacuum"
+    );
+    assert!(
+        largest > 0.1,
+        "the PD free-surface force reaches past the gas: {largest:e}"
+    );
+    assert!(paper_max < 1e-12, "paper coupling: {paper_max:e}");
 }
