@@ -2,8 +2,9 @@
 //!
 //! Every kernel is a *gather*: particle `i` computes its own output slot from read-only
 //! inputs, so the result does not depend on how the index range is split among threads.
-//! Reductions are done in fixed-size chunks whose partial sums are combined in chunk order,
-//! so they too are bitwise identical for any thread count and for the serial build.
+//! Reductions are done in fixed-size chunks whose partial sums are combined in a fixed
+//! pairwise tree, so they too are bitwise identical for any thread count and for the serial
+//! build.
 
 use std::sync::atomic::{AtomicU8, Ordering};
 
@@ -284,7 +285,8 @@ pub fn as_atomic(b: &mut [bool]) -> &[std::sync::atomic::AtomicBool] {
 
 /// Deterministic parallel reduction of `f(i)` for `i in 0..n` with the operation `op` and
 /// its identity `id`: fixed blocks of [`BLOCK`] indices are reduced in order, then the block
-/// results in order, so the result does not depend on the number of threads.
+/// results in a fixed pairwise tree (halves split at the midpoint), so the result does not
+/// depend on the number of threads, and nothing is allocated.
 pub fn reduce_ordered<A, F, O>(n: usize, id: A, f: F, op: O) -> A
 where
     A: Copy + Send + Sync,
@@ -300,16 +302,43 @@ where
         }
         s
     };
+    if nblocks == 0 {
+        return id;
+    }
+    reduce_blocks(0, nblocks, &block, &op)
+}
+
+/// The fixed pairwise tree of [`reduce_ordered`] over blocks `lo..hi`: halves split at the
+/// midpoint whatever the thread count, so the combination order is fixed, and nothing is
+/// allocated (rayon's `join` keeps its two jobs on the stack).
+fn reduce_blocks<A, B, O>(lo: usize, hi: usize, block: &B, op: &O) -> A
+where
+    A: Copy + Send + Sync,
+    B: Fn(usize) -> A + Sync + Send,
+    O: Fn(A, A) -> A + Sync + Send,
+{
+    if hi - lo == 1 {
+        return block(lo);
+    }
+    let mid = lo + (hi - lo) / 2;
     #[cfg(feature = "rayon")]
-    let partial: Vec<A> = if serial() {
-        (0..nblocks).map(block).collect()
+    let (a, b) = if serial() {
+        (
+            reduce_blocks(lo, mid, block, op),
+            reduce_blocks(mid, hi, block, op),
+        )
     } else {
-        use rayon::prelude::*;
-        (0..nblocks).into_par_iter().map(block).collect()
+        rayon::join(
+            || reduce_blocks(lo, mid, block, op),
+            || reduce_blocks(mid, hi, block, op),
+        )
     };
     #[cfg(not(feature = "rayon"))]
-    let partial: Vec<A> = (0..nblocks).map(block).collect();
-    partial.into_iter().fold(id, &op)
+    let (a, b) = (
+        reduce_blocks(lo, mid, block, op),
+        reduce_blocks(mid, hi, block, op),
+    );
+    op(a, b)
 }
 
 /// Deterministic parallel sum of `f(i)` for `i in 0..n` (see [`reduce_ordered`]).
@@ -335,7 +364,8 @@ where
     })
 }
 
-/// Runs `f` on a pool of `threads` workers (ignored in the serial build).
+/// Runs `f` on a worker of a pool of `threads` workers, or of the global pool for `None`
+/// (`f` itself in the serial build).
 pub fn with_threads<R: Send, F: FnOnce() -> R + Send>(threads: Option<usize>, f: F) -> R {
     #[cfg(feature = "rayon")]
     {
@@ -346,7 +376,10 @@ pub fn with_threads<R: Send, F: FnOnce() -> R + Send>(threads: Option<usize>, f:
                 .expect("thread pool");
             return pool.install(f);
         }
-        f()
+        // On a worker of the global pool, the loops' jobs go to that worker's own deque;
+        // called from outside, each loop's jobs are injected into the pool's shared queue,
+        // which allocates a block for every 63 of them.
+        rayon::scope(|_| f())
     }
     #[cfg(not(feature = "rayon"))]
     {
