@@ -365,27 +365,32 @@ where
 }
 
 /// Runs `f` on a worker of a pool of `threads` workers, or of the global pool for `None`
-/// (`f` itself in the serial build).
+/// (`f` itself in the serial build). On a worker, the loops' jobs go to that worker's own
+/// deque; called from outside a pool, each loop's jobs are injected into the pool's shared
+/// queue, which allocates a block for every 63 of them.
 pub fn with_threads<R: Send, F: FnOnce() -> R + Send>(threads: Option<usize>, f: F) -> R {
     #[cfg(feature = "rayon")]
-    {
-        if let Some(n) = threads {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(n.max(1))
-                .build()
-                .expect("thread pool");
-            return pool.install(f);
-        }
-        // On a worker of the global pool, the loops' jobs go to that worker's own deque;
-        // called from outside, each loop's jobs are injected into the pool's shared queue,
-        // which allocates a block for every 63 of them.
-        rayon::scope(|_| f())
+    if threads.is_none() {
+        return rayon::scope(|_| f());
     }
-    #[cfg(not(feature = "rayon"))]
-    {
-        let _ = threads;
-        f()
+    with_threads_here(threads, f)
+}
+
+/// As [`with_threads`], but for `None` runs `f` on the calling thread, which then injects
+/// its loops into the global pool: for callers that block on each other, such as the ranks
+/// of a [`crate::dist::LocalComm`], which must not wait for one another from inside the
+/// pool's workers.
+pub fn with_threads_here<R: Send, F: FnOnce() -> R + Send>(threads: Option<usize>, f: F) -> R {
+    #[cfg(feature = "rayon")]
+    if let Some(n) = threads {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(n.max(1))
+            .build()
+            .expect("thread pool");
+        return pool.install(f);
     }
+    let _ = threads;
+    f()
 }
 
 #[cfg(test)]

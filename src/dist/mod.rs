@@ -17,4 +17,4 @@ pub mod runner;
 pub use comm::{Comm, LocalComm};
 pub use decomp::{ghost_stats, Aabb, GhostStats, Rcb};
 pub use run::run_distributed;
-pub use runner::{DistOptions, DistSim, DistStats};
+pub use runner::{DistOptions, DistSim, DistStats, Snapshot};

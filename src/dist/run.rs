@@ -34,7 +34,8 @@ pub fn run_distributed(
     if let Some(s) = case.parallel.schedule {
         crate::exec::set_schedule(s);
     }
-    crate::exec::with_threads(opts.threads, || {
+    // the ranks block on each other: keep them off the pool's workers (LocalComm)
+    crate::exec::with_threads_here(opts.threads, || {
         match (case.dimension, case.precision.as_str()) {
             (1, "f32") => run_generic::<f32, 1>(case, file, opts, comm, progress),
             (1, _) => run_generic::<f64, 1>(case, file, opts, comm, progress),
@@ -71,6 +72,45 @@ struct Output {
 }
 
 impl Output {
+    /// The frame bookkeeping a checkpoint carries.
+    fn state(&self, next_frame: f64, last_frame_step: u64) -> crate::checkpoint::OutputState {
+        crate::checkpoint::OutputState {
+            frames: self.series.entries().to_vec(),
+            summary: self.summary.clone(),
+            next_frame,
+            last_frame_step,
+        }
+    }
+
+    /// Each rank's piece of the state that failed the checks, `frames/failed_rR.vtu`, and on
+    /// rank 0 `frames/failed.pvtu` (not in `series.pvd`); not collective.
+    fn write_failed<T: Real, const D: usize>(&self, d: &DistSim<'_, T, D>) -> Result<()> {
+        if !self.vtk {
+            return Ok(());
+        }
+        let comm = d.comm();
+        let f32s = T::NAME == "f32";
+        let fr = frame(&d.sim);
+        let piece = format!("failed_r{}.vtu", comm.rank());
+        io::write_vtu(
+            &self.dir.join("frames").join(&piece),
+            &fr.select(&d.owned),
+            f32s,
+        )
+        .map_err(out_err)?;
+        if comm.rank() == 0 {
+            let pieces: Vec<String> = (0..comm.size())
+                .map(|r| format!("failed_r{r}.vtu"))
+                .collect();
+            let xml = io::pvtu_xml(&fr, &pieces, f32s);
+            io::write_atomic(&self.dir.join("frames/failed.pvtu"), |w| {
+                w.write_all(xml.as_bytes())
+            })
+            .map_err(out_err)?;
+        }
+        Ok(())
+    }
+
     fn write_frame<T: Real, const D: usize>(&mut self, d: &DistSim<'_, T, D>) -> Result<()> {
         let comm = d.comm();
         let sum = d.summary();
@@ -300,42 +340,72 @@ fn run_generic<T: Real, const D: usize>(
     let total_steps = ((end / d.sim.dt.to_f64()).round() as u64).max(1);
     let max_steps = opts.max_steps.unwrap_or(u64::MAX);
     let ckpt = opts.out.as_ref().map(|o| o.join("checkpoint.ckpt"));
-    while d.sim.time + 0.5 * d.sim.dt.to_f64() < end && d.sim.step < max_steps {
-        d.step()?;
-        let mut sw = Stopwatch::start();
-        if d.sim.time + 0.5 * d.sim.dt.to_f64() >= next_frame {
-            if let Some(o) = out.as_mut() {
-                o.write_frame(&d)?;
-                last_frame_step = d.sim.step;
+    // the state of the last good frame, written as the checkpoint if a later step goes
+    // unstable (each rank keeps its own share; nothing is communicated until then)
+    let mut last_good = super::runner::Snapshot::default();
+    let mut last_good_state = None;
+    if let (Some(o), None) = (out.as_ref(), &opts.restart) {
+        d.snapshot(&mut last_good);
+        last_good_state = Some(o.state(next_frame, last_frame_step));
+    }
+    let result = (|| -> Result<()> {
+        while d.sim.time + 0.5 * d.sim.dt.to_f64() < end && d.sim.step < max_steps {
+            d.step()?;
+            let mut sw = Stopwatch::start();
+            if d.sim.time + 0.5 * d.sim.dt.to_f64() >= next_frame {
+                if let Some(o) = out.as_mut() {
+                    o.write_frame(&d)?;
+                    last_frame_step = d.sim.step;
+                }
+                while next_frame <= d.sim.time + 0.5 * d.sim.dt.to_f64() {
+                    next_frame += interval;
+                }
+                if let (Some(o), true) = (out.as_ref(), last_frame_step == d.sim.step) {
+                    d.snapshot(&mut last_good);
+                    last_good_state = Some(o.state(next_frame, last_frame_step));
+                }
             }
-            while next_frame <= d.sim.time + 0.5 * d.sim.dt.to_f64() {
-                next_frame += interval;
+            if opts
+                .checkpoint_every
+                .is_some_and(|k| k > 0 && d.sim.step % k == 0)
+            {
+                if let (Some(path), Some(o)) = (&ckpt, out.as_ref()) {
+                    let r = d.write_checkpoint(path, &o.state(next_frame, last_frame_step));
+                    collective(comm, r)?;
+                }
+            }
+            sw.lap(&mut d.sim.timings.solve_others);
+            if root {
+                progress(Progress {
+                    step: d.sim.step,
+                    total_steps,
+                    time: d.sim.time,
+                    end,
+                });
             }
         }
-        if opts
-            .checkpoint_every
-            .is_some_and(|k| k > 0 && d.sim.step % k == 0)
-        {
-            if let (Some(path), Some(o)) = (&ckpt, out.as_ref()) {
-                let st = crate::checkpoint::OutputState {
-                    frames: o.series.entries().to_vec(),
-                    summary: o.summary.clone(),
-                    next_frame,
-                    last_frame_step,
-                };
-                let r = d.write_checkpoint(path, &st);
-                collective(comm, r)?;
+        Ok(())
+    })();
+    if let Err(e) = result {
+        // an instability is found by a collective check, so every rank is here with it: the
+        // last good frame is on disk; add each rank's piece of the failed state, the
+        // checkpoint of the last good frame and the timings, and stop
+        if let (Some(o), Error::Unstable(_)) = (out.as_ref(), &e) {
+            let _ = o.write_failed(&d);
+            if let (Some(st), Some(path)) = (&last_good_state, &ckpt) {
+                if d.write_snapshot(&last_good, path, st).is_ok() && root {
+                    log::info!(
+                        "checkpoint of the last good frame written to {}",
+                        path.display()
+                    );
+                }
+            }
+            let rows = timings_rows(comm, &d.sim.timings, &d.stats, d.n_owned());
+            if root {
+                let _ = write_timings(&o.dir, &rows);
             }
         }
-        sw.lap(&mut d.sim.timings.solve_others);
-        if root {
-            progress(Progress {
-                step: d.sim.step,
-                total_steps,
-                time: d.sim.time,
-                end,
-            });
-        }
+        return Err(e);
     }
     if let Some(o) = out.as_mut() {
         if last_frame_step != d.sim.step {

@@ -105,6 +105,16 @@ pub struct DistSim<'c, T: Real, const D: usize> {
     pub stats: DistStats,
 }
 
+/// One rank's share of a run's state at one step, kept by [`DistSim::snapshot`]: its owned
+/// particles' records, (step, time, dt) and the global (plastic work, viscous work, broken
+/// bonds).
+#[derive(Clone, Debug, Default)]
+pub struct Snapshot {
+    records: Vec<u8>,
+    clock: (u64, f64, f64),
+    accumulators: (f64, f64, u64),
+}
+
 /// What every rank knows of every particle when it cuts the layers.
 struct Global {
     gas: Vec<bool>,
@@ -848,19 +858,43 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
         ))
     }
 
-    /// Writes a checkpoint of the whole run in the single-process format (rank 0 gathers the
-    /// states and writes; the others only send). It restarts on any number of ranks.
+    /// Writes a checkpoint of the whole run in the single-process format (collective: rank 0
+    /// gathers the states and writes; the others only send). It restarts on any number of
+    /// ranks.
     pub fn write_checkpoint(
         &self,
         path: &std::path::Path,
         st: &crate::checkpoint::OutputState,
     ) -> Result<()> {
-        let mut send = vec![Vec::new(); self.comm.size()];
+        let mut snap = Snapshot::default();
+        self.snapshot(&mut snap);
+        self.write_snapshot(&snap, path, st)
+    }
+
+    /// Keeps this rank's owned particle states and the run's clock and global accumulators
+    /// in `into` (its buffer reused), so that the checkpoint of this state can still be
+    /// written after a later step has gone unstable. Local: no communication.
+    pub fn snapshot(&self, into: &mut Snapshot) {
+        into.records.clear();
         for i in 0..self.owned.len() {
             if self.owned[i] {
-                write_record(&self.sim, &self.gidx, i, &mut send[0]);
+                write_record(&self.sim, &self.gidx, i, &mut into.records);
             }
         }
+        into.clock = (self.sim.step, self.sim.time, self.sim.dt.to_f64());
+        into.accumulators = (self.work, self.viscous, self.broken);
+    }
+
+    /// Writes the checkpoint of the state kept by [`DistSim::snapshot`] (collective; every
+    /// rank passes its own snapshot of the same step).
+    pub fn write_snapshot(
+        &self,
+        snap: &Snapshot,
+        path: &std::path::Path,
+        st: &crate::checkpoint::OutputState,
+    ) -> Result<()> {
+        let mut send = vec![Vec::new(); self.comm.size()];
+        send[0].extend_from_slice(&snap.records);
         let got = self.comm.alltoallv(send);
         if self.comm.rank() != 0 {
             return Ok(());
@@ -874,18 +908,18 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
                 self.n_global
             )));
         }
+        let (step, time, dt) = snap.clock;
         let mut full = build_from::<T, D>(
             &recs,
             &self.materials,
             &self.settings,
             self.globals,
             self.centroid0,
-            (self.sim.step, self.sim.time, self.sim.dt),
+            (step, time, T::lit(dt)),
         )?;
         if let Some(pd) = full.pd.as_mut() {
-            pd.work = self.work;
-            pd.viscous = self.viscous;
-            pd.broken = self.broken as usize;
+            (pd.work, pd.viscous) = (snap.accumulators.0, snap.accumulators.1);
+            pd.broken = snap.accumulators.2 as usize;
         }
         full.write_checkpoint(path, st)
     }

@@ -149,3 +149,72 @@ fn paper_coupling_with_gas_in_the_families_is_bitwise() {
         DistOptions::default(),
     );
 }
+
+/// A distributed run that goes unstable stops on every rank with the diagnostic and keeps
+/// the last good output, as a single-process run does: its frames, each rank's piece of the
+/// failed state with a `failed.pvtu`, and the checkpoint of the last good frame, from which
+/// a single-process restart runs on to the same diagnostic at the same step.
+#[test]
+fn unstable_distributed_run_keeps_the_last_good_frame_and_checkpoint() {
+    use pdsph::run::{run_case, RunOptions};
+    let sets = ["time.dt=2.3e-7", "time.end=2e-5", "output.interval=1e-6"];
+    let c = case("gas_ball_3d.toml", &sets);
+    let dir = crate::common::scratch("dist-cfl");
+    let opts = RunOptions {
+        out: Some(dir.clone()),
+        threads: Some(1),
+        ..Default::default()
+    };
+    let errs = LocalComm::run(2, |comm| {
+        pdsph::dist::run_distributed(&c, "gas_ball_3d.toml", &opts, comm, &mut |_| {})
+            .err()
+            .map(|e| (matches!(e, pdsph::Error::Unstable(_)), e.to_string()))
+    });
+    let step_of = |m: &str| {
+        let at = m.find("at step ").expect("the diagnostic names the step") + 8;
+        m[at..]
+            .split(|c: char| !c.is_ascii_digit())
+            .next()
+            .unwrap()
+            .to_string()
+    };
+    let mut step = None;
+    for e in &errs {
+        let (unstable, m) = e.as_ref().expect("every rank stops");
+        assert!(*unstable && m.contains("CFL violated at step"), "{m}");
+        step.get_or_insert(step_of(m));
+        assert_eq!(step.as_deref(), Some(step_of(m).as_str()), "{m}");
+    }
+    let frames = dir.join("frames");
+    for f in [
+        "frame_000000.pvtu",
+        "failed.pvtu",
+        "failed_r0.vtu",
+        "failed_r1.vtu",
+    ] {
+        assert!(frames.join(f).exists(), "{f}");
+    }
+    let failed: usize = ["failed_r0.vtu", "failed_r1.vtu"]
+        .iter()
+        .map(|f| pdsph::io::read_vtu(&frames.join(f)).unwrap().points.len())
+        .sum();
+    let n = Simulation::<f64, 3>::from_case(&c, "gas_ball_3d.toml")
+        .unwrap()
+        .len();
+    assert_eq!(failed, n, "the failed pieces hold every particle once");
+    let ck = dir.join("checkpoint.ckpt");
+    assert!(ck.exists(), "no checkpoint of the last good frame");
+    let again = run_case(
+        &c,
+        "gas_ball_3d.toml",
+        &RunOptions {
+            out: Some(dir.join("again")),
+            restart: Some(ck),
+            ..Default::default()
+        },
+        &mut |_| {},
+    );
+    let m = again.expect_err("the restart stops again").to_string();
+    assert!(m.contains("CFL violated at step"), "{m}");
+    assert_eq!(step.as_deref(), Some(step_of(&m).as_str()), "{m}");
+}

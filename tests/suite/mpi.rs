@@ -357,3 +357,47 @@ fn mpi_a_failing_rank_ends_the_job_with_its_name() {
         t0.elapsed()
     );
 }
+
+/// An MPI run that goes unstable ends with the diagnostic and a non-zero exit, and keeps the
+/// last good output: the failed state in pieces and the checkpoint of the last good frame.
+#[test]
+fn mpi_unstable_run_stops_with_the_diagnostic_and_keeps_the_last_good_checkpoint() {
+    if mpi_bin().is_none() {
+        return;
+    }
+    let dir = scratch("mpi_cfl");
+    let d = dir.display().to_string();
+    let o = mpirun(
+        2,
+        &[
+            "cases/gas_ball_3d.toml",
+            "--set",
+            "time.dt=2.3e-7",
+            "--set",
+            "time.end=2e-5",
+            "--set",
+            "output.interval=1e-6",
+            "--threads",
+            "1",
+            "--out",
+            &d,
+        ],
+        &[],
+        Duration::from_secs(120),
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "the run should stop");
+    assert!(err.contains("CFL violated at step"), "{err}");
+    assert!(
+        !err.contains("failed; aborting"),
+        "a clean stop, not an abort: {err}"
+    );
+    for f in [
+        "frames/failed.pvtu",
+        "frames/failed_r0.vtu",
+        "frames/failed_r1.vtu",
+        "checkpoint.ckpt",
+    ] {
+        assert!(dir.join(f).exists(), "{f}");
+    }
+}
