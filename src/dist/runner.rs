@@ -226,7 +226,7 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
         let delta = horizon_max(&full, &materials, paper);
         let g = global_of(&full, paper);
         let rcb = Rcb::build(&g.x, &g.weight, D, comm.size());
-        let reach = reach_of(&full.h, globals.hmin * settings.skin);
+        let reach = reach_of(full.h.iter().copied(), globals.hmin * settings.skin);
         let width = width_of(&opts, reach);
         let pl = plan::<D>(&g, &rcb, width, delta, opts.thin);
         let me = comm.rank();
@@ -449,13 +449,13 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
                 d_max = d_max.max(d2.sqrt());
             }
         }
-        let h_owned: Vec<T> = (0..self.owned.len())
+        let h = &self.sim.particles.h;
+        let h_owned = (0..self.owned.len())
             .filter(|&i| self.owned[i])
-            .map(|i| self.sim.particles.h[i])
-            .collect();
+            .map(|i| h[i]);
         let mut m = [
             d_max,
-            reach_of(&h_owned, self.globals.hmin * self.settings.skin),
+            reach_of(h_owned, self.globals.hmin * self.settings.skin),
         ];
         self.comm.allreduce_max(&mut m);
         // a dependency chain spans one (thin) or two (deep) reaches of the current positions;
@@ -643,7 +643,10 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
                 .filter(|&i| self.owned[i])
                 .map(|i| self.sim.particles.h[i])
                 .collect();
-            let mut r = [reach_of(&h_owned, self.globals.hmin * self.settings.skin)];
+            let mut r = [reach_of(
+                h_owned.iter().copied(),
+                self.globals.hmin * self.settings.skin,
+            )];
             self.comm.allreduce_max(&mut r);
             r[0]
         };
@@ -825,7 +828,10 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
         let delta = horizon_max(p, &materials, paper);
         let g = global_of(p, paper);
         let rcb = Rcb::build(&g.x, &g.weight, D, comm.size());
-        let width = width_of(&opts, reach_of(&p.h, globals.hmin * settings.skin));
+        let width = width_of(
+            &opts,
+            reach_of(p.h.iter().copied(), globals.hmin * settings.skin),
+        );
         let pl = plan::<D>(&g, &rcb, width, delta, opts.thin);
         let me = comm.rank();
         let ident: Vec<u32> = (0..n as u32).collect();
@@ -1154,8 +1160,8 @@ impl<T: Real, const D: usize> crate::sim::StepHook<T, D> for Exchanger<'_> {
 }
 
 /// The largest 2h over `h` plus the skin: the reach of a neighbour row.
-fn reach_of<T: Real>(h: &[T], skin: f64) -> f64 {
-    h.iter()
+fn reach_of<T: Real>(h: impl IntoIterator<Item = T>, skin: f64) -> f64 {
+    h.into_iter()
         .map(|h| crate::sph::kernel::SUPPORT * h.to_f64())
         .fold(0.0, f64::max)
         + skin
