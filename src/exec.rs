@@ -321,8 +321,9 @@ where
         return block(lo);
     }
     let mid = lo + (hi - lo) / 2;
+    // the same tree either way; below 8 blocks (2048 indices) a join costs more than it gives
     #[cfg(feature = "rayon")]
-    let (a, b) = if serial() {
+    let (a, b) = if serial() || hi - lo <= 8 {
         (
             reduce_blocks(lo, mid, block, op),
             reduce_blocks(mid, hi, block, op),
