@@ -348,6 +348,7 @@ fn run_generic<T: Real, const D: usize>(
         d.snapshot(&mut last_good);
         last_good_state = Some(o.state(next_frame, last_frame_step));
     }
+    let mut interrupted = false;
     let result = (|| -> Result<()> {
         while d.sim.time + 0.5 * d.sim.dt.to_f64() < end && d.sim.step < max_steps {
             d.step()?;
@@ -365,16 +366,35 @@ fn run_generic<T: Real, const D: usize>(
                     last_good_state = Some(o.state(next_frame, last_frame_step));
                 }
             }
-            if opts
+            // Ctrl-C (or SIGTERM) on any rank stops every rank after the same step
+            let stop = opts.stop.as_ref().is_some_and(|s| {
+                let mut seen = [f64::from(u8::from(
+                    s.load(std::sync::atomic::Ordering::Relaxed),
+                ))];
+                comm.allreduce_max(&mut seen);
+                seen[0] > 0.0
+            });
+            let due = opts
                 .checkpoint_every
-                .is_some_and(|k| k > 0 && d.sim.step % k == 0)
-            {
+                .is_some_and(|k| k > 0 && d.sim.step % k == 0);
+            if due || stop {
                 if let (Some(path), Some(o)) = (&ckpt, out.as_ref()) {
                     let r = d.write_checkpoint(path, &o.state(next_frame, last_frame_step));
                     collective(comm, r)?;
                 }
             }
             sw.lap(&mut d.sim.timings.solve_others);
+            if stop {
+                interrupted = true;
+                if root {
+                    log::info!(
+                        "interrupted at step {} (t = {:.6e} s): checkpoint written",
+                        d.sim.step,
+                        d.sim.time
+                    );
+                }
+                break;
+            }
             if root {
                 progress(Progress {
                     step: d.sim.step,
@@ -408,7 +428,7 @@ fn run_generic<T: Real, const D: usize>(
         return Err(e);
     }
     if let Some(o) = out.as_mut() {
-        if last_frame_step != d.sim.step {
+        if last_frame_step != d.sim.step && !interrupted {
             o.write_frame(&d)?;
         }
     }
@@ -451,7 +471,7 @@ fn run_generic<T: Real, const D: usize>(
         frames: out.as_ref().map_or(0, |o| o.frames),
         out: opts.out.clone(),
         threads: crate::exec::num_threads(),
-        interrupted: false,
+        interrupted,
         neighbours: crate::sim::NeighbourStats {
             evaluations: nb[0] as u64,
             entries: nb[1] as u64,

@@ -218,3 +218,64 @@ fn unstable_distributed_run_keeps_the_last_good_frame_and_checkpoint() {
     assert!(m.contains("CFL violated at step"), "{m}");
     assert_eq!(step.as_deref(), Some(step_of(&m).as_str()), "{m}");
 }
+
+/// Ctrl-C (the run's stop flag) seen on one rank stops every rank after the same step with
+/// the checkpoint written; a single-process restart from it ends bitwise where the
+/// uninterrupted run ends.
+#[test]
+fn interrupted_distributed_run_checkpoints_and_the_restart_finishes_identically() {
+    use pdsph::run::{run_case, RunOptions};
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+    let name = "buried_charge_2d.toml";
+    let c = case(name, &[]);
+    let dir = crate::common::scratch("dist-stop");
+    let whole = RunOptions {
+        final_csv: Some(dir.join("whole.csv")),
+        threads: Some(1),
+        max_steps: Some(40),
+        ..Default::default()
+    };
+    run_case(&c, name, &whole, &mut |_| {}).unwrap();
+    let reports = LocalComm::run(2, |comm| {
+        // each rank has its own flag, and rank 0 alone sees the signal, after step 15
+        // (progress is reported after the step's checks), so every rank stops after step 16
+        let stop = Arc::new(AtomicBool::new(false));
+        let opts = RunOptions {
+            out: Some(dir.join("stopped")),
+            threads: Some(1),
+            max_steps: Some(40),
+            stop: Some(stop.clone()),
+            ..Default::default()
+        };
+        let mut progress = |p: pdsph::run::Progress| {
+            if p.step == 15 {
+                stop.store(true, Ordering::Relaxed);
+            }
+        };
+        let r = pdsph::dist::run_distributed(&c, name, &opts, comm, &mut progress).unwrap();
+        (r.interrupted, r.steps)
+    });
+    assert_eq!(
+        reports,
+        vec![(true, 16), (true, 16)],
+        "every rank stops after step 16"
+    );
+    let ck = dir.join("stopped/checkpoint.ckpt");
+    assert!(ck.exists());
+    let again = RunOptions {
+        out: Some(dir.join("again")),
+        final_csv: Some(dir.join("again.csv")),
+        threads: Some(1),
+        max_steps: Some(40),
+        restart: Some(ck),
+        ..Default::default()
+    };
+    let r = run_case(&c, name, &again, &mut |_| {}).unwrap();
+    assert_eq!(r.steps, 40);
+    assert!(
+        std::fs::read(dir.join("whole.csv")).unwrap()
+            == std::fs::read(dir.join("again.csv")).unwrap(),
+        "the restarted run ends where the uninterrupted one does"
+    );
+}

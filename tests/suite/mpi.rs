@@ -401,3 +401,91 @@ fn mpi_unstable_run_stops_with_the_diagnostic_and_keeps_the_last_good_checkpoint
         assert!(dir.join(f).exists(), "{f}");
     }
 }
+
+/// Ctrl-C on `mpirun` (which passes the job a SIGTERM): every rank stops after the same
+/// step, rank 0 writes the checkpoint and says where to continue, and the single-process
+/// build continues it bitwise to where an uninterrupted run gets.
+#[test]
+fn mpi_ctrl_c_checkpoints_and_the_restart_continues_bitwise() {
+    let Some(b) = mpi_bin() else {
+        return;
+    };
+    let dir = scratch("mpi_ctrl_c");
+    let case = "cases/buried_charge_2d.toml";
+    let out = dir.join("run");
+    let mut child = Command::new("mpirun")
+        .args([
+            "--allow-run-as-root",
+            "--oversubscribe",
+            "--bind-to",
+            "none",
+            "-np",
+            "2",
+        ])
+        .arg(&b)
+        .args(["run", case, "--threads", "1", "--out"])
+        .arg(&out)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("mpirun starts");
+    // once the run is stepping (its first frame is written), interrupt the launcher
+    let t0 = Instant::now();
+    while !out.join("summary.csv").exists() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(120),
+            "the run did not start"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    let k = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(k.success());
+    let t1 = Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        assert!(
+            t1.elapsed() < Duration::from_secs(60),
+            "the job did not stop"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let o = child.wait_with_output().unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    let at = text.find("interrupted at step ").unwrap_or_else(|| {
+        panic!(
+            "no interruption reported:\n{text}\n{}",
+            String::from_utf8_lossy(&o.stderr)
+        )
+    }) + 20;
+    let step: u64 = text[at..]
+        .split(|c: char| !c.is_ascii_digit())
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(step < 2000, "stopped before the end: step {step}");
+    let ck = out.join("checkpoint.ckpt");
+    assert!(ck.exists(), "no checkpoint");
+    let to = (step + 20).to_string();
+    let want = serial_csv(case, &[], &to, &dir);
+    let csv = dir.join("continued.csv");
+    let c = Command::new(bin())
+        .args(["run", case, "--threads", "1", "--steps", &to, "--restart"])
+        .arg(&ck)
+        .arg("--out")
+        .arg(dir.join("continued"))
+        .arg("--final-csv")
+        .arg(&csv)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    assert!(c.status.success(), "{}", String::from_utf8_lossy(&c.stderr));
+    assert!(
+        std::fs::read(&csv).unwrap() == want,
+        "the continued run differs from the uninterrupted one"
+    );
+}
