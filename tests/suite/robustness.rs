@@ -115,10 +115,22 @@ fn truncated_foreign_and_mismatched_checkpoints_are_refused() {
 
 #[test]
 fn ctrl_c_checkpoints_and_the_restart_finishes_identically() {
-    let dir = scratch("sigint");
+    signal_checkpoints_and_the_restart_finishes_identically("INT");
+}
+
+/// A batch scheduler's time limit (SIGTERM) is handled as Ctrl-C is.
+#[test]
+fn sigterm_checkpoints_and_the_restart_finishes_identically() {
+    signal_checkpoints_and_the_restart_finishes_identically("TERM");
+}
+
+fn signal_checkpoints_and_the_restart_finishes_identically(signal: &str) {
+    let dir = scratch(&format!("sig{signal}"));
     let out = dir.join("run");
     let full = dir.join("full");
-    let base = ["cases/buried_charge_2d.toml", "--set", "time.end=1e-5"];
+    // 1000 steps: the signal, sent once the run is stepping (its first frame written),
+    // arrives long before the end on any machine this runs on
+    let base = ["cases/buried_charge_2d.toml", "--steps", "1000"];
     let (full_csv, part_csv) = (dir.join("full.csv"), dir.join("part.csv"));
     let o = run_cli(
         &cat(&base, &["--final-csv", full_csv.to_str().unwrap()]),
@@ -126,15 +138,20 @@ fn ctrl_c_checkpoints_and_the_restart_finishes_identically() {
     );
     assert!(o.status.success());
     let child = spawn_cli(&base, &out, true);
-    std::thread::sleep(std::time::Duration::from_millis(800));
+    let t0 = std::time::Instant::now();
+    while !out.join("summary.csv").exists() {
+        assert!(t0.elapsed().as_secs() < 120, "the run did not start");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(100));
     let _ = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
+        .args([&format!("-{signal}"), &child.id().to_string()])
         .status();
     let o = child.wait_with_output().unwrap();
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(
         o.status.success(),
-        "exit after SIGINT: {:?} {}",
+        "exit after SIG{signal}: {:?} {}",
         o.status,
         String::from_utf8_lossy(&o.stderr)
     );
@@ -157,7 +174,7 @@ fn ctrl_c_checkpoints_and_the_restart_finishes_identically() {
         assert!(std::fs::read(&full_csv).unwrap() == std::fs::read(&part_csv).unwrap());
     } else {
         // the run finished before the signal arrived: nothing to check but a clean exit
-        eprintln!("run finished before SIGINT: {stdout}");
+        eprintln!("run finished before SIG{signal}: {stdout}");
     }
 }
 
