@@ -65,3 +65,15 @@ fn cli(args: &[&str], out: &Path) -> std::process::Command {
 pub fn assert_ok(o: &std::process::Output) {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
+
+/// The gas ball run with a dt inside its initial CFL limit, which the expanding gas
+/// violates later (the instability tests), as `pdsph run` arguments.
+pub const CFL_VIOLATING_RUN: [&str; 7] = [
+    "cases/gas_ball_3d.toml",
+    "--set",
+    "time.dt=2.3e-7",
+    "--set",
+    "time.end=2e-5",
+    "--set",
+    "output.interval=1e-6",
+];

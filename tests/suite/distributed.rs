@@ -157,7 +157,12 @@ fn paper_coupling_with_gas_in_the_families_is_bitwise() {
 #[test]
 fn unstable_distributed_run_keeps_the_last_good_frame_and_checkpoint() {
     use pdsph::run::{run_case, RunOptions};
-    let sets = ["time.dt=2.3e-7", "time.end=2e-5", "output.interval=1e-6"];
+    // the --set values of the single-process instability test
+    let sets: Vec<&str> = crate::common::CFL_VIOLATING_RUN[2..]
+        .iter()
+        .step_by(2)
+        .copied()
+        .collect();
     let c = case("gas_ball_3d.toml", &sets);
     let dir = crate::common::scratch("dist-cfl");
     let opts = RunOptions {

@@ -370,18 +370,10 @@ fn mpi_unstable_run_stops_with_the_diagnostic_and_keeps_the_last_good_checkpoint
     let o = mpirun(
         2,
         &[
-            "cases/gas_ball_3d.toml",
-            "--set",
-            "time.dt=2.3e-7",
-            "--set",
-            "time.end=2e-5",
-            "--set",
-            "output.interval=1e-6",
-            "--threads",
-            "1",
-            "--out",
-            &d,
-        ],
+            &crate::common::CFL_VIOLATING_RUN[..],
+            &["--threads", "1", "--out", &d],
+        ]
+        .concat(),
         &[],
         Duration::from_secs(120),
     );

@@ -260,19 +260,7 @@ fn negative_density_is_diagnosed() {
 #[test]
 fn cfl_violation_stops_with_a_diagnostic_and_keeps_the_last_good_frame() {
     let dir = scratch("cfl-run");
-    // 2.3e-7 s is inside the initial CFL limit, but the expanding gas violates it later
-    let o = run_cli(
-        &[
-            "cases/gas_ball_3d.toml",
-            "--set",
-            "time.dt=2.3e-7",
-            "--set",
-            "time.end=2e-5",
-            "--set",
-            "output.interval=1e-6",
-        ],
-        &dir,
-    );
+    let o = run_cli(&CFL_VIOLATING_RUN, &dir);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success(), "the run should stop");
     assert!(
@@ -287,17 +275,7 @@ fn cfl_violation_stops_with_a_diagnostic_and_keeps_the_last_good_frame() {
     let ck = dir.join("checkpoint.ckpt");
     assert!(ck.exists(), "no checkpoint of the last good frame");
     let again = run_cli(
-        &[
-            "cases/gas_ball_3d.toml",
-            "--set",
-            "time.dt=2.3e-7",
-            "--set",
-            "time.end=2e-5",
-            "--set",
-            "output.interval=1e-6",
-            "--restart",
-            ck.to_str().unwrap(),
-        ],
+        &cat(&CFL_VIOLATING_RUN, &["--restart", ck.to_str().unwrap()]),
         &dir.join("again"),
     );
     let err2 = String::from_utf8_lossy(&again.stderr);
