@@ -321,25 +321,15 @@ where
         return block(lo);
     }
     let mid = lo + (hi - lo) / 2;
+    let left = || reduce_blocks(lo, mid, block, op);
+    let right = || reduce_blocks(mid, hi, block, op);
     // the same tree either way; below 8 blocks (2048 indices) a join costs more than it gives
     #[cfg(feature = "rayon")]
-    let (a, b) = if serial() || hi - lo <= 8 {
-        (
-            reduce_blocks(lo, mid, block, op),
-            reduce_blocks(mid, hi, block, op),
-        )
-    } else {
-        rayon::join(
-            || reduce_blocks(lo, mid, block, op),
-            || reduce_blocks(mid, hi, block, op),
-        )
-    };
-    #[cfg(not(feature = "rayon"))]
-    let (a, b) = (
-        reduce_blocks(lo, mid, block, op),
-        reduce_blocks(mid, hi, block, op),
-    );
-    op(a, b)
+    if !serial() && hi - lo > 8 {
+        let (a, b) = rayon::join(left, right);
+        return op(a, b);
+    }
+    op(left(), right())
 }
 
 /// Deterministic parallel sum of `f(i)` for `i in 0..n` (see [`reduce_ordered`]).
@@ -428,6 +418,34 @@ mod tests {
         assert!(
             tiny() > 0.0,
             "the caller's mode is restored after the loops"
+        );
+    }
+
+    /// The reduction combines neighbouring ranges only, left before right, whatever the
+    /// thread count: an operation that checks adjacency (and so is not commutative) sees
+    /// every index once, in order, for n around and across block and join boundaries.
+    #[test]
+    fn reductions_combine_neighbours_in_order_for_any_thread_count() {
+        // (non-empty, first, last, every combination was of adjacent ranges)
+        type Run = (bool, usize, usize, bool);
+        let op = |a: Run, b: Run| -> Run {
+            match (a.0, b.0) {
+                (false, _) => b,
+                (_, false) => a,
+                _ => (true, a.1, b.2, a.3 && b.3 && a.2 + 1 == b.1),
+            }
+        };
+        for n in [1, 255, 256, 257, 2048, 2049, 9 * 256 + 3, 100_000] {
+            for threads in [1, 2, 3] {
+                let r = with_threads(Some(threads), || {
+                    reduce_ordered(n, (false, 0, 0, true), |i| (true, i, i, true), op)
+                });
+                assert_eq!(r, (true, 0, n - 1, true), "n = {n}, {threads} threads");
+            }
+        }
+        assert_eq!(
+            reduce_ordered(0, (false, 7, 7, true), |i| (true, i, i, true), op),
+            (false, 7, 7, true)
         );
     }
 }
