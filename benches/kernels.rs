@@ -42,9 +42,13 @@ fn tnt<T: Real>(steps: usize) -> Simulation<T, 3> {
         format!("precision=\"{}\"", T::NAME),
         "output.vtk=false".to_string(),
     ];
-    let case =
-        Case::from_str_with("tnt_cube.toml", pdsph::DEFAULT_CASE_TEXT, &overrides).expect("case");
-    let mut sim = Simulation::<T, 3>::from_case(&case, "tnt_cube.toml").expect("sim");
+    let case = Case::from_str_with(
+        "tnt_cube_uniform.toml",
+        pdsph::UNIFORM_CASE_TEXT,
+        &overrides,
+    )
+    .expect("case");
+    let mut sim = Simulation::<T, 3>::from_case(&case, "tnt_cube_uniform.toml").expect("sim");
     for _ in 0..steps {
         sim.step().expect("step");
     }

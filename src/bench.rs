@@ -18,25 +18,55 @@ pub struct ScalingRun {
     pub timings: Timings,
 }
 
-/// Runs the TNT cube (the built-in case) for `steps` steps with charges of 343, 1331 and 3375 (`--set charge=N`)
-/// particles at each thread count, without output.
+/// Which TNT cube a scaling study runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TntLattice {
+    /// The paper's graded mesh (`cases/tnt_cube.toml`, the built-in case): 4, 6 and 8 mm
+    /// charges.
+    Graded,
+    /// The uniform 1 mm lattice (`cases/tnt_cube_uniform.toml`): 7, 11 and 15 mm charges.
+    Uniform,
+}
+
+impl TntLattice {
+    /// The case file's name and text.
+    pub fn case(self) -> (&'static str, &'static str) {
+        match self {
+            TntLattice::Graded => ("tnt_cube.toml (built-in)", crate::DEFAULT_CASE_TEXT),
+            TntLattice::Uniform => ("tnt_cube_uniform.toml (built-in)", crate::UNIFORM_CASE_TEXT),
+        }
+    }
+}
+
+/// Runs the built-in TNT cube (the paper's graded mesh) for `steps` steps with charges of
+/// 343, 1331 and 3375 particles (`--set charge=N`) at each thread count, without output.
 pub fn tnt_cube_scaling(
+    threads: &[usize],
+    steps: u64,
+    each: impl FnMut(&ScalingRun),
+) -> Result<Vec<ScalingRun>> {
+    tnt_cube_scaling_on(TntLattice::Graded, threads, steps, each)
+}
+
+/// [`tnt_cube_scaling`] on either lattice.
+pub fn tnt_cube_scaling_on(
+    lattice: TntLattice,
     threads: &[usize],
     steps: u64,
     mut each: impl FnMut(&ScalingRun),
 ) -> Result<Vec<ScalingRun>> {
+    let (file, text) = lattice.case();
     let mut runs = Vec::new();
     for charge in [343usize, 1331, 3375] {
         let sets = vec![format!("charge={charge}"), "output.vtk=false".to_string()];
-        let case =
-            Case::from_str_with("tnt_cube.toml (built-in)", crate::DEFAULT_CASE_TEXT, &sets)?;
+        let case = Case::from_str_with(file, text, &sets)?;
         for &t in threads {
             let opts = RunOptions {
                 threads: Some(t),
                 max_steps: Some(steps),
                 ..RunOptions::default()
             };
-            let rep = run_case(&case, "tnt_cube.toml (built-in)", &opts, &mut |_| {})?;
+            let rep = run_case(&case, file, &opts, &mut |_| {})?;
             let r = ScalingRun {
                 charge,
                 threads: t,

@@ -53,7 +53,7 @@ pub struct Case {
     /// Short names for keys a case is meant to be swept over: `charge = "region.1.particles"`
     /// lets `--set charge=1331` stand for `--set region.1.particles=1331`.
     #[serde(default)]
-    pub aliases: std::collections::BTreeMap<String, String>,
+    pub aliases: std::collections::BTreeMap<String, Alias>,
     /// The directory relative mesh paths (`region.file`) resolve against: the case file's
     /// directory when read by [`Case::load`], else `None` (the working directory).
     #[serde(skip)]
@@ -66,6 +66,31 @@ fn default_precision() -> String {
 
 fn default_coupling() -> String {
     "pair".into()
+}
+
+/// One entry of `[aliases]`: a short name for one key, or named choices each setting
+/// several keys (`[aliases.charge.343]` with `"region.1.min" = [...]`, …), so that
+/// `--set charge=343` sets them all.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(untagged)]
+pub enum Alias {
+    /// `name = "dotted.key"`: `--set name=v` is `--set dotted.key=v`.
+    Key(String),
+    /// `[aliases.name.CHOICE]` tables of `"dotted.key" = value`: `--set name=CHOICE` applies
+    /// each of them.
+    Choices(std::collections::BTreeMap<String, toml::Table>),
+}
+
+impl std::fmt::Display for Alias {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Alias::Key(k) => write!(f, "{k:?}"),
+            Alias::Choices(c) => {
+                let names: Vec<&str> = c.keys().map(|s| s.as_str()).collect();
+                write!(f, "choices {}", names.join(", "))
+            }
+        }
+    }
 }
 
 /// `[time]`.
@@ -380,6 +405,10 @@ pub struct RegionSpec {
     /// `"nodes"` (default) or `"cells"`.
     #[serde(default)]
     pub lattice: Option<Lattice>,
+    /// Box only, instead of `spacing`: a graded node lattice, fine in a core and coarser
+    /// outside (`crate::grading`).
+    #[serde(default)]
+    pub grading: Option<crate::grading::GradingSpec>,
     /// `"fill"` (default): remove earlier particles inside the shape and fill it;
     /// `"modify"`: change the initial fields of the particles already inside.
     #[serde(default)]
@@ -581,11 +610,15 @@ impl Case {
             "region",
         ];
         for (short, full) in &self.aliases {
-            if short.contains('.') || TOP.contains(&short.as_str()) || full.is_empty() {
+            let empty = match full {
+                Alias::Key(k) => k.is_empty(),
+                Alias::Choices(c) => c.is_empty() || c.values().any(|t| t.is_empty()),
+            };
+            if short.contains('.') || TOP.contains(&short.as_str()) || empty {
                 return bad(
                     &format!("aliases.{short}"),
-                    &format!("{full:?}"),
-                    "an alias is a plain name (no dots, not a top-level key) for a non-empty dotted key",
+                    full,
+                    "an alias is a plain name (no dots, not a top-level key) for a non-empty dotted key or for non-empty tables of choices",
                 );
             }
         }
@@ -801,7 +834,39 @@ impl Case {
         } else {
             Some(self.region_shape(file, r)?)
         };
-        if let (Some(shape), "fill") = (shape, mode) {
+        if let Some(g) = &reg.grading {
+            let Some(Shape::Box { min, max }) = &shape else {
+                return bad("grading", &"(given)", "applies to shape = \"box\" only");
+            };
+            if mode != "fill" {
+                return bad("grading", &"(given)", "applies to mode = \"fill\" only");
+            }
+            for (k, given) in [
+                ("spacing", reg.spacing.is_some()),
+                ("lattice", reg.lattice.is_some()),
+                ("count", reg.count.is_some()),
+                ("particles", reg.particles.is_some()),
+            ] {
+                if given {
+                    return bad(k, &"(given)", "cannot be given together with grading");
+                }
+            }
+            let outer = g.validate(min, max).map_err(|(k, v, e)| {
+                Error::invalid(file, format!("region[{r}].grading.{k}"), v, e)
+            })?;
+            let est: f64 = g
+                .axes(min, max, outer)
+                .iter()
+                .map(|a| a.len() as f64)
+                .product();
+            if est > 2e8 {
+                return bad(
+                    "grading",
+                    &"(given)",
+                    &format!("would generate {est:.3e} particles; the limit is 2·10⁸"),
+                );
+            }
+        } else if let (Some(shape), "fill") = (shape, mode) {
             let Some(dx) = reg.spacing else {
                 return bad("spacing", &"(missing)", "is required for mode = \"fill\"");
             };
@@ -895,6 +960,7 @@ impl Case {
             ("axis", reg.axis.is_some()),
             ("spacing", reg.spacing.is_some()),
             ("lattice", reg.lattice.is_some()),
+            ("grading", reg.grading.is_some()),
             ("total_energy", reg.total_energy.is_some()),
         ] {
             if given {
@@ -1070,9 +1136,28 @@ pub fn apply_override(tree: &mut toml::Value, set: &str) -> std::result::Result<
         Ok(mut t) => t.remove("v").unwrap(),
         Err(_) => toml::Value::String(value.to_string()),
     };
-    // a short name declared in the case's [aliases] table stands for its full key
+    // a short name declared in the case's [aliases] table stands for its full key, or for
+    // the keys of one of its choices
     let aliased = match tree.get("aliases").and_then(|a| a.get(key)) {
         Some(toml::Value::String(full)) if tree.get(key).is_none() => Some(full.clone()),
+        Some(toml::Value::Table(choices)) if tree.get(key).is_none() => {
+            let choice = match &parsed {
+                toml::Value::String(s) => s.clone(),
+                other => other.to_string(),
+            };
+            let Some(toml::Value::Table(sets)) = choices.get(&choice) else {
+                let names: Vec<&str> = choices.keys().map(|s| s.as_str()).collect();
+                return Err(format!(
+                    "--set {key}={value}: {value:?} is not one of this case's choices for {key}: {}",
+                    names.join(", ")
+                ));
+            };
+            let sets: Vec<String> = sets.iter().map(|(k, v)| format!("{k}={v}")).collect();
+            for s in sets {
+                apply_override(tree, &s).map_err(|e| format!("--set {key}={value}: {e}"))?;
+            }
+            return Ok(());
+        }
         _ => None,
     };
     let key = aliased.as_deref().unwrap_or(key);

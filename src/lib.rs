@@ -20,6 +20,7 @@ pub mod error;
 pub mod exact;
 pub mod exec;
 pub mod geometry;
+pub mod grading;
 pub mod io;
 pub mod linalg;
 pub mod material;
@@ -47,5 +48,8 @@ pub use sim::{Simulation, Summary};
 /// The case `pdsph run` runs without an argument (the README's main command).
 pub const DEFAULT_CASE: &str = "cases/tnt_cube.toml";
 
-/// The text of the built-in default case (the paper's TNT cube).
+/// The text of the built-in default case (the paper's TNT cube on its graded mesh).
 pub const DEFAULT_CASE_TEXT: &str = include_str!("../cases/tnt_cube.toml");
+
+/// The text of the TNT cube on a uniform 1 mm lattice (`cases/tnt_cube_uniform.toml`).
+pub const UNIFORM_CASE_TEXT: &str = include_str!("../cases/tnt_cube_uniform.toml");

@@ -349,6 +349,8 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                         "contains no particle of the earlier regions (mode = \"modify\")",
                     ));
                 }
+                let old_material: Vec<u16> = p.material.clone();
+                let changes_material = |i: usize| old_material[i] != mi as u16;
                 for i in 0..p.len() {
                     if !inside[i] {
                         continue;
@@ -362,12 +364,17 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                         p.rho0[i] = T::lit(d);
                         p.rho[i] = T::lit(d);
                         p.mass[i] = T::lit(d) * p.volume0[i];
+                    } else if changes_material(i) {
+                        // a particle turned into another material takes its density
+                        p.rho0[i] = T::lit(rho0);
+                        p.rho[i] = T::lit(rho0);
+                        p.mass[i] = T::lit(rho0) * p.volume0[i];
                     }
                     if let Some(et) = reg.total_energy {
                         p.e[i] = T::lit(et / mass_in);
                     } else if let Some(e) = energy_of(reg.energy, reg.pressure) {
                         p.e[i] = T::lit(e);
-                    } else if reg.density.is_some() || p.kind[i] != kind {
+                    } else if reg.density.is_some() || changes_material(i) {
                         p.e[i] = T::lit(e0);
                     }
                 }
@@ -376,6 +383,22 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             // fill: carve out the earlier particles inside the shape, then add the lattice
             let keep: Vec<bool> = inside.iter().map(|&b| !b).collect();
             p.retain(&keep);
+            if let (Some(g), crate::geometry::Shape::Box { min, max }) = (&reg.grading, &shape) {
+                let outer = g.validate(min, max).expect("validated");
+                for n in crate::grading::graded_nodes::<T, D>(&g.axes(min, max, outer)) {
+                    p.push(
+                        kind,
+                        mi as u16,
+                        n.x0,
+                        n.volume,
+                        T::lit(rho0),
+                        n.spacing,
+                        velocity_at(&n.x0),
+                        T::lit(e0),
+                    );
+                }
+                continue;
+            }
             let dx = reg.spacing.expect("validated");
             let lattice = reg.lattice.unwrap_or(Lattice::Nodes);
             let vol = T::lit(dx.powi(D as i32));

@@ -79,7 +79,13 @@ fn steps_allocate_nothing() {
     let mut runs = vec![];
     for threads in [1, 2] {
         runs.push(steps::<2>("buried_charge_2d.toml", &[], threads, 20, 60));
-        runs.push(steps::<3>("tnt_cube.toml", &["charge=343"], threads, 5, 10));
+        runs.push(steps::<3>(
+            "tnt_cube_uniform.toml",
+            &["charge=343"],
+            threads,
+            5,
+            10,
+        ));
     }
     pdsph::exec::set_serial(true);
     runs.push(steps::<2>("buried_charge_2d.toml", &[], 1, 20, 60));

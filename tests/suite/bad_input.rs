@@ -158,14 +158,36 @@ fn wrong_vector_length_is_reported() {
 
 #[test]
 fn charge_alias_selects_the_tnt_charge_and_a_non_cube_count_is_rejected() {
-    // `--set charge=N` is the tnt_cube's alias for region.1.particles (cases/tnt_cube.toml)
+    // `--set charge=N` is the uniform cube's alias for region.1.particles
+    let c = pdsph::Case::from_str_with(
+        "tnt_cube_uniform.toml",
+        pdsph::UNIFORM_CASE_TEXT,
+        &["charge=1331".to_string()],
+    )
+    .unwrap();
+    assert_eq!(c.regions[1].particles, Some(1331));
+    // and the graded cube's choice of count and side together
     let c = pdsph::Case::from_str_with(
         "tnt_cube.toml",
         pdsph::DEFAULT_CASE_TEXT,
         &["charge=1331".to_string()],
     )
     .unwrap();
-    assert_eq!(c.regions[1].particles, Some(1331));
+    let g = c.regions[0].grading.as_ref().unwrap();
+    assert_eq!((g.core_nodes, g.outer_intervals), (11, Some(10)));
+    assert_eq!(g.core_min, vec![-0.003; 3]);
+    assert_eq!(c.regions[1].max, Some(vec![0.003; 3]));
+    let err = pdsph::Case::from_str_with(
+        "tnt_cube.toml",
+        pdsph::DEFAULT_CASE_TEXT,
+        &["charge=1000".to_string()],
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        err.contains("charge") && err.contains("1331, 3375, 343"),
+        "{err}"
+    );
     let text = format!(
         "{GOOD}[[region]]\nmaterial = \"gas\"\nshape = \"box\"\nparticles = 50\nspacing = 0.01\ncenter = [0.05, 0.05]\n"
     );

@@ -7,7 +7,7 @@ use pdsph::{Kind, Simulation};
 fn tnt_cube_three_charges_run_100_steps_with_finite_fields() {
     for n_gas in [343, 1331, 3375] {
         let c = format!("charge={n_gas}");
-        let mut sim = sim::<3>("tnt_cube.toml", &[&c]);
+        let mut sim = sim::<3>("tnt_cube_uniform.toml", &[&c]);
         assert_eq!(sim.len(), 29_791);
         assert_eq!(sim.particles.count(Kind::Gas), n_gas);
         let bonds = sim.pd.as_ref().unwrap().families.n_bonds();
@@ -45,7 +45,7 @@ fn small_block(offset: f64) {
         format!("region.1.center=[{offset},0.0,0.0]"),
     ];
     let sets: Vec<&str> = sets.iter().map(|s| s.as_str()).collect();
-    let mut sim: Simulation<f64, 3> = sim("tnt_cube.toml", &sets);
+    let mut sim: Simulation<f64, 3> = sim("tnt_cube_uniform.toml", &sets);
     assert_eq!(sim.particles.count(Kind::Gas), 27);
     let s0 = sim.summary();
     let e0 = s0.kinetic + s0.internal + s0.stored + s0.dissipated;
@@ -81,8 +81,8 @@ fn small_block(offset: f64) {
 #[test]
 fn tnt_cube_runs_in_f32() {
     let mut sim: Simulation<f32, 3> = {
-        let c = case("tnt_cube.toml", &["precision=\"f32\""]);
-        Simulation::from_case(&c, "tnt_cube.toml").unwrap()
+        let c = case("tnt_cube_uniform.toml", &["precision=\"f32\""]);
+        Simulation::from_case(&c, "tnt_cube_uniform.toml").unwrap()
     };
     for _ in 0..100 {
         sim.step().unwrap();

@@ -137,7 +137,12 @@ fn gas_migrates_between_ranks_and_stays_bitwise() {
 
 #[test]
 fn coupled_tnt_cube_is_bitwise_on_2_and_3_ranks() {
-    check::<3>("tnt_cube.toml", &["charge=343"], 6, DistOptions::default());
+    check::<3>(
+        "tnt_cube_uniform.toml",
+        &["charge=343"],
+        6,
+        DistOptions::default(),
+    );
 }
 
 #[test]

@@ -216,7 +216,12 @@ fn mpi_coupled_tnt_cube_is_bitwise() {
     if mpi_bin().is_none() {
         return;
     }
-    bitwise("cases/tnt_cube.toml", &["output.vtk=false"], "8", "mpi_tnt");
+    bitwise(
+        "cases/tnt_cube_uniform.toml",
+        &["output.vtk=false"],
+        "8",
+        "mpi_tnt",
+    );
 }
 
 #[test]

@@ -350,7 +350,7 @@ fn colliding_blocks_lose_energy_to_viscosity_and_never_gain() {
 }
 
 /// Compaction: the 3 GPa TNT gas (27 particles, ±1 mm) in an 11³ sand block (±5 mm) of
-/// `cases/tnt_cube.toml`, 15 µs (300 steps). With the default compaction (K_t = K₀ J⁻⁴) J > 0
+/// `cases/tnt_cube_uniform.toml`, 15 µs (300 steps). With the default compaction (K_t = K₀ J⁻⁴) J > 0
 /// at every soil particle after every step (measured min J reported); without it J falls
 /// further (or the run fails).
 #[test]
@@ -362,7 +362,7 @@ fn soil_under_tnt_gas_keeps_positive_jacobian() {
             "charge=27",
         ];
         sets.extend(extra);
-        let mut sim = sim::<3>("tnt_cube.toml", &sets);
+        let mut sim = sim::<3>("tnt_cube_uniform.toml", &sets);
         assert_eq!(sim.particles.count(Kind::Gas), 27);
         let mut min_j = f64::INFINITY;
         let ok = sim
