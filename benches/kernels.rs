@@ -116,8 +116,8 @@ fn sph_rates<T: Real>(bencher: Bencher, level: &str) {
 }
 
 /// SPH rates per neighbour entry on the 3D gas cube (`cases/gas_ball_3d.toml`, 1331 gas
-/// particles, after 20 steps), at each SIMD level the CPU has: the issue's "ns per
-/// neighbour-step" case.
+/// particles, after 20 steps), at each SIMD level the CPU has: the "ns per
+/// neighbour-step" figure of BENCHMARKS.md.
 #[divan::bench(types = [f32, f64], args = ["scalar", "avx2", "avx512"], sample_count = 20, sample_size = 5)]
 fn sph_rates_gas_cube<T: Real>(bencher: Bencher, level: &str) {
     let Some(level) = bench_level(level) else {

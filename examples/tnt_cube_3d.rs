@@ -13,7 +13,7 @@ use pdsph::Simulation;
 fn main() -> Result<(), pdsph::Error> {
     // 5e-8 s steps to 60 µs (the paper's Fig. 8 run)
     let mut case = Case::new(3, 5e-8, 6e-5);
-    case.materials.push(MaterialSpec::sand("sand")); // DESIGN §9 sand, Drucker–Prager
+    case.materials.push(MaterialSpec::sand("sand")); // reference sand (docs/method.md §9), Drucker–Prager
     case.materials.push(MaterialSpec::tnt("tnt")); // ideal gas, 4.69 MJ/kg
                                                    // a 31³ node lattice of sand (Δx = 1 mm, L = 30 mm) ...
     case.regions

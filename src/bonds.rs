@@ -3,7 +3,7 @@
 //! The family H_A of a PD particle A (Fan & Li 2016, §2.1) holds the PD particles B with
 //! |ξ| ≤ δ_AB, ξ = X_B − X_A (Eq. (1)), in the reference configuration. The horizon of a
 //! pair is the symmetric δ_AB = ½(δ_A + δ_B), so that the bond set is symmetric
-//! (B ∈ H_A ⇔ A ∈ H_B, DESIGN §2) and pair forces are action–reaction.
+//! (B ∈ H_A ⇔ A ∈ H_B, docs/method.md §2.3) and pair forces are action–reaction.
 //!
 //! Bonds of particle `i` occupy the slots `offsets[i]..offsets[i + 1]` of every per-bond array;
 //! within a family the neighbours are sorted by index, so the layout is deterministic.
@@ -23,7 +23,7 @@ pub const HORIZON_TOLERANCE: f64 = 1e-9;
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Influence {
-    /// ω = 1 (the default, DESIGN §2).
+    /// ω = 1 (the default, docs/method.md §2.3).
     #[default]
     Constant,
     /// ω = 1 − r/δ (clipped at 0).

@@ -27,7 +27,7 @@ pub struct Case {
     /// `"f64"` (default) or `"f32"`.
     #[serde(default = "default_precision")]
     pub precision: String,
-    /// PD–SPH coupling: `"pair"` (default, DESIGN §5) or `"paper"` (the literal scheme).
+    /// PD–SPH coupling: `"pair"` (default, docs/method.md §5.2) or `"paper"` (the literal scheme).
     #[serde(default = "default_coupling")]
     pub coupling: String,
     /// Time control.
@@ -426,7 +426,7 @@ impl std::fmt::Display for TagRef {
 }
 
 impl MaterialSpec {
-    /// The sand of DESIGN §9: ρ⁰ = 1900 kg/m³, E = 150 MPa, ν = 0.3, c′ = 5 kPa, φ′ = 30°,
+    /// The reference sand of docs/method.md §9: ρ⁰ = 1900 kg/m³, E = 150 MPa, ν = 0.3, c′ = 5 kPa, φ′ = 30°,
     /// ψ′ = 5°, β = 0, H = 0, s_c = 0.02, Drucker–Prager with compaction.
     pub fn sand(name: &str) -> Self {
         MaterialSpec {

@@ -123,7 +123,7 @@ impl Riemann {
     }
 }
 
-/// Sedov–Taylor constant ξ₀ for γ = 1.4 (DESIGN §9): 1.00402 in 2D, 1.03278 in 3D.
+/// Sedov–Taylor constant ξ₀ for γ = 1.4 (docs/method.md §9): 1.00402 in 2D, 1.03278 in 3D.
 pub fn sedov_xi0(dim: usize) -> f64 {
     match dim {
         2 => 1.00402,

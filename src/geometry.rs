@@ -1,4 +1,4 @@
-//! Shapes that regions fill with particles, and lattice generation (DESIGN §2).
+//! Shapes that regions fill with particles, and lattice generation (docs/method.md §2.2).
 
 use crate::linalg::Vector;
 use crate::real::Real;

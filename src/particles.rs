@@ -1,7 +1,7 @@
-//! Structure-of-arrays particle storage (DESIGN §2).
+//! Structure-of-arrays particle storage (docs/method.md §2.1).
 //!
 //! Every field is its own contiguous array indexed by particle, so a kernel reads only the
-//! arrays it needs and a later distributed backend can own a contiguous sub-range.
+//! arrays it needs; a rank of a distributed run ([`crate::dist`]) holds its part the same way.
 
 use crate::linalg::Vector;
 use crate::real::Real;

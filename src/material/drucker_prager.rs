@@ -21,7 +21,7 @@ use nalgebra::Matrix3;
 pub const MAX_ANGLE_DEG: f64 = 89.0;
 
 /// Drucker–Prager parameters as a user writes them (f64, angles in degrees). The defaults are
-/// the sand of DESIGN §9 (c′ = 5 kPa, φ′ = 30°, ψ′ = 5°, β = 0, no hardening).
+/// the reference sand of docs/method.md §9 (c′ = 5 kPa, φ′ = 30°, ψ′ = 5°, β = 0, no hardening).
 #[derive(Clone, Debug, PartialEq)]
 pub struct DruckerPragerInput {
     /// `cohesion` c′ (Pa), `≥ 0`.
@@ -74,7 +74,7 @@ pub struct DruckerPragerParams<T: Real> {
     pub h_phi: T,
     /// Hᵠ for the dilation angle (rad/Pa), Eq. (31).
     pub h_psi: T,
-    /// Bulk stiffening under compaction (DESIGN §3).
+    /// Bulk stiffening under compaction (docs/method.md §3.5).
     pub compaction: Compaction<T>,
 }
 

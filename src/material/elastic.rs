@@ -1,5 +1,5 @@
 //! Isotropic linear elasticity (the `Dᵉ` of Eqs. (29), (37), (48)) and the compaction
-//! (bulk-stiffening) response of the soil of DESIGN §3.
+//! (bulk-stiffening) response of the soil (docs/method.md §3.5).
 
 use super::{check, MaterialError};
 use crate::real::Real;
@@ -90,7 +90,7 @@ pub fn p_wave_modulus<T: Real>(bulk: T, shear: T) -> T {
     bulk + T::lit(4.0 / 3.0) * shear
 }
 
-/// P-wave speed `c_p = √((K + 4μ/3)/ρ)` (DESIGN §9).
+/// P-wave speed `c_p = √((K + 4μ/3)/ρ)` (docs/method.md §3.5).
 #[inline]
 pub fn sound_speed<T: Real>(bulk: T, shear: T, rho: T) -> T {
     (p_wave_modulus(bulk, shear) / rho).sqrt()
@@ -98,7 +98,7 @@ pub fn sound_speed<T: Real>(bulk: T, shear: T, rho: T) -> T {
 
 /// Compaction response: the tangent bulk modulus stiffens under volumetric compression,
 /// `K_t = K₀ J⁻ⁿ` for `J < 1` (with `J` clipped below at `j_min`) and `K_t = K₀` for `J ≥ 1`
-/// (DESIGN §3). `n = 0` switches it off.
+/// (docs/method.md §3.5). `n = 0` switches it off.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Compaction<T: Real> {
     /// Exponent `n ≥ 0` (key `compaction_exponent`; 0 = off).
@@ -108,7 +108,7 @@ pub struct Compaction<T: Real> {
 }
 
 impl<T: Real> Default for Compaction<T> {
-    /// `n = 4`, `j_min = 0.05` (DESIGN §3: on by default for soil).
+    /// `n = 4`, `j_min = 0.05` (docs/method.md §3.5: on by default for soil).
     fn default() -> Self {
         Self {
             exponent: T::lit(4.0),
@@ -213,7 +213,7 @@ mod tests {
         assert!((p.shear - 150e6 / 2.6).abs() < 1e-6);
         assert!((p.youngs_modulus() - 150e6).abs() < 1e-6);
         assert!((p.poisson_ratio() - 0.3).abs() < 1e-14);
-        // sand of DESIGN §9: c_p ≈ 330 m/s
+        // reference sand of docs/method.md §9: c_p ≈ 330 m/s
         let cp = p.sound_speed(1900.0);
         let expect = ((125e6 + 4.0 / 3.0 * 150e6 / 2.6) / 1900.0f64).sqrt();
         assert!((cp - expect).abs() < 1e-12);

@@ -13,7 +13,7 @@
 //! # Decisions where the paper is silent (or wrong)
 //!
 //! * **Rotation** (Eq. (50)): `σ̂ = Q σ Qᵀ`, `Q = (I − ½ω)⁻¹(I + ½ω)`. The printed `Ωᵀ σ Ω`
-//!   rotates backwards (DESIGN §3); see [`hughes_winget`].
+//!   rotates backwards (docs/method.md §3.4); see [`hughes_winget`].
 //! * **Sign convention**: `p = tr σ / 3`, tension positive; (26) then reads
 //!   `f = ‖s‖ − (A c − B p)`, stronger in compression. `‖s‖` is the Frobenius norm
 //!   (`‖s‖ = √(2 J₂)`), with which `β = −1` reproduces the Mohr–Coulomb triaxial-compression

@@ -1,5 +1,5 @@
 //! Fixed-radius neighbour search in the current configuration, for the SPH support S_A
-//! (DESIGN §2, §4).
+//! (docs/method.md §2.4).
 //!
 //! A pair (A, B), A ≠ B, is a neighbour pair when |x_A − x_B| < ½ (r_A + r_B), with r the
 //! particle's *reach* (κ h, plus the Verlet skin when one is used). The criterion is
@@ -165,7 +165,7 @@ pub fn make_search<T: Real, const D: usize>(m: SearchMethod) -> Box<dyn Neighbou
 
 /// A neighbour list with an optional Verlet skin: the list is built with reach r + skin and
 /// rebuilt only when some particle has moved, or grown its reach, by more than half the
-/// skin since the last build (DESIGN §2).
+/// skin since the last build (docs/method.md §2.4).
 pub struct VerletList<T: Real, const D: usize> {
     search: Box<dyn NeighbourSearch<T, D>>,
     /// The list (pairs within ½(r_A + r_B) + skin at the last build).

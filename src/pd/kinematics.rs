@@ -17,7 +17,7 @@ use crate::linalg::{inverse, sym_min_eigenvalue, Matrix, Vector};
 use crate::real::Real;
 
 /// Default free-particle threshold: a particle is free when λ_min(K) falls below this fraction
-/// of its own intact λ_min(K) (DESIGN §3; 0.05 left stray fast particles in the prototype).
+/// of its own intact λ_min(K) (docs/method.md §3.10; 0.05 left stray fast particles in the prototype).
 pub const FREE_THRESHOLD: f64 = 0.25;
 
 /// Shape tensor K_A = Σ_B ω V_B ξ⊗ξ over the unbroken bonds of `i` (Eq. (5)).
@@ -201,7 +201,7 @@ fn shape_of_inverse<T: Real, const D: usize>(
     }
 }
 
-/// Per-particle shape data: K⁻¹, the intact λ_min(K), and the free flags (DESIGN §3).
+/// Per-particle shape data: K⁻¹, the intact λ_min(K), and the free flags (docs/method.md §3.10).
 #[derive(Clone, Debug)]
 pub struct ShapeState<T: Real, const D: usize> {
     /// K_A⁻¹ over the unbroken bonds (zero for free particles and non-members).

@@ -115,7 +115,7 @@ pub fn soil_model<T: Real>(s: &SoilMaterial) -> SoilModel<T> {
 impl<T: Real, const D: usize> PdState<T, D> {
     /// Builds the families (the paper's "Linklist") and the initial shape tensors.
     /// With `paper_coupling` the gas particles join the families (the paper's literal
-    /// scheme, DESIGN §5), with the horizon factor of the first soil material. `search` picks
+    /// scheme, docs/method.md §5.4), with the horizon factor of the first soil material. `search` picks
     /// the candidate search of the family build (the families do not depend on it).
     pub fn new(
         p: &Particles<T, D>,
@@ -405,7 +405,7 @@ impl<T: Real, const D: usize> PdState<T, D> {
             let gamma = (g3 + g3.transpose()) * half;
             let sbar = (sigma_n + st.stress) * half;
             pt.work = (vol0[i] * j_half).to_f64() * sbar.dot(&gamma).to_f64();
-            // artificial bulk viscosity (DESIGN §3): q = ρ (C_q² l² trD² − C_l l c trD), trD < 0
+            // artificial bulk viscosity (docs/method.md §3.7): q = ρ (C_q² l² trD² − C_l l c trD), trD < 0
             let trd = k.l.trace();
             let (cq, cl, _) = visc[mat[i] as usize];
             let rho = rho0[i] / j;

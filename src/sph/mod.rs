@@ -1,4 +1,4 @@
-//! Smoothed particle hydrodynamics for the explosive gas (DESIGN §4, the paper's §2.2).
+//! Smoothed particle hydrodynamics for the explosive gas (docs/method.md §4, the paper's §2.2).
 
 pub mod eos;
 pub mod kernel;

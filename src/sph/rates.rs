@@ -1,9 +1,9 @@
-//! SPH rates (DESIGN §4): corrected gradient (16)–(17), continuity (18) in volume form,
+//! SPH rates (docs/method.md §4): corrected gradient (16)–(17), continuity (18) in volume form,
 //! momentum (19) and energy (20) with a pair-antisymmetric gradient, Monaghan viscosity.
 //!
 //! Each particle's rates are a gather over its own row of the neighbour list, so the result
-//! is the same for any number of threads. Soil particles seen as SPH (pair coupling, DESIGN
-//! §5) have rows listing the gas particles that see them; they receive the exact reaction of
+//! is the same for any number of threads. Soil particles seen as SPH (pair coupling, docs/method.md
+//! §5.2) have rows listing the gas particles that see them; they receive the exact reaction of
 //! each pair force and no density or energy rate.
 
 use crate::linalg::{inverse, min_singular_value, Matrix, Vector};
@@ -155,7 +155,7 @@ impl<T: Real, const D: usize> Default for SphWork<T, D> {
 impl<T: Real, const D: usize> SphWork<T, D> {
     /// Gathers the particle fields, forms the kernel factor of every entry and the correction
     /// matrices: M_A = Σ_B (x_B − x_A) ⊗ ∇_A W_AB V_B (17) = −Σ_B F_AB V_B x_AB ⊗ x_AB is
-    /// symmetric, so only its upper triangle is summed; ∇̃ = M⁻ᵀ∇W (DESIGN §4: the printed
+    /// symmetric, so only its upper triangle is summed; ∇̃ = M⁻ᵀ∇W (docs/method.md §4.3: the printed
     /// (16), −M⁻¹∇W, has the wrong sign and transpose). Where σ_min(M) < guard: (tr M / D)⁻¹ I,
     /// the kernel-deficiency normalisation without the ill-conditioned inverse (the plain
     /// gradient when tr M / D < [`GUARD_MIN_TRACE`]); for a soil particle the identity.
@@ -273,13 +273,13 @@ impl<T: Real, const D: usize> SphWork<T, D> {
 
     /// The SPH rates of every particle with a row in `list` (the list and fields given to
     /// the last [`Self::prepare`]):
-    /// - continuity ρ̇_A = ρ_A Σ_B V_B (v_A − v_B)·∇̃_A W_AB, V_B = m_B/ρ_B (DESIGN §4);
+    /// - continuity ρ̇_A = ρ_A Σ_B V_B (v_A − v_B)·∇̃_A W_AB, V_B = m_B/ρ_B (docs/method.md §4.4);
     /// - momentum a_A = −Σ_B m_B (p_A/ρ_A² + p_B/ρ_B² + Π_AB) Ĝ_AB (19), with the
     ///   pair-antisymmetric Ĝ_AB = ½(M_A⁻ᵀ + M_B⁻ᵀ) ∇_A W_AB, so Σ m a = 0 to round-off;
     /// - energy ė_A = Σ_B m_B (p_A/ρ_A² + ½Π_AB)(v_A − v_B)·Ĝ_AB for gas–gas pairs (the pair
     ///   sum of this is the symmetric (20), so Σ m (e + ½v²) is conserved exactly by the
     ///   semi-discrete equations, and an expanding particle's e falls as −p dV/m); for a
-    ///   gas–soil pair the gas takes the whole pair work m_B S_AB (v_A − v_B)·Ĝ_AB (DESIGN §5;
+    ///   gas–soil pair the gas takes the whole pair work m_B S_AB (v_A − v_B)·Ĝ_AB (docs/method.md §5.3;
     ///   half of it under the paper's literal coupling, where the soil does not receive the
     ///   reaction);
     /// - a gas–soil pair weighs the pressures in volume form, m_B S_AB =
@@ -328,7 +328,7 @@ impl<T: Real, const D: usize> SphWork<T, D> {
             "prepare() was given another list"
         );
         let half = T::lit(0.5);
-        // share of a gas–soil pair's work the gas takes: all of it (pair coupling, DESIGN §5)
+        // share of a gas–soil pair's work the gas takes: all of it (pair coupling, docs/method.md §5.3)
         // or half, as the symmetric (20) reads (the paper's literal coupling)
         let soil_share = if paper_coupling { half } else { T::one() };
         let (part, minv) = (&self.part, &self.minv_t);

@@ -1,4 +1,4 @@
-//! FEM-mesh import (issue 6 item 1): the shipped mesh case, `.msh` against `.vtu`, tag
+//! FEM-mesh import: the shipped mesh case, `.msh` against `.vtu`, tag
 //! selection, mixing mesh and lattice regions, and bad mesh input through the CLI.
 
 use crate::bad_input::expect_error;

@@ -1,4 +1,4 @@
-//! Peridynamic soil through the whole solver (issue 3): P-wave speed, objectivity of the
+//! Peridynamic soil through the whole solver (docs/method.md §3): P-wave speed, objectivity of the
 //! stress update under a prescribed rigid rotation, viscous dissipation, compaction under the
 //! TNT gas, bond failure of a bar pulled apart, bad soil input through the CLI, the soil
 //! columns of `--final-csv`, and the three shipped soil cases.

@@ -1,4 +1,4 @@
-//! SPH validation against exact solutions and conservation laws (issue: SPH solver).
+//! SPH validation against exact solutions and conservation laws (docs/method.md §4).
 
 use crate::common::*;
 use pdsph::exact::{sedov_radius, Riemann};
