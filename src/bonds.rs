@@ -370,9 +370,9 @@ pub enum FamilySearch {
     #[default]
     Auto,
     /// A dense grid of cells of side δ_max / [`GRID_REACH`] and a stencil of the cell rows
-    /// within reach ([`search_grid`]).
+    /// within reach (`search_grid`).
     Grid,
-    /// An rstar R-tree over the bounding boxes of cells of side δ_max ([`search_rtree`]).
+    /// An rstar R-tree over the bounding boxes of cells of side δ_max (`search_rtree`).
     RTree,
 }
 
@@ -385,7 +385,7 @@ pub const GRID_REACH: f64 = 2.99;
 /// Largest ratio of grid cells to members for which [`FamilySearch::Auto`] uses the grid.
 pub const GRID_CELLS_PER_MEMBER: usize = 16;
 
-/// Builds the PD families (§2.1; the paper's "Linklist") with [`FamilySearch::Auto`].
+/// Builds the PD families (the paper's §2.1 and "Linklist"; docs/method.md §2.3) with [`FamilySearch::Auto`].
 ///
 /// A bond A–B exists when both are members, A ≠ B, X_A ≠ X_B and
 /// |X_B − X_A| ≤ ½(δ_A + δ_B)(1 + [`HORIZON_TOLERANCE`]); its weight is ω(|ξ|, δ_AB) V_B.
@@ -404,11 +404,11 @@ pub fn build_families<T: Real, const D: usize>(
 /// Builds the PD families as [`build_families`] defines them, finding the candidates with
 /// `search`.
 ///
-/// The search ([`search_grid`] or [`search_rtree`]) gives each member its row sorted by
+/// The search (`search_grid` or `search_rtree`) gives each member its row sorted by
 /// neighbour index; the rows are copied out in parallel after a prefix sum of the counts,
 /// the bond geometry goes straight into the table of distinct (ξ, ω V_B) (parallel per block
 /// of particles, merged in block order; see [`Families::geo_table`]), and the reverse index
-/// is a CSR transpose run in parallel over contiguous blocks of rows ([`reverse_index`]).
+/// is a CSR transpose run in parallel over contiguous blocks of rows (`reverse_index`).
 /// The result does not depend on the search, the binning or the thread count.
 /// `RUST_LOG=debug` prints the time of each phase.
 pub fn build_families_with<T: Real, const D: usize>(

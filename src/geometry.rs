@@ -7,15 +7,29 @@ use crate::real::Real;
 #[derive(Clone, Debug, PartialEq)]
 pub enum Shape {
     /// Axis-aligned box [min, max].
-    Box { min: Vec<f64>, max: Vec<f64> },
+    Box {
+        /// Lower corner (D coordinates).
+        min: Vec<f64>,
+        /// Upper corner (D coordinates).
+        max: Vec<f64>,
+    },
     /// Ball |x − c| ≤ r.
-    Sphere { center: Vec<f64>, radius: f64 },
+    Sphere {
+        /// Centre c (D coordinates).
+        center: Vec<f64>,
+        /// Radius r.
+        radius: f64,
+    },
     /// Cylinder along coordinate `axis` (3D; in 2D a box-like strip is not needed): distance
     /// from the axis line through `center` ≤ radius and |x_axis − c_axis| ≤ length/2.
     Cylinder {
+        /// A point c of the axis line, the middle of the cylinder (D coordinates).
         center: Vec<f64>,
+        /// Radius.
         radius: f64,
+        /// Length along the axis.
         length: f64,
+        /// The coordinate the axis is parallel to (0, 1 or 2).
         axis: usize,
     },
 }

@@ -3,6 +3,7 @@
 //! # Crate layout
 //! See `ARCHITECTURE.md`. The library never prints; it logs through `log`.
 
+#![warn(missing_docs)]
 // `!(x > 0.0)` is used on purpose in the validators: it also rejects NaN. Index loops run
 // over several structure-of-arrays fields at once, which reads better than zipped iterators.
 #![allow(

@@ -1,5 +1,5 @@
 //! The message passing a distributed run needs, behind one small trait: the MPI world
-//! (feature `mpi`, [`super::mpi`]) or ranks that are threads of one process ([`LocalComm`],
+//! (feature `mpi`, module `dist::mpi`) or ranks that are threads of one process ([`LocalComm`],
 //! used by the tests of the default build, which need no MPI).
 //!
 //! Every collective is deterministic: reductions gather the ranks' values and add them in

@@ -1,6 +1,6 @@
 //! Distributed runs: the particles split among ranks by space (recursive coordinate
-//! bisection), each rank a [`DistSim`] holding its owned particles and deep ghost layers,
-//! one ghost exchange per step, migration and rebalancing by redistribution. See
+//! bisection), each rank a [`DistSim`] holding its owned particles and ghost layers (thin, the
+//! default, with three exchanges inside a step, or deep, with one after it), migration and rebalancing by redistribution. See
 //! [`runner`] for the scheme and ARCHITECTURE.md for the choices.
 //!
 //! The ranks talk through [`Comm`]: the MPI world with the `mpi` feature, or threads of one
