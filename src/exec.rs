@@ -1,4 +1,4 @@
-//! Serial and rayon backends behind one loop body.
+//! Serial and rayon backends behind one loop body (determinism: docs/method.md §8).
 //!
 //! Every kernel is a *gather*: particle `i` computes its own output slot from read-only
 //! inputs, so the result does not depend on how the index range is split among threads.

@@ -1,7 +1,9 @@
 #![doc = include_str!("../README.md")]
 //!
 //! # Crate layout
-//! See `ARCHITECTURE.md`. The library never prints; it logs through `log`.
+//! See `ARCHITECTURE.md`; the equations each module implements, with the paper's numbers and
+//! its departures from the paper, are in `docs/method.md`. The library never prints; it logs
+//! through `log`.
 
 #![warn(missing_docs)]
 // `!(x > 0.0)` is used on purpose in the validators: it also rejects NaN. Index loops run

@@ -1,4 +1,5 @@
 //! The simulation: state, the velocity–Verlet step of Fig. 3, stability checks, global sums.
+//! The step and its order: docs/method.md §6; the sums: §7.
 
 use crate::error::{Error, Result};
 use crate::exec;

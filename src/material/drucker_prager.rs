@@ -1,5 +1,5 @@
 //! Non-associative Drucker–Prager plasticity with independent linear hardening of the
-//! cohesion, friction angle and dilation angle, Eqs. (26)–(41).
+//! cohesion, friction angle and dilation angle, Eqs. (26)–(41) (docs/method.md §3.6).
 //!
 //! Conventions: Cauchy stress, tension positive, `p = tr σ / 3` (so `p < 0` in compression),
 //! `s = dev σ`, `‖s‖` the Frobenius norm. The yield function (26),

@@ -1,4 +1,5 @@
-//! Hughes–Winget incrementally objective stress update, Eqs. (42)–(51), α = ½.
+//! Hughes–Winget incrementally objective stress update, Eqs. (42)–(51), α = ½
+//! (docs/method.md §3.3–§3.4).
 //!
 //! With the deformation gradient at the midpoint configuration `F_{n+½}` (43) and the
 //! referential gradient of the displacement increment `∇Δu` (44), the caller forms the

@@ -1,5 +1,5 @@
 //! Correspondence force gather (Eqs. (10)/(25), Fig. 4), optional zero-energy-mode
-//! stabilisation, and bond failure by critical stretch.
+//! stabilisation, and bond failure by critical stretch (docs/method.md §3.8, §3.11, §3.9).
 //!
 //! The force state of the correspondence model is T_A⟨ξ⟩ = ω P_A K_A⁻¹ ξ (Eq. (4)); the
 //! acceleration (25) is the gather

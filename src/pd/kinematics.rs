@@ -1,5 +1,5 @@
 //! Correspondence kinematics: shape tensor (5), deformation gradient (8)–(9), and the
-//! Hughes–Winget midpoint quantities (42)–(47) of Fan & Li 2016.
+//! Hughes–Winget midpoint quantities (42)–(47) of Fan & Li 2016 (docs/method.md §3.1–§3.3).
 //!
 //! Every routine is a per-particle gather over the particle's own unbroken bonds, written on
 //! slices so that any solver can call it; the `*_all` variants run it for every particle

@@ -1,6 +1,6 @@
 //! The per-step peridynamic update of the soil (Fig. 3, "PD stress and viscosity" and "PD
 //! acceleration"): bond failure, kinematics, objective stress update, artificial viscosity,
-//! Cauchy → PK1, and the force gather, plus the energy bookkeeping.
+//! Cauchy → PK1, and the force gather, plus the energy bookkeeping (docs/method.md §3, §7).
 
 use crate::bonds::{build_families_with, Families, FamilySearch, Influence};
 use crate::exec;

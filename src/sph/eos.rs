@@ -1,4 +1,4 @@
-//! Equation of state of the explosive gas.
+//! Equation of state of the explosive gas (docs/method.md §4.8).
 
 use crate::real::Real;
 

@@ -1,4 +1,5 @@
-//! Monaghan's cubic spline kernel W(r, h) with support κh = 2h, normalised in D = 1, 2, 3.
+//! Monaghan's cubic spline kernel W(r, h) with support κh = 2h, normalised in D = 1, 2, 3
+//! (docs/method.md §4.1).
 
 use crate::linalg::Vector;
 use crate::real::Real;
