@@ -137,6 +137,9 @@ fn gas_migrates_between_ranks_and_stays_bitwise() {
 
 #[test]
 fn coupled_tnt_cube_is_bitwise_on_2_and_3_ranks() {
+    // the graded cube (the main job: variable horizons, no bond geometry table) …
+    check::<3>("tnt_cube.toml", &["charge=343"], 6, DistOptions::default());
+    // … and the uniform lattice
     check::<3>(
         "tnt_cube_uniform.toml",
         &["charge=343"],

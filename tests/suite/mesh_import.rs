@@ -263,3 +263,72 @@ fn the_mesh_case_runs_from_the_cli() {
     );
     assert_eq!(code, 0, "{err}");
 }
+
+/// The paper's graded cube two ways: the built-in case's graded lattice (`grading` on a box
+/// region, the core's nodes turned into TNT by a `modify` region) and the same mesh as a Gmsh
+/// file (`cases/meshes/paper_cube_343.msh`, 27,000 hexahedra, the charge's 216 elements
+/// tagged TNT, its surface nodes TNT by `shared_nodes = "highest"`). Both routes give the
+/// same particles: positions bitwise, kinds and materials equal, volumes (the mesh's from
+/// the hexahedron volumes, the lattice's from products of half intervals) and spacings to
+/// 1e-12 relative, and so the same explosive energy.
+#[test]
+fn graded_lattice_and_the_paper_mesh_give_the_same_particles() {
+    let text = pdsph::DEFAULT_CASE_TEXT;
+    let head = &text[..text
+        .find("# the sand cube")
+        .expect("the case's region block")];
+    let mesh_text = format!(
+        "{head}[[region]]\nshape = \"mesh\"\nfile = \"meshes/paper_cube_343.msh\"\n\
+         tags = {{ 1 = \"sand\", 2 = \"tnt\" }}\nshared_nodes = \"highest\"\n"
+    );
+    let graded = sim::<3>("tnt_cube.toml", &[]);
+    let mut mc = pdsph::Case::from_str_with("paper_cube_343 (mesh)", &mesh_text, &[]).unwrap();
+    mc.base_dir = Some(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("cases"));
+    let meshed = Simulation::<f64, 3>::from_case(&mc, "paper_cube_343 (mesh)").unwrap();
+    let (a, b) = (&graded.particles, &meshed.particles);
+    assert_eq!(a.len(), 29_791);
+    assert_eq!(b.len(), 29_791);
+    assert_eq!(a.count(Kind::Gas), 343);
+    assert_eq!(b.count(Kind::Gas), 343);
+    // match by position (both stores are in Morton order of the same positions)
+    let key = |p: &pdsph::Particles<f64, 3>, i: usize| {
+        [
+            p.x0[i][0].to_bits(),
+            p.x0[i][1].to_bits(),
+            p.x0[i][2].to_bits(),
+        ]
+    };
+    let mut ia: Vec<usize> = (0..a.len()).collect();
+    let mut ib: Vec<usize> = (0..b.len()).collect();
+    ia.sort_by_key(|&i| key(a, i));
+    ib.sort_by_key(|&i| key(b, i));
+    let (mut dv, mut ds) = (0.0f64, 0.0f64);
+    for (&i, &j) in ia.iter().zip(&ib) {
+        assert_eq!(
+            key(a, i),
+            key(b, j),
+            "positions differ: {:?} {:?}",
+            a.x0[i],
+            b.x0[j]
+        );
+        assert_eq!(a.kind[i], b.kind[j]);
+        assert_eq!(a.material[i], b.material[j]);
+        dv = dv.max(rel(a.volume0[i], b.volume0[j]));
+        ds = ds.max(rel(a.spacing[i], b.spacing[j]));
+    }
+    assert!(
+        dv < 1e-12 && ds < 1e-12,
+        "volume {dv:.2e}, spacing {ds:.2e}"
+    );
+    let (ea, eb) = (graded.summary().internal, meshed.summary().internal);
+    assert!(rel(ea, eb) < 1e-12, "{ea} {eb}");
+    // the explosive: the 7³ core nodes with their shares of the adjacent hexahedra,
+    // (a + Δx_out)³ = (4 + 26/24 mm)³ of TNT at 1630 kg/m³ and 4.69 MJ/kg
+    let side = 0.004 + 0.026 / 24.0;
+    assert!(
+        rel(ea, side * side * side * 1630.0 * 4.69e6) < 1e-12,
+        "{ea}"
+    );
+    assert!(rel(volume(&graded, None), L * L * L) < 1e-12);
+    eprintln!("paper cube: E0 = {ea:.6e} J; mesh vs lattice: volume {dv:.1e}, spacing {ds:.1e}");
+}

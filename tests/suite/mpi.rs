@@ -222,6 +222,13 @@ fn mpi_coupled_tnt_cube_is_bitwise() {
         "8",
         "mpi_tnt",
     );
+    // the graded cube of the main job
+    bitwise(
+        "cases/tnt_cube.toml",
+        &["output.vtk=false"],
+        "8",
+        "mpi_tnt_graded",
+    );
 }
 
 #[test]
