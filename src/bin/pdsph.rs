@@ -56,7 +56,8 @@ enum Command {
     /// The scaling study: the TNT cube with the paper's three charges at each thread count;
     /// prints the Table 1 breakdown, Sp and Ep, writes DIR/scaling.csv and DIR/scaling.png.
     Bench {
-        /// Only `tnt-cube` is known.
+        /// `tnt-cube` (the paper's graded mesh, the built-in case) or `tnt-cube-uniform`
+        /// (the uniform 1 mm lattice).
         what: String,
         /// Thread counts, e.g. 1,2,4.
         #[arg(long, value_delimiter = ',', default_value = "1,2")]
@@ -193,17 +194,22 @@ fn main() -> ExitCode {
             if !set_simd(simd.as_deref()) {
                 return ExitCode::from(2);
             }
-            if what != "tnt-cube" {
-                eprintln!("error: bench {what:?}: the known study is \"tnt-cube\"");
-                return ExitCode::from(2);
-            }
+            let lattice = match what.as_str() {
+                "tnt-cube" => pdsph::bench::TntLattice::Graded,
+                "tnt-cube-uniform" => pdsph::bench::TntLattice::Uniform,
+                _ => {
+                    eprintln!("error: bench {what:?}: the known studies are \"tnt-cube\" (the paper's graded mesh) and \"tnt-cube-uniform\"");
+                    return ExitCode::from(2);
+                }
+            };
             if threads.contains(&0) || threads.is_empty() {
                 eprintln!("error: --threads: give thread counts of at least 1");
                 return ExitCode::from(2);
             }
-            let r = pdsph::bench::tnt_cube_scaling(&threads, steps, |r| {
+            let (case_name, _) = lattice.case();
+            let r = pdsph::bench::tnt_cube_scaling_on(lattice, &threads, steps, |r| {
                 println!(
-                    "charge {} SPH particles, {} thread(s), {steps} steps:\n{}",
+                    "{case_name}, charge {} SPH particles, {} thread(s), {steps} steps:\n{}",
                     r.charge,
                     r.threads,
                     r.timings.table()
