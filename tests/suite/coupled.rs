@@ -35,6 +35,41 @@ fn tnt_cube_three_charges_run_100_steps_with_finite_fields() {
     }
 }
 
+/// The paper's three charges on its graded mesh (the main job, `cases/tnt_cube.toml`):
+/// 29,791 particles with 343, 1331 and 3375 SPH particles in charges of side 4, 6 and 8 mm,
+/// the explosive energy that of the charge nodes' volume shares, (a + Δx_out)³ ρ e; 100
+/// steps with finite fields, momentum at round-off and the energy balance within 0.5 %.
+#[test]
+fn graded_tnt_cube_three_charges_run_100_steps() {
+    for (n_gas, a, outer) in [(343, 0.004, 12), (1331, 0.006, 10), (3375, 0.008, 8)] {
+        let c = format!("charge={n_gas}");
+        let mut sim = sim::<3>("tnt_cube.toml", &[&c]);
+        assert_eq!(sim.len(), 29_791);
+        assert_eq!(sim.particles.count(Kind::Gas), n_gas);
+        let side = a + (0.03 - a) / (2 * outer) as f64;
+        let s0 = sim.summary();
+        let want = side * side * side * 1630.0 * 4.69e6;
+        assert!((s0.internal / want - 1.0).abs() < 1e-12, "E0 {} vs {want}", s0.internal);
+        let e0 = s0.kinetic + s0.internal + s0.stored + s0.dissipated;
+        for _ in 0..100 {
+            sim.step().unwrap();
+        }
+        let p = &sim.particles;
+        assert!(p
+            .u
+            .iter()
+            .chain(p.v.iter())
+            .all(|v| v.iter().all(|x| x.is_finite())));
+        let s = sim.summary();
+        let mom = s.momentum.iter().map(|x| x.abs()).fold(0.0, f64::max);
+        assert!(mom < 1e-12 * s.momentum_scale, "momentum {mom:e}");
+        let e = s.kinetic + s.internal + s.stored + s.dissipated;
+        let balance = e / e0 - 1.0;
+        eprintln!("graded cube, charge {n_gas}: E0 {e0:.4e} J, balance after 100 steps {balance:+.3e}, momentum {mom:.1e}");
+        assert!(balance.abs() < 5e-3, "energy balance {balance:e}");
+    }
+}
+
 /// A small charge in a soil block: outward radial momentum, momentum at round-off, energy
 /// balance within 0.5 % to 60 µs, centred and off-centre.
 fn small_block(offset: f64) {

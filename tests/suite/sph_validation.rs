@@ -261,3 +261,102 @@ fn uniform_compression_gives_d_c_rho_and_a_blob_edge_accelerates_outward() {
     }
     assert!(checked >= 8);
 }
+
+/// A gas box graded 2 : 1 (docs/method.md §2.2): `core_nodes` nodes at spacing Δx over the
+/// core, intervals of 2Δx outside it on every side.
+fn graded_gas_case(d: usize) -> String {
+    let (n, dx) = ([0, 0, 13, 9][d], 0.001);
+    let half = 0.5 * (n - 1) as f64 * dx; // the core's half side
+    let outer = 4; // intervals of 2Δx between the core and each face
+    let l = half + outer as f64 * 2.0 * dx;
+    let v = |x: f64| format!("[{}]", vec![format!("{x:?}"); d].join(", "));
+    format!(
+        "version = 1\ndimension = {d}\n[time]\ndt = 1e-9\nend = 1e-8\n\
+         [[material]]\nname = \"gas\"\nmodel = \"ideal_gas\"\ndensity = 1.2\ngamma = 1.4\npressure = 1e5\n\
+         [[region]]\nmaterial = \"gas\"\nshape = \"box\"\nmin = {}\nmax = {}\n\
+         grading = {{ core_min = {}, core_max = {}, core_nodes = {n}, outer_intervals = {outer} }}\n",
+        v(-l),
+        v(l),
+        v(-half),
+        v(half)
+    )
+}
+
+/// SPH on graded particles: the initial smoothing length follows the local spacing,
+/// h = η V^{1/D} with the node's volume, and the corrected gradient (16)–(17) of a linear
+/// field is exact to round-off at every particle whose support lies inside the box, on both
+/// sides of a 2 : 1 change of spacing (2D and 3D), as on a uniform lattice.
+#[test]
+fn graded_gas_smoothing_lengths_and_corrected_gradient() {
+    fn check<const D: usize>() {
+        let text = graded_gas_case(D);
+        let case = pdsph::Case::from_str_with("graded gas", &text, &[]).unwrap();
+        let sim = Simulation::<f64, D>::from_case(&case, "graded gas").unwrap();
+        let p = &sim.particles;
+        // the initial h from the local volume
+        for i in 0..p.len() {
+            let want = 1.3 * p.volume0[i].powf(1.0 / D as f64);
+            assert!((p.h[i] - want).abs() <= 1e-15 * want, "h[{i}] = {} vs {want}", p.h[i]);
+        }
+        let (hmin, hmax) = p
+            .h
+            .iter()
+            .fold((f64::MAX, 0.0f64), |(a, b), &h| (a.min(h), b.max(h)));
+        assert!(hmax > 1.9 * hmin, "the lattice is graded: h in {hmin:e} .. {hmax:e}");
+        let list = sim.neighbour_list();
+        let vol: Vec<f64> = (0..p.len()).map(|i| p.mass[i] / p.rho[i]).collect();
+        let view = SphView {
+            x: &p.x0,
+            v: &p.v,
+            mass: &p.mass,
+            rho: &p.rho,
+            p: &p.p,
+            c: &p.c,
+            h: &p.h,
+            kind: &p.kind,
+        };
+        let params = pdsph::sph::SphParams {
+            alpha: 1.0,
+            beta: 2.0,
+            epsilon: 0.01,
+            corrected_gradient: true,
+            guard: 0.3,
+            eta: 1.3,
+        };
+        let mut minv = vec![Matrix::<f64, D>::identity(); p.len()];
+        correction_matrices(&view, list, &params, &mut minv);
+        let g = Vector::<f64, D>::from_fn(|d, _| [3.0, -2.0, 0.5][d]);
+        let f = |x: &Vector<f64, D>| g.dot(x) + 1.0;
+        let lmax = p.x0.iter().map(|x| x.amax()).fold(0.0, f64::max);
+        let (mut fine, mut coarse, mut worst) = (0, 0, 0.0f64);
+        for i in 0..p.len() {
+            // a support of 2 h_AB ≤ h_i + h_max inside the box
+            if p.x0[i].amax() + p.h[i] + hmax > lmax {
+                continue;
+            }
+            let mut grad = Vector::<f64, D>::zeros();
+            for &j in list.row(i) {
+                let j = j as usize;
+                let xij = p.x0[i] - p.x0[j];
+                let r = xij.norm();
+                let hab = 0.5 * (p.h[i] + p.h[j]);
+                if r == 0.0 || r >= 2.0 * hab {
+                    continue;
+                }
+                let gw = kernel::grad_w::<f64, D>(&xij, r, hab);
+                grad += minv[i] * gw * ((f(&p.x0[j]) - f(&p.x0[i])) * vol[j]);
+            }
+            worst = worst.max((grad - g).norm() / g.norm());
+            if p.h[i] < 1.2 * hmin {
+                fine += 1;
+            } else {
+                coarse += 1;
+            }
+        }
+        assert!(fine > 0 && coarse > 0, "both sides checked: {fine} fine, {coarse} coarse");
+        assert!(worst < 1e-12, "{D}D: corrected gradient error {worst:e}");
+        eprintln!("graded gas {D}D: {fine} fine and {coarse} other particles, worst {worst:.1e}");
+    }
+    check::<2>();
+    check::<3>();
+}
