@@ -6,6 +6,7 @@ mod common;
 mod coupled;
 mod determinism;
 mod distributed;
+mod graded;
 mod mesh_import;
 mod mpi;
 mod pd_validation;

@@ -10,7 +10,7 @@ fn cat<'a>(a: &[&'a str], b: &[&'a str]) -> Vec<&'a str> {
     a.iter().chain(b).copied().collect()
 }
 
-fn restart_is_bitwise(case: &str, end: &str, split: u64) {
+pub fn restart_is_bitwise(case: &str, end: &str, split: u64) {
     let dir = scratch(&format!("restart-{}", case.replace('/', "_")));
     let full = dir.join("full");
     let part = dir.join("part");
