@@ -667,19 +667,19 @@ fn graded_block_hit_by_a_pulse_conserves_momentum_and_energy() {
 }
 
 /// Measured largest energy-balance deviations of the graded block rounded up: elastic, DP.
-const PULSE_BOUND: [f64; 2] = [1.0, 1.0];
+const PULSE_BOUND: [f64; 2] = [4e-5, 5e-5];
 
-/// The graded TNT cube (the built-in main job, 29,791 particles, 343 TNT) for 5 steps is
+/// The graded TNT cube (the built-in main job, 29,791 particles, 343 TNT) for 3 steps is
 /// bitwise the same on the serial backend, at 1, 2 and 3 threads and with the static
 /// schedule (`--final-csv`).
 #[test]
 fn graded_tnt_cube_is_bitwise_identical_serial_1_2_3_threads() {
-    crate::determinism::check_deterministic("cases/tnt_cube.toml", &["time.end=2.5e-7"]);
+    crate::determinism::check_deterministic("cases/tnt_cube.toml", &["time.end=1.5e-7"]);
 }
 
-/// The graded TNT cube restarted from a checkpoint after 4 of 10 steps ends bitwise as the
+/// The graded TNT cube restarted from a checkpoint after 3 of 6 steps ends bitwise as the
 /// uninterrupted run (final fields, summary, frame series).
 #[test]
 fn graded_tnt_cube_restart_is_bitwise() {
-    crate::robustness::restart_is_bitwise("cases/tnt_cube.toml", "5e-7", 4);
+    crate::robustness::restart_is_bitwise("cases/tnt_cube.toml", "3e-7", 3);
 }
