@@ -78,6 +78,14 @@ impl SoilMaterial {
                 ));
             }
         }
+        if dim == 1 && s.stabilisation.is_some_and(|c| c > 0.0) {
+            return Err(Error::invalid(
+                file,
+                format!("material[{m}].stabilisation"),
+                s.stabilisation.unwrap_or(0.0),
+                "needs dimension 2 or 3 (the stabilisation's micro-modulus is defined for plane strain and 3D only); use 0 in 1D",
+            ));
+        }
         let dp = s.model == "drucker_prager";
         Ok(SoilMaterial {
             name: s.name.clone(),

@@ -211,3 +211,70 @@ fn a_key_of_the_other_model_is_reported() {
         &["material[0].stabilisation", "soil model"],
     );
 }
+
+/// A graded box is checked like any other region: a core outside the box, a missing or
+/// doubled outer rule, and `spacing` beside `grading` are refused naming the key; a 1D soil
+/// with the zero-energy-mode stabilisation (defined for 2D and 3D only) is refused rather
+/// than stopping the run.
+#[test]
+fn bad_gradings_and_1d_stabilisation_are_reported() {
+    let graded = |g: &str| {
+        GOOD.replace(
+            "spacing = 0.01",
+            &format!("grading = {{ core_min = [0.02, 0.02], core_max = [0.06, 0.06], core_nodes = 5, {g} }}"),
+        )
+    };
+    // the good one runs
+    let (code, err) = run_text("graded_ok", &graded("outer_intervals = 3"), &[]);
+    assert_eq!(code, 0, "{err}");
+    expect_error(
+        "grading_outside",
+        &graded("outer_intervals = 3").replace("core_max = [0.06, 0.06]", "core_max = [0.06, 0.2]"),
+        &[],
+        &["region[0].grading.core_min", "inside the box"],
+    );
+    expect_error(
+        "grading_two_rules",
+        &graded("outer_intervals = 3, ratio = 1.1"),
+        &[],
+        &["region[0].grading.outer_intervals", "exactly one"],
+    );
+    expect_error(
+        "grading_ratio",
+        &graded("ratio = 2.5"),
+        &[],
+        &["region[0].grading.ratio", "[1, 2]"],
+    );
+    expect_error(
+        "grading_and_spacing",
+        &graded("outer_intervals = 3").replace("[[region]]", "[[region]]\nspacing = 0.01"),
+        &[],
+        &["region[0].spacing", "grading"],
+    );
+    let soil_1d = r#"
+version = 1
+dimension = 1
+[time]
+dt = 1e-7
+end = 1e-6
+[[material]]
+name = "soil"
+model = "elastic"
+density = 1900.0
+youngs_modulus = 150e6
+poisson_ratio = 0.3
+stabilisation = 0.5
+[[region]]
+material = "soil"
+shape = "box"
+min = [0.0]
+max = [0.01]
+spacing = 0.001
+"#;
+    expect_error(
+        "stabilisation_1d",
+        soil_1d,
+        &[],
+        &["material[0].stabilisation", "dimension 2 or 3"],
+    );
+}

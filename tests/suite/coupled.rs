@@ -49,7 +49,11 @@ fn graded_tnt_cube_three_charges_run_100_steps() {
         let side = a + (0.03 - a) / (2 * outer) as f64;
         let s0 = sim.summary();
         let want = side * side * side * 1630.0 * 4.69e6;
-        assert!((s0.internal / want - 1.0).abs() < 1e-12, "E0 {} vs {want}", s0.internal);
+        assert!(
+            (s0.internal / want - 1.0).abs() < 1e-12,
+            "E0 {} vs {want}",
+            s0.internal
+        );
         let e0 = s0.kinetic + s0.internal + s0.stored + s0.dissipated;
         for _ in 0..100 {
             sim.step().unwrap();

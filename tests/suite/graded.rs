@@ -683,3 +683,49 @@ fn graded_tnt_cube_is_bitwise_identical_serial_1_2_3_threads() {
 fn graded_tnt_cube_restart_is_bitwise() {
     crate::robustness::restart_is_bitwise("cases/tnt_cube.toml", "3e-7", 3);
 }
+
+/// The same 1D pulse (w = 8 and 16 mm) leaving the 0.5 mm core into intervals that grow
+/// geometrically (ratio 1.02 and 1.05 per interval) instead of jumping to 1 mm: a gradual
+/// change of resolution reflects far less than the abrupt 2 : 1 change. Figures in
+/// docs/graded.md; asserted: below the bounds measured, and below a tenth of the abrupt
+/// change's.
+#[test]
+fn p_wave_crossing_a_geometric_transition() {
+    let dt = 2.5e-7;
+    let graded = |r: f64| {
+        bar(
+            1,
+            dt,
+            &format!(
+                "[[region]]\nmaterial = \"soil\"\nshape = \"box\"\nmin = [0.0]\nmax = [0.1]\n\
+                 grading = {{ core_min = [0.0], core_max = [0.04], core_nodes = 81, ratio = {r:?} }}"
+            ),
+        )
+    };
+    let (abrupt, _) = bars_1d();
+    for (w, bound) in [(0.008, GEOMETRIC_BOUND[0]), (0.016, GEOMETRIC_BOUND[1])] {
+        let a = p_wave_reflection::<1>(&abrupt, w, 0.04, 0.01, 0.0);
+        for (k, r) in [1.02, 1.05].into_iter().enumerate() {
+            let g = p_wave_reflection::<1>(&graded(r), w, 0.04, 0.01, 0.0);
+            eprintln!(
+                "P-wave, 1D, w = {:.0} mm, 0.5 mm core then ratio {r}: reflected energy {:.3e} \
+                 (abrupt 2:1 {:.3e}), peak |v| behind {:.3e} v₀, energy balance {:+.2e}",
+                w * 1e3,
+                g.energy,
+                a.energy,
+                g.amplitude,
+                g.balance
+            );
+            assert!(g.energy < bound[k], "ratio {r}: {g:?}");
+            assert!(
+                g.energy < 0.1 * a.energy,
+                "ratio {r}: {g:?} vs abrupt {a:?}"
+            );
+            assert!(g.balance.abs() < 1e-3, "{g:?}");
+        }
+    }
+}
+
+/// Measured reflected-energy fractions of the geometric transitions, rounded up: for
+/// w = 8 mm and 16 mm, ratios 1.02 and 1.05.
+const GEOMETRIC_BOUND: [[f64; 2]; 2] = [[9.4e-3, 1.12e-2], [7.2e-4, 1.95e-3]];

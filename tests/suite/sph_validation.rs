@@ -296,13 +296,19 @@ fn graded_gas_smoothing_lengths_and_corrected_gradient() {
         // the initial h from the local volume
         for i in 0..p.len() {
             let want = 1.3 * p.volume0[i].powf(1.0 / D as f64);
-            assert!((p.h[i] - want).abs() <= 1e-15 * want, "h[{i}] = {} vs {want}", p.h[i]);
+            assert!(
+                (p.h[i] - want).abs() <= 1e-15 * want,
+                "h[{i}] = {} vs {want}",
+                p.h[i]
+            );
         }
-        let (hmin, hmax) = p
-            .h
-            .iter()
-            .fold((f64::MAX, 0.0f64), |(a, b), &h| (a.min(h), b.max(h)));
-        assert!(hmax > 1.9 * hmin, "the lattice is graded: h in {hmin:e} .. {hmax:e}");
+        let (hmin, hmax) =
+            p.h.iter()
+                .fold((f64::MAX, 0.0f64), |(a, b), &h| (a.min(h), b.max(h)));
+        assert!(
+            hmax > 1.9 * hmin,
+            "the lattice is graded: h in {hmin:e} .. {hmax:e}"
+        );
         let list = sim.neighbour_list();
         let vol: Vec<f64> = (0..p.len()).map(|i| p.mass[i] / p.rho[i]).collect();
         let view = SphView {
@@ -353,7 +359,10 @@ fn graded_gas_smoothing_lengths_and_corrected_gradient() {
                 coarse += 1;
             }
         }
-        assert!(fine > 0 && coarse > 0, "both sides checked: {fine} fine, {coarse} coarse");
+        assert!(
+            fine > 0 && coarse > 0,
+            "both sides checked: {fine} fine, {coarse} coarse"
+        );
         assert!(worst < 1e-12, "{D}D: corrected gradient error {worst:e}");
         eprintln!("graded gas {D}D: {fine} fine and {coarse} other particles, worst {worst:.1e}");
     }
