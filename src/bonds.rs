@@ -362,7 +362,7 @@ fn split_rows<'a, X>(mut data: &'a mut [X], offsets: &[usize]) -> Vec<&'a mut [X
 
 /// How [`build_families_with`] finds the candidate neighbours of each member (the bonds do
 /// not depend on it).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum FamilySearch {
     /// The cell grid when its dense cell array is small (at most [`GRID_CELLS_PER_MEMBER`]

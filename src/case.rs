@@ -8,13 +8,13 @@ use crate::error::{Error, Result};
 use crate::exec::Schedule;
 use crate::geometry::{Lattice, Shape};
 use crate::neighbour::SearchMethod;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// The case-file format version this build reads.
 pub const VERSION: u32 = 1;
 
 /// A whole case.
-#[derive(Clone, Debug, Deserialize, Default)]
+#[derive(Clone, Debug, Deserialize, Serialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct Case {
     /// Format version (must be 1).
@@ -69,7 +69,7 @@ fn default_coupling() -> String {
 }
 
 /// `[time]`.
-#[derive(Clone, Debug, Deserialize, Default)]
+#[derive(Clone, Debug, Deserialize, Serialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct TimeControl {
     /// Time step (s).
@@ -89,7 +89,7 @@ fn default_cfl() -> f64 {
 }
 
 /// `[output]`.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct OutputControl {
     /// Time between frames (s); 0 writes only the first and the last frame.
@@ -114,7 +114,7 @@ fn yes() -> bool {
 }
 
 /// `[sph]`.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct SphControl {
     /// h = η (m/ρ)^{1/D}.
@@ -171,7 +171,7 @@ impl Default for SphControl {
 }
 
 /// `[neighbour]`.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct NeighbourControl {
     /// `"grid"` (default) or `"rtree"`.
@@ -212,7 +212,7 @@ impl Default for NeighbourControl {
 }
 
 /// `[parallel]`.
-#[derive(Clone, Debug, Deserialize, Default)]
+#[derive(Clone, Debug, Deserialize, Serialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct ParallelControl {
     /// `"static"` or `"dynamic"` (default).
@@ -234,7 +234,7 @@ pub struct ParallelControl {
 }
 
 /// `[[material]]`: one flat table; `model` says which keys apply.
-#[derive(Clone, Debug, Deserialize, Default)]
+#[derive(Clone, Debug, Deserialize, Serialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct MaterialSpec {
     /// Name regions refer to.
@@ -313,7 +313,7 @@ pub struct MaterialSpec {
 }
 
 /// `[[region]]`.
-#[derive(Clone, Debug, Deserialize, Default)]
+#[derive(Clone, Debug, Deserialize, Serialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct RegionSpec {
     /// Material name (required, except for a mesh region with `tags`).
@@ -407,7 +407,7 @@ pub struct RegionSpec {
 }
 
 /// An element tag in a case: an integer, or a Gmsh physical name.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(untagged)]
 pub enum TagRef {
     /// A tag number.

@@ -3,7 +3,9 @@
 //!
 //! Layout (little-endian): magic `PDSPHCK\0`, format version (u32), dimension (u32),
 //! precision name length + bytes, particle count (u64), then the sections below, then the
-//! FNV-1a 64 checksum (u64) of everything before it. Every real number is stored as f64
+//! FNV-1a 64 checksum (u64) of everything before it. Format version 2 adds, after the output
+//! bookkeeping, the resolved case (a flag, the case as TOML, its physics fingerprint; see
+//! [`crate::provenance`]); version 1 files (without it) are still read. Every real number is stored as f64
 //! (exact for both precisions). What is not stored is recomputed identically on restart: the
 //! neighbour list (rebuilt from positions; its extra entries never change a sum), K⁻¹ and
 //! the free flags (from the broken-bond flags), and all per-step work arrays.
@@ -15,8 +17,10 @@ use crate::real::Real;
 use crate::sim::Simulation;
 use std::path::Path;
 
-/// The checkpoint format version this build writes and reads.
-pub const FORMAT_VERSION: u32 = 1;
+/// The checkpoint format version this build writes (it reads this one and version 1).
+pub const FORMAT_VERSION: u32 = 2;
+/// The oldest checkpoint format version this build reads (without a case record).
+pub const OLDEST_FORMAT_VERSION: u32 = 1;
 const MAGIC: &[u8; 8] = b"PDSPHCK\0";
 
 /// Output bookkeeping carried through a checkpoint so that a restarted run continues the
@@ -31,6 +35,11 @@ pub struct OutputState {
     pub next_frame: f64,
     /// Step of the last frame.
     pub last_frame_step: u64,
+    /// The resolved case of the run and its physics fingerprint (`None` in a version-1
+    /// checkpoint, or when the writer had none).
+    pub case: Option<crate::provenance::CaseRecord>,
+    /// The format version of the checkpoint this state was read from (0 when not read).
+    pub format_version: u32,
 }
 
 fn fnv1a(bytes: &[u8]) -> u64 {
@@ -194,6 +203,14 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         }
         w.f64(out.next_frame);
         w.u64(out.last_frame_step);
+        match &out.case {
+            None => w.u64(0),
+            Some(c) => {
+                w.u64(1);
+                w.str(&c.toml);
+                w.u64(c.fingerprint);
+            }
+        }
         let sum = fnv1a(&w.0);
         w.u64(sum);
         w.0
@@ -228,8 +245,8 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             ));
         }
         let version = u32::from_le_bytes(bytes[8..12].try_into().unwrap());
-        if version != FORMAT_VERSION {
-            return Err(bad(format!("checkpoint format version {version} is not supported (this build reads {FORMAT_VERSION})")));
+        if !(OLDEST_FORMAT_VERSION..=FORMAT_VERSION).contains(&version) {
+            return Err(bad(format!("checkpoint format version {version} is not supported (this build reads versions {OLDEST_FORMAT_VERSION} to {FORMAT_VERSION})")));
         }
         let dim = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
         let mut r = R {
@@ -339,9 +356,69 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         }
         out.next_frame = r.f64()?;
         out.last_frame_step = r.u64()?;
+        out.format_version = version;
+        if version >= 2 {
+            match r.u64()? {
+                0 => {}
+                1 => {
+                    let toml = r.str()?;
+                    let fingerprint = r.u64()?;
+                    out.case = Some(crate::provenance::CaseRecord { toml, fingerprint });
+                }
+                _ => return Err(bad("invalid case-record flag".into())),
+            }
+        }
         if r.at != body.len() {
             return Err(bad("trailing bytes after the checkpoint data".into()));
         }
         Ok(out)
     }
+}
+
+/// Checks the case of a restart (`now`) against the case recorded in its checkpoint (`st`,
+/// read from `file`): the physics changes found, empty when there are none. Changes, or a
+/// checkpoint without a case record (format version 1), are refused with the first
+/// differing key unless `allow_changes` (`--restart-with-changes`).
+pub fn check_restart(
+    st: &OutputState,
+    now: &crate::provenance::CaseRecord,
+    allow_changes: bool,
+    file: &str,
+) -> Result<Vec<crate::provenance::Change>> {
+    let refuse = |message: String| Error::Case {
+        file: file.into(),
+        message,
+    };
+    let Some(then) = &st.case else {
+        if allow_changes {
+            return Ok(vec![crate::provenance::Change {
+                key: "(whole case)".into(),
+                before: Some(format!(
+                    "not recorded (checkpoint format version {})",
+                    st.format_version
+                )),
+                after: Some("this run's case".into()),
+            }]);
+        }
+        return Err(refuse(format!(
+            "checkpoint format version {} records no case, so this restart cannot be checked for changed physics; continue it anyway with --restart-with-changes",
+            st.format_version
+        )));
+    };
+    // the stored case under this build's rules of what is physics
+    let then = crate::provenance::CaseRecord::from_toml(then.toml.clone())?;
+    let changes = then.changes_to(now)?;
+    if let (Some(first), false) = (changes.first(), allow_changes) {
+        let more = match changes.len() {
+            1 => String::new(),
+            n => format!(" (and {} more key{})", n - 1, if n == 2 { "" } else { "s" }),
+        };
+        return Err(refuse(format!(
+            "the case differs from the one this checkpoint was written with in `{}`: {} in the checkpoint, {} now{more}; restart with the same case and --set values, or pass --restart-with-changes to continue with the changed physics",
+            first.key,
+            first.before.as_deref().unwrap_or("absent"),
+            first.after.as_deref().unwrap_or("absent"),
+        )));
+    }
+    Ok(changes)
 }

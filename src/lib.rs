@@ -14,6 +14,7 @@
 pub mod bench;
 pub mod bonds;
 pub mod case;
+pub mod check;
 pub mod checkpoint;
 pub mod dist;
 pub mod error;
@@ -28,6 +29,7 @@ pub mod neighbour;
 pub mod output;
 pub mod particles;
 pub mod pd;
+pub mod provenance;
 pub mod real;
 pub mod render;
 pub mod run;

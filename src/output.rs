@@ -111,6 +111,8 @@ pub struct OutputDir {
     summary: Vec<String>,
     /// Frames written.
     pub frames: usize,
+    /// The run's resolved case, carried into its checkpoints.
+    pub case: Option<crate::provenance::CaseRecord>,
 }
 
 impl OutputDir {
@@ -126,6 +128,7 @@ impl OutputDir {
             series: PvdSeries::new(),
             summary: Vec::new(),
             frames: 0,
+            case: None,
         })
     }
 
@@ -136,6 +139,8 @@ impl OutputDir {
             summary: self.summary.clone(),
             next_frame,
             last_frame_step,
+            case: self.case.clone(),
+            format_version: 0,
         }
     }
 
@@ -147,6 +152,7 @@ impl OutputDir {
         }
         self.summary = st.summary.clone();
         self.frames = st.frames.len().max(st.summary.len());
+        remove_frames_from(&self.dir, self.frames);
     }
 
     /// Writes the state of a failed step as `frames/failed.vtu` (not added to the series).
@@ -246,4 +252,163 @@ pub fn final_csv_row<T: Real, const D: usize>(sim: &Simulation<T, D>, i: usize) 
         s[4],
         s[5]
     )
+}
+
+/// The entries of an output directory that pdsph writes (and `--overwrite` removes).
+pub const OWN_ENTRIES: &[&str] = &[
+    "frames",
+    "render",
+    "series.pvd",
+    "summary.csv",
+    "timings.csv",
+    "timings_ranks.csv",
+    "case.toml",
+    "checkpoint.ckpt",
+    "restarts.txt",
+];
+
+/// Whether `name` is one of [`OWN_ENTRIES`] or a temporary file of one (`.NAME.tmp-…`).
+fn is_own(name: &str) -> bool {
+    OWN_ENTRIES.iter().any(|e| {
+        name == *e
+            || name
+                .strip_prefix('.')
+                .and_then(|n| n.strip_prefix(e))
+                .is_some_and(|r| r.starts_with(".tmp-"))
+    })
+}
+
+/// pdsph's own entries in `dir` (sorted; empty when `dir` does not exist).
+pub fn own_entries(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = match std::fs::read_dir(dir) {
+        Ok(rd) => rd
+            .filter_map(|e| e.ok())
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .filter(|n| is_own(n))
+            .collect(),
+        Err(_) => Vec::new(),
+    };
+    v.sort();
+    v
+}
+
+/// Whether the checkpoint `ckpt` lies in `dir` (a restart continuing its own directory).
+fn is_inside(ckpt: &Path, dir: &Path) -> bool {
+    let parent = match ckpt.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    match (parent.canonicalize(), dir.canonicalize()) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => false,
+    }
+}
+
+/// Removes pdsph's files of an earlier run from `dir`: [`OWN_ENTRIES`] (in `frames/` and
+/// `render/` only the `.vtu`, `.pvtu`, `.png` and `.gif` files and temporary files, the
+/// folder itself when that empties it). Other files are left alone. Returns the count of
+/// files removed.
+pub fn remove_own_files(dir: &Path) -> Result<usize> {
+    let rm = |p: &Path| {
+        std::fs::remove_file(p)
+            .map_err(|e| Error::Output(format!("cannot remove {}: {e}", p.display())))
+    };
+    let mut n = 0;
+    for name in own_entries(dir) {
+        let p = dir.join(&name);
+        if p.is_dir() {
+            let rd = std::fs::read_dir(&p)
+                .map_err(|e| Error::Output(format!("cannot read {}: {e}", p.display())))?;
+            for e in rd.filter_map(|e| e.ok()) {
+                let f = e.path();
+                let fname = e.file_name().to_string_lossy().into_owned();
+                let ours = [".vtu", ".pvtu", ".png", ".gif"]
+                    .iter()
+                    .any(|x| fname.ends_with(x))
+                    || (fname.starts_with('.') && fname.contains(".tmp-"));
+                if ours && f.is_file() {
+                    rm(&f)?;
+                    n += 1;
+                }
+            }
+            let _ = std::fs::remove_dir(&p); // only when now empty
+        } else {
+            rm(&p)?;
+            n += 1;
+        }
+    }
+    Ok(n)
+}
+
+/// Makes `dir` ready for a run: a directory holding an earlier run's results is refused,
+/// naming them, unless `overwrite` (which removes them first, [`remove_own_files`]) or the
+/// run restarts from a checkpoint inside `dir` (which continues its frames).
+pub fn prepare_dir(dir: &Path, overwrite: bool, restart: Option<&Path>) -> Result<()> {
+    let own = own_entries(dir);
+    if own.is_empty() || restart.is_some_and(|c| is_inside(c, dir)) {
+        return Ok(());
+    }
+    if overwrite {
+        let n = remove_own_files(dir)?;
+        log::info!(
+            "{}: removed {n} file(s) of an earlier run (--overwrite)",
+            dir.display()
+        );
+        return Ok(());
+    }
+    Err(Error::Output(format!(
+        "{} already holds the results of an earlier run ({}); pass --overwrite to replace them, or choose another --out",
+        dir.display(),
+        own.iter()
+            .map(|n| if dir.join(n).is_dir() { format!("{n}/") } else { n.clone() })
+            .collect::<Vec<_>>()
+            .join(", ")
+    )))
+}
+
+/// Removes `frames/frame_NNNNNN*` files of index `n` and above from `dir` (frames an
+/// earlier run wrote after the checkpoint a restart continues from).
+pub fn remove_frames_from(dir: &Path, n: usize) {
+    let Ok(rd) = std::fs::read_dir(dir.join("frames")) else {
+        return;
+    };
+    for e in rd.filter_map(|e| e.ok()) {
+        let name = e.file_name().to_string_lossy().into_owned();
+        let index = name
+            .strip_prefix("frame_")
+            .and_then(|r| r.get(..6))
+            .and_then(|d| d.parse::<usize>().ok());
+        if index.is_some_and(|i| i >= n) {
+            if let Err(err) = std::fs::remove_file(e.path()) {
+                log::warn!("cannot remove {}: {err}", e.path().display());
+            }
+        }
+    }
+}
+
+/// Writes `dir/case.toml`, the resolved case ([`crate::provenance::case_toml_file`]).
+pub fn write_case_toml(dir: &Path, case: &crate::Case, source: &str) -> Result<()> {
+    let text = crate::provenance::case_toml_file(case, source)?;
+    io::write_atomic(&dir.join("case.toml"), |w| w.write_all(text.as_bytes())).map_err(out_err)
+}
+
+/// Appends the physics changes of a `--restart-with-changes` restart to `dir/restarts.txt`
+/// (one line per change, after a line naming the checkpoint and its step).
+pub fn record_restart_changes(
+    dir: &Path,
+    checkpoint: &Path,
+    step: u64,
+    time: f64,
+    changes: &[crate::provenance::Change],
+) -> Result<()> {
+    let path = dir.join("restarts.txt");
+    let mut text = std::fs::read_to_string(&path).unwrap_or_default();
+    text.push_str(&format!(
+        "restart from {} at step {step} (t = {time:e} s) with changed physics (--restart-with-changes):\n",
+        checkpoint.display()
+    ));
+    for c in changes {
+        text.push_str(&format!("  {c}\n"));
+    }
+    io::write_atomic(&path, |w| w.write_all(text.as_bytes())).map_err(out_err)
 }

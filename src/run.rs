@@ -27,6 +27,12 @@ pub struct RunOptions {
     pub restart: Option<PathBuf>,
     /// Set from outside (Ctrl-C) to finish the current step, write a checkpoint and stop.
     pub stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
+    /// Remove pdsph's files of an earlier run from the output directory first (otherwise a
+    /// directory holding them is refused, except by a restart from a checkpoint inside it).
+    pub overwrite: bool,
+    /// Accept a restart whose case changes the physics of its checkpoint (recorded in
+    /// `restarts.txt` of the output directory and logged as a warning).
+    pub restart_with_changes: bool,
 }
 
 /// Progress of a running case, passed to the caller's callback after every step.
@@ -96,8 +102,14 @@ fn run_generic<T: Real, const D: usize>(
     progress: &mut (dyn FnMut(Progress) + Send),
 ) -> Result<RunReport> {
     let mut sw = Stopwatch::start();
+    let record = crate::provenance::CaseRecord::of(case)?;
     let mut out = match &opts.out {
-        Some(d) => Some(OutputDir::create(d, case.output.vtk)?),
+        Some(d) => {
+            crate::output::prepare_dir(d, opts.overwrite, opts.restart.as_deref())?;
+            let mut o = OutputDir::create(d, case.output.vtk)?;
+            o.case = Some(record.clone());
+            Some(o)
+        }
         None => None,
     };
     let mut pre = 0.0;
@@ -130,6 +142,7 @@ fn run_generic<T: Real, const D: usize>(
     };
     if let Some(ck) = &opts.restart {
         let st = sim.restore_checkpoint(ck)?;
+        restart_changes(&st, &record, opts, ck, sim.step, sim.time)?;
         if let Some(o) = out.as_mut() {
             o.resume(&st);
         }
@@ -143,6 +156,9 @@ fn run_generic<T: Real, const D: usize>(
         );
     } else if let Some(o) = out.as_mut() {
         o.write_frame(&sim)?;
+    }
+    if let Some(d) = &opts.out {
+        crate::output::write_case_toml(d, case, file)?;
     }
     let first = if opts.restart.is_some() {
         sim.summary()
@@ -255,6 +271,31 @@ fn run_generic<T: Real, const D: usize>(
         interrupted,
         neighbours: sim.neighbour_stats,
     })
+}
+
+/// Checks a restart's case against its checkpoint's ([`crate::checkpoint::check_restart`]);
+/// accepted changes are logged as warnings and recorded in the output directory.
+pub(crate) fn restart_changes(
+    st: &crate::checkpoint::OutputState,
+    record: &crate::provenance::CaseRecord,
+    opts: &RunOptions,
+    ck: &std::path::Path,
+    step: u64,
+    time: f64,
+) -> Result<()> {
+    let changes = crate::checkpoint::check_restart(
+        st,
+        record,
+        opts.restart_with_changes,
+        &ck.display().to_string(),
+    )?;
+    for c in &changes {
+        log::warn!("restart with changed physics (--restart-with-changes): {c}");
+    }
+    if let (Some(d), false) = (&opts.out, changes.is_empty()) {
+        crate::output::record_restart_changes(d, ck, step, time, &changes)?;
+    }
+    Ok(())
 }
 
 /// Loads a case file with overrides and runs it.

@@ -69,6 +69,7 @@ struct Output {
     series: io::PvdSeries,
     summary: Vec<String>,
     frames: usize,
+    case: Option<crate::provenance::CaseRecord>,
 }
 
 impl Output {
@@ -79,6 +80,8 @@ impl Output {
             summary: self.summary.clone(),
             next_frame,
             last_frame_step,
+            case: self.case.clone(),
+            format_version: 0,
         }
     }
 
@@ -237,18 +240,23 @@ fn run_generic<T: Real, const D: usize>(
 ) -> Result<RunReport> {
     let mut sw = Stopwatch::start();
     let root = comm.rank() == 0;
+    let record = crate::provenance::CaseRecord::of(case)?;
     let mut out = match &opts.out {
         Some(dir) => {
             let r = if root {
-                io::check_writable_dir(dir)
-                    .and_then(|_| {
-                        if case.output.vtk {
-                            io::check_writable_dir(&dir.join("frames"))
-                        } else {
-                            Ok(())
-                        }
-                    })
-                    .map_err(out_err)
+                crate::output::prepare_dir(dir, opts.overwrite, opts.restart.as_deref()).and_then(
+                    |_| {
+                        io::check_writable_dir(dir)
+                            .and_then(|_| {
+                                if case.output.vtk {
+                                    io::check_writable_dir(&dir.join("frames"))
+                                } else {
+                                    Ok(())
+                                }
+                            })
+                            .map_err(out_err)
+                    },
+                )
             } else {
                 Ok(())
             };
@@ -259,6 +267,7 @@ fn run_generic<T: Real, const D: usize>(
                 series: io::PvdSeries::new(),
                 summary: Vec::new(),
                 frames: 0,
+                case: Some(record.clone()),
             })
         }
         None => None,
@@ -286,12 +295,21 @@ fn run_generic<T: Real, const D: usize>(
         Some(ck) => {
             let mut full = Simulation::new(p, materials.clone(), settings.clone())?;
             let st = full.restore_checkpoint(ck)?;
+            // every rank checks (the same answer); rank 0 records accepted changes
+            let mut quiet = opts.clone();
+            if !root {
+                quiet.out = None;
+            }
+            crate::run::restart_changes(&st, &record, &quiet, ck, full.step, full.time)?;
             if let Some(o) = out.as_mut() {
                 for (t, f) in &st.frames {
                     o.series.push(*t, f.clone());
                 }
                 o.summary = st.summary.clone();
                 o.frames = st.frames.len().max(st.summary.len());
+                if root {
+                    crate::output::remove_frames_from(&o.dir, o.frames);
+                }
             }
             log::info!(
                 "{}: restarted at step {} (t = {:.6e} s) on {} ranks",
@@ -304,6 +322,14 @@ fn run_generic<T: Real, const D: usize>(
         }
     };
     d.sim.timings.preprocess_others += pre;
+    if let Some(dir) = &opts.out {
+        let r = if root {
+            crate::output::write_case_toml(dir, case, file)
+        } else {
+            Ok(())
+        };
+        collective(comm, r)?;
+    }
     if root {
         log::info!(
             "{}: {} particles ({} gas, {} soil) on {} ranks, D = {}, {}, dt = {:.3e} s, end = {:.3e} s, {} threads per rank",

@@ -563,16 +563,45 @@ pub fn render_scatter_png(
     vmax: f64,
     marker_px: f64,
 ) -> Result<(), OutputError> {
+    let cv = scatter_canvas(xs, ys, values, title, colorbar_label, vmin, vmax, marker_px)
+        .map_err(|m| OutputError::format("write", path, m))?;
+    save(path, &cv)
+}
+
+/// The picture of [`render_scatter_png`] as `(width, height, RGB bytes row by row)`, for
+/// callers that encode it themselves (e.g. as a GIF frame).
+#[allow(clippy::too_many_arguments)]
+pub fn render_scatter_rgb(
+    xs: &[f64],
+    ys: &[f64],
+    values: &[f64],
+    title: &str,
+    colorbar_label: &str,
+    vmin: f64,
+    vmax: f64,
+    marker_px: f64,
+) -> Result<(u32, u32, Vec<u8>), String> {
+    let cv = scatter_canvas(xs, ys, values, title, colorbar_label, vmin, vmax, marker_px)?;
+    Ok((cv.w as u32, cv.h as u32, cv.px))
+}
+
+#[allow(clippy::too_many_arguments)]
+fn scatter_canvas(
+    xs: &[f64],
+    ys: &[f64],
+    values: &[f64],
+    title: &str,
+    colorbar_label: &str,
+    vmin: f64,
+    vmax: f64,
+    marker_px: f64,
+) -> Result<Canvas, String> {
     if xs.len() != ys.len() || xs.len() != values.len() {
-        return Err(OutputError::format(
-            "write",
-            path,
-            format!(
-                "scatter plot needs equally long inputs, got {} x, {} y, {} values",
-                xs.len(),
-                ys.len(),
-                values.len()
-            ),
+        return Err(format!(
+            "scatter plot needs equally long inputs, got {} x, {} y, {} values",
+            xs.len(),
+            ys.len(),
+            values.len()
         ));
     }
     let (w, h) = SCATTER_SIZE;
@@ -764,7 +793,7 @@ pub fn render_scatter_png(
         cv.text_vertical(lx, (bar_t + bar_b) / 2, colorbar_label, label_scale, BLACK);
     }
 
-    save(path, &cv)
+    Ok(cv)
 }
 
 // ---------------------------------------------------------------------------------------------
