@@ -42,6 +42,19 @@ pub struct OutputState {
     pub format_version: u32,
 }
 
+impl OutputState {
+    /// The state of a checkpoint written outside a run's output directory (no frames, no
+    /// summary rows) that records `case`, so that a restart from it is checked against the
+    /// case ([`check_restart`]).
+    pub fn for_case(case: &crate::Case) -> Result<Self> {
+        Ok(OutputState {
+            next_frame: f64::INFINITY,
+            case: Some(crate::provenance::CaseRecord::of(case)?),
+            ..Default::default()
+        })
+    }
+}
+
 fn fnv1a(bytes: &[u8]) -> u64 {
     let mut h: u64 = 0xcbf29ce484222325;
     for &b in bytes {
@@ -421,4 +434,44 @@ pub fn check_restart(
         )));
     }
     Ok(changes)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sod(sets: &[&str]) -> crate::Case {
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        crate::Case::from_str_with("sod", include_str!("../cases/sod_1d.toml"), &sets).unwrap()
+    }
+
+    #[test]
+    fn a_library_checkpoint_records_its_case_and_a_changed_restart_is_refused() {
+        let case = sod(&[]);
+        let mut sim = Simulation::<f64, 1>::from_case(&case, "sod").unwrap();
+        sim.step().unwrap();
+        let dir = std::env::temp_dir().join(format!("pdsph-ckpt-lib-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("c.ckpt");
+        sim.write_checkpoint(&path, &OutputState::for_case(&case).unwrap())
+            .unwrap();
+        let mut again = Simulation::<f64, 1>::from_case(&case, "sod").unwrap();
+        let st = again.restore_checkpoint(&path).unwrap();
+        assert_eq!(st.format_version, FORMAT_VERSION);
+        assert_eq!(again.step, 1);
+        assert_eq!(again.particles.rho, sim.particles.rho);
+        let same = crate::provenance::CaseRecord::of(&sod(&["time.end=1"])).unwrap();
+        assert!(check_restart(&st, &same, false, "c.ckpt")
+            .unwrap()
+            .is_empty());
+        let other = crate::provenance::CaseRecord::of(&sod(&["sph.alpha=0.5"])).unwrap();
+        let e = check_restart(&st, &other, false, "c.ckpt")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("`sph.alpha`") && e.contains("c.ckpt"), "{e}");
+        let ch = check_restart(&st, &other, true, "c.ckpt").unwrap();
+        assert_eq!(ch.len(), 1);
+        assert_eq!(ch[0].before.as_deref(), Some("1.0"));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

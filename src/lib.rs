@@ -1,7 +1,37 @@
-#![doc = include_str!("../README.md")]
+//! Explosions in soil: the soil as state-based (correspondence) peridynamic particles with
+//! Drucker–Prager plasticity, the explosive gas as SPH particles, coupled both ways (Fan & Li
+//! 2016, *Comp. Part. Mech.*), in parallel on one machine (rayon) or over MPI, written out as
+//! VTK series for ParaView.
 //!
-//! # Crate layout
-//! See `ARCHITECTURE.md`. The library never prints; it logs through `log`.
+//! The `pdsph` program (`cargo install --path .` in a checkout, or `target/release/pdsph`
+//! after `cargo build --release`) runs TOML case files: `pdsph run CASE.toml --out DIR`, `pdsph check CASE.toml`,
+//! `pdsph render DIR`; the repository's README lists the shipped cases and every output
+//! file. This library is what it runs, for use from Rust:
+//!
+//! - [`Case`]: a case file (or one built in code with [`Case::new`]), with `--set`-style
+//!   overrides ([`Case::load`], [`Case::from_str_with`]);
+//! - [`Simulation`]: the state and the time integrator, generic over the precision
+//!   ([`Real`]: `f32`, `f64`) and the dimension `D` = 1, 2, 3; [`Simulation::from_case`],
+//!   [`Simulation::step`], [`Simulation::summary`];
+//! - [`run::run_case`]: a whole run with its output directory ([`output`]), checkpoints
+//!   ([`checkpoint`]) and the record of the case it ran ([`provenance`]);
+//! - [`check::check_case`]: the counts, memory, time step and output size of a case without
+//!   running it; [`render`]: cross-section pictures of a finished run.
+//!
+//! ```no_run
+//! use pdsph::{Case, Simulation};
+//! let case = Case::load(std::path::Path::new("cases/sod_1d.toml"), &["time.end=0.1".into()])?;
+//! let mut sim = Simulation::<f64, 1>::from_case(&case, "sod_1d.toml")?;
+//! while sim.time < case.time.end - 0.5 * sim.dt {
+//!     sim.step()?;
+//! }
+//! println!("kinetic energy {:e} J", sim.summary().kinetic);
+//! # Ok::<(), pdsph::Error>(())
+//! ```
+//!
+//! Results are bitwise the same for any thread count, loop schedule and number of MPI ranks.
+//! The library never prints; it logs through [`log`] (the program shows the messages on
+//! standard error; set `RUST_LOG`, e.g. `RUST_LOG=pdsph=debug`, to choose them).
 
 // `!(x > 0.0)` is used on purpose in the validators: it also rejects NaN. Index loops run
 // over several structure-of-arrays fields at once, which reads better than zipped iterators.

@@ -278,13 +278,15 @@ fn is_own(name: &str) -> bool {
     })
 }
 
-/// pdsph's own entries in `dir` (sorted; empty when `dir` does not exist).
+/// pdsph's own entries in `dir` (sorted; empty when `dir` does not exist). An empty
+/// `frames/` or `render/` folder (left by a run that stopped at its set-up) does not count.
 pub fn own_entries(dir: &Path) -> Vec<String> {
+    let empty_dir = |p: &Path| std::fs::read_dir(p).is_ok_and(|mut r| r.next().is_none());
     let mut v: Vec<String> = match std::fs::read_dir(dir) {
         Ok(rd) => rd
             .filter_map(|e| e.ok())
             .map(|e| e.file_name().to_string_lossy().into_owned())
-            .filter(|n| is_own(n))
+            .filter(|n| is_own(n) && !empty_dir(&dir.join(n)))
             .collect(),
         Err(_) => Vec::new(),
     };
