@@ -31,6 +31,7 @@ pub mod pd;
 pub mod real;
 pub mod render;
 pub mod run;
+pub mod session;
 pub mod setup;
 pub mod sim;
 pub mod simd;

@@ -52,7 +52,7 @@ impl NeighbourList {
 
 /// A fixed-radius search structure. Implementations fill the rows of the query particles;
 /// [`complete_transpose`] then adds the rows of the others.
-pub trait NeighbourSearch<T: Real, const D: usize>: Send {
+pub trait NeighbourSearch<T: Real, const D: usize>: Send + Sync {
     /// Short name (`"grid"`, `"rtree"`).
     fn name(&self) -> &'static str;
     /// Builds the rows of every `query[i] == true` particle against all `member` particles
