@@ -153,22 +153,31 @@ fn run<'py>(
         restart,
         stop: Some(stop.clone()),
     };
-    let signal: Mutex<Option<PyErr>> = Mutex::new(None);
-    let report = py.allow_threads(|| {
-        let mut progress = |_: pdsph::run::Progress| {
-            if stop.load(Ordering::Relaxed) {
-                return;
-            }
-            Python::with_gil(|py| {
+    // the run goes on a thread of its own; this one (Python's main thread, where signal
+    // handlers run) waits without the GIL and looks for Ctrl-C every 20 ms
+    let (report, signal) = std::thread::scope(|scope| {
+        let handle = scope.spawn(|| run_case(&case, &file, &opts, &mut |_| {}));
+        let mut signal = None;
+        while !handle.is_finished() {
+            py.allow_threads(|| std::thread::sleep(std::time::Duration::from_millis(20)));
+            if signal.is_none() {
                 if let Err(e) = py.check_signals() {
-                    *signal.lock().expect("not poisoned") = Some(e);
+                    signal = Some(e);
                     stop.store(true, Ordering::Relaxed);
                 }
-            });
-        };
-        run_case(&case, &file, &opts, &mut progress)
+            }
+        }
+        (handle.join(), signal)
     });
-    if let Some(e) = signal.into_inner().expect("not poisoned") {
+    let report = match report {
+        Ok(r) => r,
+        Err(_) => {
+            return Err(PyRuntimeError::new_err(
+                "pdsph panicked during the run (a bug)",
+            ))
+        }
+    };
+    if let Some(e) = signal {
         return Err(e);
     }
     report_dict(py, &report.map_err(py_err)?)

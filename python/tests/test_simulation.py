@@ -201,3 +201,33 @@ def test_override_strings_are_toml():
     x = 0.1 + 0.2
     sim = pdsph.Simulation(SOD, overrides={"time.end": x})
     assert sim.end_time == x
+
+
+def test_ctrl_c_stops_a_run_with_a_checkpoint(tmp_path):
+    """SIGINT during `pdsph.run` finishes the step, writes the checkpoint and raises
+    KeyboardInterrupt; the checkpoint restarts."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "o"
+    script = (
+        "import pdsph, sys\n"
+        "try:\n"
+        f"    pdsph.run({str(CASES / 'sedov_2d.toml')!r}, out={str(out)!r}, threads=1)\n"
+        "except KeyboardInterrupt:\n"
+        "    sys.exit(42)\n"
+        "sys.exit(0)\n"
+    )
+    p = subprocess.Popen([sys.executable, "-c", script], cwd=REPO)
+    deadline = time.time() + 60
+    while not (out / "series.pvd").exists() and time.time() < deadline:
+        time.sleep(0.05)  # the first frame is written before the first step
+    time.sleep(0.3)
+    p.send_signal(signal.SIGINT)
+    assert p.wait(timeout=120) == 42, "the run did not stop with KeyboardInterrupt"
+    ck = out / "checkpoint.ckpt"
+    assert ck.exists()
+    sim = pdsph.Simulation(CASES / "sedov_2d.toml", restart=ck)
+    assert 0 < sim.time < sim.end_time
