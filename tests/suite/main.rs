@@ -9,6 +9,7 @@ mod distributed;
 mod mesh_import;
 mod mpi;
 mod pd_validation;
+mod python;
 mod robustness;
 mod sph_validation;
 mod vtk_output;

@@ -1,0 +1,168 @@
+//! The Python package (`python/`): built with maturin into a virtual environment under
+//! `target/python` (made on first use, with maturin, NumPy and pytest from PyPI), installed
+//! there, and its pytest suite run against this build's `pdsph` binary.
+//!
+//! Where Python 3, its `venv` module or the packages are missing the test says so and
+//! passes, unless `PDSPH_REQUIRE_PYTHON` is set (CI sets it), so the default `cargo test`
+//! works on a machine without Python and CI runs the Python tests for real. The extension is
+//! built in release mode into `target/python`, so a second run is incremental.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::time::Instant;
+
+fn repo() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// `target/python` (beside the test binaries' `target/debug`, `target/tmp`).
+fn python_dir() -> PathBuf {
+    Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .parent()
+        .expect("target dir")
+        .join("python")
+}
+
+fn run(cmd: &mut Command) -> Result<Output, String> {
+    let shown = format!("{cmd:?}");
+    let o = cmd
+        .output()
+        .map_err(|e| format!("{shown} did not start: {e}"))?;
+    if o.status.success() {
+        Ok(o)
+    } else {
+        Err(format!(
+            "{shown} failed ({}):\n{}\n{}",
+            o.status,
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        ))
+    }
+}
+
+/// The virtual environment's interpreter, with maturin, NumPy and pytest installed; `Err`
+/// says what is missing.
+fn venv() -> Result<PathBuf, String> {
+    let dir = python_dir().join("venv");
+    let py = dir.join("bin/python");
+    let works = |p: &Path| {
+        Command::new(p)
+            .args(["-c", "import numpy, pytest"])
+            .output()
+            .is_ok_and(|o| o.status.success())
+            && Command::new(dir.join("bin/maturin"))
+                .arg("--version")
+                .output()
+                .is_ok_and(|o| o.status.success())
+    };
+    if works(&py) {
+        return Ok(py);
+    }
+    run(Command::new("python3").arg("--version"))
+        .map_err(|e| format!("no python3 on PATH ({e})"))?;
+    let _ = std::fs::remove_dir_all(&dir);
+    run(Command::new("python3").args(["-m", "venv"]).arg(&dir)).map_err(|e| {
+        format!("python3 -m venv failed (on Debian: apt-get install python3-venv): {e}")
+    })?;
+    run(Command::new(&py).args([
+        "-m",
+        "pip",
+        "install",
+        "--quiet",
+        "--disable-pip-version-check",
+        "maturin>=1.5,<2",
+        "numpy",
+        "pytest",
+    ]))
+    .map_err(|e| format!("pip could not install maturin, numpy and pytest: {e}"))?;
+    if works(&py) {
+        Ok(py)
+    } else {
+        Err("the virtual environment lacks maturin, numpy or pytest after pip".into())
+    }
+}
+
+/// Builds the wheel and installs it into the virtual environment.
+fn build_and_install(py: &Path) -> Result<(), String> {
+    let dir = python_dir();
+    let wheels = dir.join("wheels");
+    let _ = std::fs::remove_dir_all(&wheels);
+    run(Command::new(dir.join("venv/bin/maturin"))
+        .args(["build", "--release", "--quiet", "--manifest-path"])
+        .arg(repo().join("python/Cargo.toml"))
+        .arg("--interpreter")
+        .arg(py)
+        .arg("--out")
+        .arg(&wheels)
+        .env("CARGO_TARGET_DIR", &dir))?;
+    let wheel = std::fs::read_dir(&wheels)
+        .map_err(|e| format!("{}: {e}", wheels.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .find(|p| p.extension().is_some_and(|x| x == "whl"))
+        .ok_or("maturin wrote no wheel")?;
+    run(Command::new(py)
+        .args([
+            "-m",
+            "pip",
+            "install",
+            "--quiet",
+            "--disable-pip-version-check",
+            "--no-deps",
+            "--force-reinstall",
+        ])
+        .arg(&wheel))?;
+    Ok(())
+}
+
+#[test]
+fn python_package_builds_and_its_pytest_suite_passes() {
+    let required = std::env::var_os("PDSPH_REQUIRE_PYTHON").is_some();
+    let t0 = Instant::now();
+    let py = match venv() {
+        Ok(p) => p,
+        Err(e) => {
+            assert!(!required, "PDSPH_REQUIRE_PYTHON is set but {e}");
+            eprintln!("the Python package tests are skipped: {e}");
+            return;
+        }
+    };
+    let t_env = t0.elapsed();
+    if let Err(e) = build_and_install(&py) {
+        // a build failure of the package is a failure wherever the tools are there
+        panic!("the Python package does not build or install:\n{e}");
+    }
+    let t_build = t0.elapsed() - t_env;
+    let o = Command::new(&py)
+        .args([
+            "-m",
+            "pytest",
+            "-q",
+            "-p",
+            "no:cacheprovider",
+            "-rs",
+            "python/tests",
+        ])
+        .current_dir(repo())
+        .env("PDSPH_BIN", env!("CARGO_BIN_EXE_pdsph"))
+        .env("PYTHONDONTWRITEBYTECODE", "1")
+        .output()
+        .expect("pytest starts");
+    let out = String::from_utf8_lossy(&o.stdout);
+    let err = String::from_utf8_lossy(&o.stderr);
+    eprintln!(
+        "python: environment {:.1} s, build {:.1} s, pytest {:.1} s\n{out}",
+        t_env.as_secs_f64(),
+        t_build.as_secs_f64(),
+        (t0.elapsed() - t_env - t_build).as_secs_f64()
+    );
+    assert!(o.status.success(), "pytest failed:\n{out}\n{err}");
+    let last = out
+        .lines()
+        .rev()
+        .find(|l| !l.trim().is_empty())
+        .unwrap_or("");
+    assert!(
+        last.contains(" passed") && !last.contains("failed") && !last.contains("skipped"),
+        "every Python test must run and pass: {last}"
+    );
+}
