@@ -96,7 +96,9 @@ fn columns_of<T: Real, const D: usize>(sim: &Simulation<T, D>) -> Vec<(&'static 
     let mut rows: Vec<usize> = (0..p.len()).collect();
     rows.sort_unstable_by_key(|&i| p.id[i]);
     let names: Vec<&'static str> = crate::output::FINAL_CSV_HEADER.split(',').collect();
-    let mut real = vec![Vec::with_capacity(rows.len()); REAL_COLUMNS];
+    let mut real: Vec<Vec<f64>> = (0..REAL_COLUMNS)
+        .map(|_| Vec::with_capacity(rows.len()))
+        .collect();
     for &i in &rows {
         for (c, x) in final_csv_values(sim, i).into_iter().enumerate() {
             real[c].push(x);

@@ -2,6 +2,7 @@
 //! `target/python` (made on first use, with maturin, NumPy and pytest from PyPI), installed
 //! there, and its pytest suite run against this build's `pdsph` binary.
 //!
+//! `PDSPH_PYTHON` names the interpreter that makes the environment (default `python3`).
 //! Where Python 3, its `venv` module or the packages are missing the test says so and
 //! passes, unless `PDSPH_REQUIRE_PYTHON` is set (CI sets it), so the default `cargo test`
 //! works on a machine without Python and CI runs the Python tests for real. The extension is
@@ -58,10 +59,11 @@ fn venv() -> Result<PathBuf, String> {
     if works(&py) {
         return Ok(py);
     }
-    run(Command::new("python3").arg("--version"))
-        .map_err(|e| format!("no python3 on PATH ({e})"))?;
+    let python = std::env::var_os("PDSPH_PYTHON").unwrap_or_else(|| "python3".into());
+    run(Command::new(&python).arg("--version"))
+        .map_err(|e| format!("no Python 3 interpreter ({e})"))?;
     let _ = std::fs::remove_dir_all(&dir);
-    run(Command::new("python3").args(["-m", "venv"]).arg(&dir)).map_err(|e| {
+    run(Command::new(&python).args(["-m", "venv"]).arg(&dir)).map_err(|e| {
         format!("python3 -m venv failed (on Debian: apt-get install python3-venv): {e}")
     })?;
     run(Command::new(&py).args([
@@ -82,6 +84,13 @@ fn venv() -> Result<PathBuf, String> {
     }
 }
 
+/// `PATH` with the directory of the cargo running this test first (maturin calls `cargo`).
+fn path_with_cargo() -> std::ffi::OsString {
+    let cargo_dir = Path::new(env!("CARGO")).parent().map(Path::to_path_buf);
+    let rest = std::env::var_os("PATH").unwrap_or_default();
+    std::env::join_paths(cargo_dir.into_iter().chain(std::env::split_paths(&rest))).unwrap_or(rest)
+}
+
 /// Builds the wheel and installs it into the virtual environment.
 fn build_and_install(py: &Path) -> Result<(), String> {
     let dir = python_dir();
@@ -94,7 +103,8 @@ fn build_and_install(py: &Path) -> Result<(), String> {
         .arg(py)
         .arg("--out")
         .arg(&wheels)
-        .env("CARGO_TARGET_DIR", &dir))?;
+        .env("CARGO_TARGET_DIR", &dir)
+        .env("PATH", path_with_cargo()))?;
     let wheel = std::fs::read_dir(&wheels)
         .map_err(|e| format!("{}: {e}", wheels.display()))?
         .filter_map(|e| e.ok().map(|e| e.path()))
