@@ -69,6 +69,7 @@ pub mod provenance;
 pub mod real;
 pub mod render;
 pub mod run;
+pub mod session;
 pub mod setup;
 pub mod sim;
 pub mod simd;

@@ -11,6 +11,7 @@ mod graded;
 mod mesh_import;
 mod mpi;
 mod pd_validation;
+mod python;
 mod robustness;
 mod sph_validation;
 mod vtk_output;
