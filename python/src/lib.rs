@@ -127,7 +127,8 @@ fn report_dict<'py>(py: Python<'py>, r: &RunReport) -> PyResult<Bound<'py, PyDic
 /// there is an output directory) and raises `KeyboardInterrupt`.
 #[pyfunction]
 #[pyo3(signature = (path=None, text=None, name=None, overrides=Vec::new(), out=None,
-    final_csv=None, threads=None, steps=None, checkpoint_every=None, restart=None))]
+    final_csv=None, threads=None, steps=None, checkpoint_every=None, restart=None,
+    overwrite=false, restart_with_changes=false))]
 #[allow(clippy::too_many_arguments)]
 fn run<'py>(
     py: Python<'py>,
@@ -141,6 +142,8 @@ fn run<'py>(
     steps: Option<u64>,
     checkpoint_every: Option<u64>,
     restart: Option<PathBuf>,
+    overwrite: bool,
+    restart_with_changes: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
     let (case, file) = load_case(path, text, name, &overrides)?;
     let stop = Arc::new(AtomicBool::new(false));
@@ -152,6 +155,8 @@ fn run<'py>(
         checkpoint_every,
         restart,
         stop: Some(stop.clone()),
+        overwrite,
+        restart_with_changes,
     };
     // the run goes on a thread of its own; this one (Python's main thread, where signal
     // handlers run) waits without the GIL and looks for Ctrl-C every 20 ms

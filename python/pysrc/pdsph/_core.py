@@ -208,6 +208,8 @@ def run(
     checkpoint_every: Optional[int] = None,
     restart: Union[str, "os.PathLike[str]", None] = None,
     name: Optional[str] = None,
+    overwrite: bool = False,
+    restart_with_changes: bool = False,
 ) -> RunReport:
     """Runs a case end to end, as ``pdsph run`` does, and returns its report.
 
@@ -222,6 +224,10 @@ def run(
         checkpoint_every: write ``checkpoint.ckpt`` in ``out`` every this many steps.
         restart: continue from this checkpoint.
         name: the name of a case given as text, in messages.
+        overwrite: remove pdsph's own earlier results from ``out`` first (as
+            ``--overwrite``); without it a directory holding results is refused.
+        restart_with_changes: allow a restart whose case changes the physics (as
+            ``--restart-with-changes``; the changes are recorded in ``out/restarts.txt``).
 
     Raises:
         PdsphError: the case is invalid, a file cannot be read or written, or the run went
@@ -237,6 +243,8 @@ def run(
         steps=steps,
         checkpoint_every=checkpoint_every,
         restart=_fspath(restart),
+        overwrite=bool(overwrite),
+        restart_with_changes=bool(restart_with_changes),
     )
     return RunReport._from(report)
 

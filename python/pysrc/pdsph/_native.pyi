@@ -22,6 +22,8 @@ def run(
     steps: Optional[int] = None,
     checkpoint_every: Optional[int] = None,
     restart: Optional[str] = None,
+    overwrite: bool = False,
+    restart_with_changes: bool = False,
 ) -> Dict[str, Any]: ...
 def sedov_radius(dim: int, energy: float, rho: float, t: float) -> float:
     """The Sedov–Taylor shock radius R = ξ₀ (E t²/ρ)^(1/(D+2)) for γ = 1.4 (D = 2 or 3)."""
