@@ -220,17 +220,22 @@ pub fn write_final_csv<T: Real, const D: usize>(sim: &Simulation<T, D>, path: &P
     .map_err(out_err)
 }
 
-/// The final-CSV row of particle `i` (without the line end).
-pub fn final_csv_row<T: Real, const D: usize>(sim: &Simulation<T, D>, i: usize) -> String {
+/// The real columns of the final CSV after `id` and `kind`
+/// ([`FINAL_CSV_HEADER`]).
+pub const REAL_COLUMNS: usize = 20;
+
+/// The values [`final_csv_row`] prints for particle `i`, after its id and
+/// kind: x, v, ρ, p, e, h, u, damage and the six stress components.
+pub fn final_csv_values<T: Real, const D: usize>(
+    sim: &Simulation<T, D>,
+    i: usize,
+) -> [f64; REAL_COLUMNS] {
     let p = &sim.particles;
     let x = pad3(&p.x(i));
     let v = pad3(&p.v[i]);
     let u = pad3(&p.u[i]);
     let (dmg, s) = sim.soil_state_of(i);
-    format!(
-        "{},{},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e}",
-        p.id[i],
-        p.kind[i].code(),
+    [
         x[0],
         x[1],
         x[2],
@@ -250,8 +255,20 @@ pub fn final_csv_row<T: Real, const D: usize>(sim: &Simulation<T, D>, i: usize) 
         s[2],
         s[3],
         s[4],
-        s[5]
-    )
+        s[5],
+    ]
+}
+
+/// The final-CSV row of particle `i` (without the line end): its id, kind and
+/// [`final_csv_values`], each in `{:e}` (shortest round-trip) form.
+pub fn final_csv_row<T: Real, const D: usize>(sim: &Simulation<T, D>, i: usize) -> String {
+    use std::fmt::Write;
+    let p = &sim.particles;
+    let mut row = format!("{},{}", p.id[i], p.kind[i].code());
+    for v in final_csv_values(sim, i) {
+        let _ = write!(row, ",{v:e}");
+    }
+    row
 }
 
 /// The entries of an output directory that pdsph writes (and `--overwrite` removes).

@@ -7,7 +7,6 @@ use crate::case::Case;
 use crate::checkpoint::OutputState;
 use crate::error::{Error, Result};
 use crate::io::Frame;
-use crate::linalg::pad3;
 use crate::output::OutputDir;
 use crate::real::Real;
 use crate::sim::{Simulation, Summary};
@@ -52,55 +51,19 @@ pub enum Column {
     Real(Vec<f64>),
 }
 
-/// The real columns of the final CSV after `id` and `kind`
-/// ([`crate::output::FINAL_CSV_HEADER`]).
-const REAL_COLUMNS: usize = 20;
-
-/// The values [`crate::output::final_csv_row`] prints for particle `i`, after its id and
-/// kind: x, v, ρ, p, e, h, u, damage and the six stress components.
-fn final_csv_values<T: Real, const D: usize>(
-    sim: &Simulation<T, D>,
-    i: usize,
-) -> [f64; REAL_COLUMNS] {
-    let p = &sim.particles;
-    let x = pad3(&p.x(i));
-    let v = pad3(&p.v[i]);
-    let u = pad3(&p.u[i]);
-    let (dmg, s) = sim.soil_state_of(i);
-    [
-        x[0],
-        x[1],
-        x[2],
-        v[0],
-        v[1],
-        v[2],
-        p.rho[i].to_f64(),
-        p.p[i].to_f64(),
-        p.e[i].to_f64(),
-        p.h[i].to_f64(),
-        u[0],
-        u[1],
-        u[2],
-        dmg,
-        s[0],
-        s[1],
-        s[2],
-        s[3],
-        s[4],
-        s[5],
-    ]
-}
-
 fn columns_of<T: Real, const D: usize>(sim: &Simulation<T, D>) -> Vec<(&'static str, Column)> {
     let p = &sim.particles;
     let mut rows: Vec<usize> = (0..p.len()).collect();
     rows.sort_unstable_by_key(|&i| p.id[i]);
     let names: Vec<&'static str> = crate::output::FINAL_CSV_HEADER.split(',').collect();
-    let mut real: Vec<Vec<f64>> = (0..REAL_COLUMNS)
+    let mut real: Vec<Vec<f64>> = (0..crate::output::REAL_COLUMNS)
         .map(|_| Vec::with_capacity(rows.len()))
         .collect();
     for &i in &rows {
-        for (c, x) in final_csv_values(sim, i).into_iter().enumerate() {
+        for (c, x) in crate::output::final_csv_values(sim, i)
+            .into_iter()
+            .enumerate()
+        {
             real[c].push(x);
         }
     }

@@ -288,6 +288,8 @@ fn graded_gas_case(d: usize) -> String {
 /// sides of a 2 : 1 change of spacing (2D and 3D), as on a uniform lattice.
 #[test]
 fn graded_gas_smoothing_lengths_and_corrected_gradient() {
+    // the loops index several particle arrays at once
+    #[allow(clippy::needless_range_loop)]
     fn check<const D: usize>() {
         let text = graded_gas_case(D);
         let case = pdsph::Case::from_str_with("graded gas", &text, &[]).unwrap();
