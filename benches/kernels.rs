@@ -179,7 +179,7 @@ fn sph_rates_on<T: Real>(bencher: Bencher, sim: &Simulation<T, 3>, level: pdsph:
 
 /// Full PD update (bond failure, kinematics, Drucker–Prager, viscosity, PK1, force), per
 /// directed bond, at each SIMD level the CPU has (`scalar` only without the `simd` feature:
-/// the level is capped by `pdsph::simd::set_level`, process-wide, restored afterwards).
+/// the level is capped by the execution settings in force for the benchmark).
 #[divan::bench(types = [f32, f64], args = ["scalar", "avx2", "avx512"], sample_count = 20, sample_size = 1)]
 fn pd_update<T: Real>(bencher: Bencher, level: &str) {
     common::pd_update(bencher, level, || tnt::<T>(3));

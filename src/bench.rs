@@ -45,14 +45,16 @@ pub fn tnt_cube_scaling(
     steps: u64,
     each: impl FnMut(&ScalingRun),
 ) -> Result<Vec<ScalingRun>> {
-    tnt_cube_scaling_on(TntLattice::Graded, threads, steps, each)
+    tnt_cube_scaling_on(TntLattice::Graded, threads, steps, None, each)
 }
 
-/// [`tnt_cube_scaling`] on either lattice.
+/// [`tnt_cube_scaling`] on either lattice, with a cap on the SIMD level (`None`: the
+/// default, [`crate::simd::DEFAULT_CAP`]).
 pub fn tnt_cube_scaling_on(
     lattice: TntLattice,
     threads: &[usize],
     steps: u64,
+    simd: Option<crate::simd::SimdLevel>,
     mut each: impl FnMut(&ScalingRun),
 ) -> Result<Vec<ScalingRun>> {
     let (file, text) = lattice.case();
@@ -63,6 +65,7 @@ pub fn tnt_cube_scaling_on(
         for &t in threads {
             let opts = RunOptions {
                 threads: Some(t),
+                simd,
                 max_steps: Some(steps),
                 ..RunOptions::default()
             };

@@ -6,7 +6,8 @@
 //! pairwise tree, so they too are bitwise identical for any thread count and for the serial
 //! build.
 
-use std::sync::atomic::{AtomicU8, Ordering};
+use crate::simd::SimdLevel;
+use std::cell::Cell;
 
 /// How a parallel loop hands particles to threads.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
@@ -18,37 +19,111 @@ pub enum Schedule {
     Dynamic,
 }
 
-static SCHEDULE: AtomicU8 = AtomicU8::new(1);
-static SERIAL: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
-
-/// Forces the serial backend (the plain loops of the `--no-default-features` build) even in
-/// a rayon build; used to check that both backends give bitwise-identical results.
-pub fn set_serial(serial: bool) {
-    SERIAL.store(serial, Ordering::Relaxed);
+/// How a run executes: its worker threads, the loops' schedule, the serial switch and the
+/// cap on the SIMD level. None of them changes a result (docs/method.md §8); they change
+/// only how fast it comes.
+///
+/// A value, not a process-wide setting: a run carries one (built from the case and the
+/// command line by [`ExecSettings::of_run`]) and runs under it ([`ExecSettings::run`]); a
+/// [`crate::Simulation`] keeps the settings in force when it was built and puts them in force
+/// again for each of its steps, so two simulations of one process may differ. "In force"
+/// means installed on the calling thread for the duration of a call
+/// ([`ExecSettings::install`]), which is where the loops of this module and the kernels'
+/// SIMD dispatch read them; nothing outlives the call.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ExecSettings {
+    /// Worker threads (rayon's default when `None`; ignored by the serial backend).
+    pub threads: Option<usize>,
+    /// How the loops hand out particles (default: dynamic).
+    pub schedule: Schedule,
+    /// Run every loop on the serial backend (the plain loops of the `--no-default-features`
+    /// build) even in a rayon build; used to check that both backends agree bitwise.
+    pub serial: bool,
+    /// The widest SIMD level the kernels may use (`--simd`; default AVX2, see
+    /// [`crate::simd::DEFAULT_CAP`]); lowered to what the CPU supports.
+    pub simd_cap: SimdLevel,
 }
 
-/// `true` when loops run on the serial backend.
-pub fn serial() -> bool {
-    !cfg!(feature = "rayon") || SERIAL.load(Ordering::Relaxed)
-}
+impl ExecSettings {
+    /// The defaults: rayon's thread count, dynamic schedule, the rayon backend, AVX2 cap.
+    pub const DEFAULT: ExecSettings = ExecSettings {
+        threads: None,
+        schedule: Schedule::Dynamic,
+        serial: false,
+        simd_cap: crate::simd::DEFAULT_CAP,
+    };
 
-/// Sets the process-wide schedule (the `--schedule` option). Results do not depend on it.
-pub fn set_schedule(s: Schedule) {
-    SCHEDULE.store(
-        match s {
-            Schedule::Static => 0,
-            Schedule::Dynamic => 1,
-        },
-        Ordering::Relaxed,
-    );
-}
-
-/// The schedule in force (default: dynamic).
-pub fn schedule() -> Schedule {
-    match SCHEDULE.load(Ordering::Relaxed) {
-        0 => Schedule::Static,
-        _ => Schedule::Dynamic,
+    /// The settings of a run: `threads`, the case's `parallel.schedule` unless `schedule`
+    /// overrides it, `serial`, and the SIMD cap if one is given.
+    pub fn of_run(
+        threads: Option<usize>,
+        case_schedule: Option<Schedule>,
+        schedule: Option<Schedule>,
+        serial: bool,
+        simd_cap: Option<SimdLevel>,
+    ) -> Self {
+        ExecSettings {
+            threads,
+            schedule: schedule.or(case_schedule).unwrap_or(Schedule::Dynamic),
+            serial,
+            simd_cap: simd_cap.unwrap_or(crate::simd::DEFAULT_CAP),
+        }
     }
+
+    /// The settings in force on this thread ([`ExecSettings::DEFAULT`] outside any
+    /// [`ExecSettings::install`]).
+    pub fn current() -> Self {
+        CURRENT.with(|c| c.get())
+    }
+
+    /// Runs `f` with these settings in force on the calling thread, restoring the previous
+    /// ones afterwards (also when `f` panics). Does not change the thread count: see
+    /// [`ExecSettings::run`].
+    pub fn install<R>(&self, f: impl FnOnce() -> R) -> R {
+        struct Restore(ExecSettings);
+        impl Drop for Restore {
+            fn drop(&mut self) {
+                CURRENT.with(|c| c.set(self.0));
+            }
+        }
+        let _restore = Restore(CURRENT.with(|c| c.replace(*self)));
+        f()
+    }
+
+    /// Runs `f` on a pool of [`ExecSettings::threads`] workers ([`with_threads`]) with these
+    /// settings in force.
+    pub fn run<R: Send>(&self, f: impl FnOnce() -> R + Send) -> R {
+        let s = *self;
+        with_threads(self.threads, move || s.install(f))
+    }
+
+    /// As [`ExecSettings::run`], through [`with_threads_here`] (for the ranks of a
+    /// [`crate::dist::LocalComm`]).
+    pub fn run_here<R: Send>(&self, f: impl FnOnce() -> R + Send) -> R {
+        let s = *self;
+        with_threads_here(self.threads, move || s.install(f))
+    }
+}
+
+impl Default for ExecSettings {
+    fn default() -> Self {
+        Self::DEFAULT
+    }
+}
+
+thread_local! {
+    static CURRENT: Cell<ExecSettings> = const { Cell::new(ExecSettings::DEFAULT) };
+}
+
+/// `true` when loops run on the serial backend: always without the `rayon` feature, and
+/// where the settings in force say so.
+pub fn serial() -> bool {
+    !cfg!(feature = "rayon") || ExecSettings::current().serial
+}
+
+/// The schedule in force.
+pub fn schedule() -> Schedule {
+    ExecSettings::current().schedule
 }
 
 /// Block length of the dynamic schedule and of ordered reductions.
@@ -447,5 +522,83 @@ mod tests {
             reduce_ordered(0, (false, 7, 7, true), |i| (true, i, i, true), op),
             (false, 7, 7, true)
         );
+    }
+
+    /// Records the execution settings in force at one point of every step.
+    struct Seen(Vec<ExecSettings>);
+
+    impl<const D: usize> crate::sim::StepHook<f64, D> for Seen {
+        fn after_drift(
+            &mut self,
+            _: &mut crate::particles::Particles<f64, D>,
+            _: &mut [crate::linalg::Vector<f64, D>],
+            _: &mut [f64],
+            _: &mut [f64],
+        ) {
+        }
+        fn after_kinematics(
+            &mut self,
+            _: &mut crate::particles::Particles<f64, D>,
+            _: &mut [crate::pd::solver::PdPoint<f64, D>],
+        ) {
+        }
+        fn after_prepare(&mut self, _: &mut [crate::linalg::Matrix<f64, D>]) {
+            self.0.push(ExecSettings::current());
+        }
+    }
+
+    /// Two simulations of one process, built under different execution settings and stepped
+    /// in turn on one thread, each step under its own settings, nothing left in force after
+    /// a step, and (the settings changing no result) the same state bit for bit.
+    #[test]
+    fn two_simulations_in_one_process_keep_their_own_settings() {
+        let text = include_str!("../cases/buried_charge_2d.toml");
+        let case = crate::Case::from_str_with("buried_charge_2d.toml", text, &[]).unwrap();
+        let a_exec = ExecSettings {
+            threads: Some(1),
+            schedule: Schedule::Static,
+            serial: true,
+            simd_cap: SimdLevel::Scalar,
+        };
+        let build = || crate::Simulation::<f64, 2>::from_case(&case, "buried_charge_2d.toml");
+        let mut a = a_exec.install(build).unwrap();
+        let mut b = build().unwrap();
+        assert_eq!(a.exec, a_exec);
+        assert_eq!(b.exec, ExecSettings::DEFAULT);
+        let (mut seen_a, mut seen_b) = (Seen(vec![]), Seen(vec![]));
+        for _ in 0..4 {
+            a.step_with(&mut seen_a).unwrap();
+            assert_eq!(ExecSettings::current(), ExecSettings::DEFAULT);
+            b.step_with(&mut seen_b).unwrap();
+        }
+        assert!(seen_a.0.iter().all(|s| *s == a_exec), "{:?}", seen_a.0);
+        assert!(
+            seen_b.0.iter().all(|s| *s == ExecSettings::DEFAULT),
+            "{:?}",
+            seen_b.0
+        );
+        assert_eq!(seen_a.0.len(), 4);
+        // a different setting changes no bit
+        let bits = |s: &crate::Simulation<f64, 2>| {
+            let p = &s.particles;
+            (0..p.len())
+                .flat_map(|i| [p.u[i][0], p.u[i][1], p.v[i][0], p.v[i][1], p.rho[i], p.e[i]])
+                .map(f64::to_bits)
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(bits(&a), bits(&b));
+    }
+
+    #[test]
+    fn install_restores_the_previous_settings_after_a_panic() {
+        let s = ExecSettings {
+            serial: true,
+            ..ExecSettings::DEFAULT
+        };
+        let r = std::panic::catch_unwind(|| s.install(|| panic!("inside")));
+        assert!(r.is_err());
+        assert_eq!(ExecSettings::current(), ExecSettings::DEFAULT);
+        assert!(s.install(serial));
+        assert_eq!(serial(), !cfg!(feature = "rayon"));
     }
 }

@@ -51,6 +51,7 @@ pub mod bonds;
 pub mod case;
 pub mod check;
 pub mod checkpoint;
+pub mod coupling;
 pub mod dist;
 pub mod error;
 pub mod exact;

@@ -19,6 +19,12 @@ pub struct RunOptions {
     pub final_csv: Option<PathBuf>,
     /// Number of threads (rayon's default when `None`).
     pub threads: Option<usize>,
+    /// The loops' schedule, overriding the case's `parallel.schedule`.
+    pub schedule: Option<crate::exec::Schedule>,
+    /// Run the loops on the serial backend (results are the same bitwise).
+    pub serial: bool,
+    /// Cap on the SIMD level of the kernels (default [`crate::simd::DEFAULT_CAP`]).
+    pub simd: Option<crate::simd::SimdLevel>,
     /// Stop after this many steps (for benchmarks), whatever the end time.
     pub max_steps: Option<u64>,
     /// Write `checkpoint.ckpt` in the output directory every this many steps.
@@ -33,6 +39,19 @@ pub struct RunOptions {
     /// Accept a restart whose case changes the physics of its checkpoint (recorded in
     /// `restarts.txt` of the output directory and logged as a warning).
     pub restart_with_changes: bool,
+}
+
+impl RunOptions {
+    /// The execution settings of a run of `case` with these options.
+    pub fn exec_settings(&self, case: &Case) -> crate::exec::ExecSettings {
+        crate::exec::ExecSettings::of_run(
+            self.threads,
+            case.parallel.schedule,
+            self.schedule,
+            self.serial,
+            self.simd,
+        )
+    }
 }
 
 /// Progress of a running case, passed to the caller's callback after every step.
@@ -80,19 +99,15 @@ pub fn run_case(
     opts: &RunOptions,
     progress: &mut (dyn FnMut(Progress) + Send),
 ) -> Result<RunReport> {
-    if let Some(s) = case.parallel.schedule {
-        crate::exec::set_schedule(s);
-    }
-    crate::exec::with_threads(opts.threads, || {
-        match (case.dimension, case.precision.as_str()) {
+    opts.exec_settings(case)
+        .run(|| match (case.dimension, case.precision.as_str()) {
             (1, "f32") => run_generic::<f32, 1>(case, file, opts, progress),
             (1, _) => run_generic::<f64, 1>(case, file, opts, progress),
             (2, "f32") => run_generic::<f32, 2>(case, file, opts, progress),
             (2, _) => run_generic::<f64, 2>(case, file, opts, progress),
             (3, "f32") => run_generic::<f32, 3>(case, file, opts, progress),
             _ => run_generic::<f64, 3>(case, file, opts, progress),
-        }
-    })
+        })
 }
 
 fn run_generic<T: Real, const D: usize>(

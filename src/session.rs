@@ -194,10 +194,13 @@ impl DynSimulation {
 struct Pool {
     #[cfg(feature = "rayon")]
     own: Option<rayon::ThreadPool>,
+    /// The session's execution settings, in force for every call.
+    exec: crate::exec::ExecSettings,
 }
 
 impl Pool {
-    fn new(threads: Option<usize>) -> Result<Self> {
+    fn new(exec: crate::exec::ExecSettings) -> Result<Self> {
+        let threads = exec.threads;
         #[cfg(feature = "rayon")]
         {
             let own = match threads {
@@ -209,21 +212,22 @@ impl Pool {
                 ),
                 None => None,
             };
-            Ok(Pool { own })
+            Ok(Pool { own, exec })
         }
         #[cfg(not(feature = "rayon"))]
         {
             let _ = threads;
-            Ok(Pool {})
+            Ok(Pool { exec })
         }
     }
 
     fn install<R: Send>(&self, f: impl FnOnce() -> R + Send) -> R {
+        let exec = self.exec;
         #[cfg(feature = "rayon")]
         if let Some(p) = &self.own {
-            return p.install(f);
+            return p.install(move || exec.install(f));
         }
-        crate::exec::with_threads(None, f)
+        crate::exec::with_threads(None, move || exec.install(f))
     }
 }
 
@@ -243,8 +247,8 @@ pub struct Session {
 
 impl Session {
     /// Sets up a validated case (`file` names it in messages) on `threads` threads (rayon's
-    /// default when `None`). The case's `parallel.schedule`, if given, is set for the whole
-    /// process, as `pdsph run` does.
+    /// default when `None`), under the case's `parallel.schedule` (the session's own
+    /// execution settings, [`crate::exec::ExecSettings`]).
     pub fn new(case: Case, file: &str, threads: Option<usize>) -> Result<Self> {
         if let Some(n) = threads {
             if n == 0 || n > MAX_THREADS {
@@ -256,10 +260,9 @@ impl Session {
                 ));
             }
         }
-        if let Some(s) = case.parallel.schedule {
-            crate::exec::set_schedule(s);
-        }
-        let pool = Pool::new(threads)?;
+        let exec =
+            crate::exec::ExecSettings::of_run(threads, case.parallel.schedule, None, false, None);
+        let pool = Pool::new(exec)?;
         let sim = pool.install(|| DynSimulation::from_case(&case, file))?;
         Ok(Session {
             sim,

@@ -447,7 +447,11 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             skin: case.neighbour.skin,
             search: case.neighbour.method,
             family_search: case.neighbour.families,
-            paper_coupling: case.coupling == "paper",
+            coupling: if case.coupling == "paper" {
+                crate::coupling::Coupling::Paper
+            } else {
+                crate::coupling::Coupling::Pair
+            },
         };
         Ok((p, materials, settings))
     }

@@ -1,8 +1,9 @@
 //! The simulation: state, the velocity–Verlet step of Fig. 3, stability checks, global sums.
 //! The step and its order: docs/method.md §6; the sums: §7.
 
+use crate::coupling::{self, Coupling};
 use crate::error::{Error, Result};
-use crate::exec;
+use crate::exec::{self, ExecSettings};
 use crate::linalg::Vector;
 use crate::neighbour::{make_search, SearchMethod, VerletList};
 use crate::particles::{Kind, Particles};
@@ -57,8 +58,8 @@ pub struct Settings<T: Real> {
     pub search: SearchMethod,
     /// Candidate search of the PD family build.
     pub family_search: crate::bonds::FamilySearch,
-    /// The paper's literal coupling (`coupling = "paper"`) instead of the pair coupling.
-    pub paper_coupling: bool,
+    /// The peridynamic–SPH coupling (`coupling`, docs/method.md §5).
+    pub coupling: Coupling,
 }
 
 /// Global sums of one state (all in f64, summed in a fixed order).
@@ -142,6 +143,9 @@ pub struct Simulation<T: Real, const D: usize> {
     /// Part of a distributed run ([`crate::dist`]): [`Simulation::step`] leaves the state
     /// checks to the collective ones of the distributed runner.
     pub(crate) distributed: bool,
+    /// The execution settings put in force for each step: those in force where the
+    /// simulation was built ([`ExecSettings::current`]) unless changed here.
+    pub exec: ExecSettings,
 }
 
 /// Points inside a step where a distributed run with thin ghost layers replaces the ghosts'
@@ -270,7 +274,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             let pd = crate::pd::solver::PdState::new(
                 &particles,
                 &soils,
-                settings.paper_coupling,
+                settings.coupling,
                 settings.family_search,
             );
             sw.lap(&mut linklist);
@@ -279,6 +283,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             None
         };
         let mut sim = Simulation {
+            exec: ExecSettings::current(),
             neighbours: VerletList::new(make_search::<T, D>(settings.search), skin),
             dt: settings.dt,
             settings,
@@ -375,15 +380,13 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         exec::for_each_mut(&mut self.x, |i, xi| *xi = x0[i] + u[i]);
         sw.lap(&mut self.timings.solve_others);
         if let Some(pd) = self.pd.as_mut() {
-            pd.update_kinematics(&mut self.particles, &self.v_pred, self.settings.sph.eta);
+            pd.update_kinematics(&self.particles, &self.v_pred);
+            coupling::soil_seen_as_sph(pd, &mut self.particles, self.settings.sph.eta);
             hook.after_kinematics(&mut self.particles, &mut pd.point);
             pd.update_forces(&self.particles);
             // the soil's SPH view at the new level (its ρ is ρ⁰/J, Eq. 23)
-            for i in 0..self.particles.len() {
-                if self.particles.kind[i] == Kind::Soil {
-                    self.rho_pred[i] = self.particles.rho[i];
-                }
-            }
+            let p = &self.particles;
+            coupling::soil_density_into(&p.kind, &p.rho, &mut self.rho_pred);
             sw.lap(&mut self.timings.pd_acceleration);
         }
         let two = T::lit(kernel::SUPPORT);
@@ -422,29 +425,17 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         self.sph_work.rates(
             &self.neighbours.list,
             &self.settings.sph,
-            self.settings.paper_coupling,
+            self.settings.coupling == Coupling::Paper,
             &mut self.rate,
         );
         let rate = &self.rate;
-        match self.pd.as_ref() {
-            Some(pd) if pd.paper_coupling => {
-                // the soil's force comes from its PD bonds only (gas particles in its family)
-                let pacc = &pd.acc;
-                let kind = &self.particles.kind;
-                exec::for_each_mut(&mut self.acc, |i, a| {
-                    *a = if kind[i] == Kind::Soil {
-                        pacc[i]
-                    } else {
-                        rate[i].acc
-                    }
-                });
-            }
-            Some(pd) => {
-                let pacc = &pd.acc;
-                exec::for_each_mut(&mut self.acc, |i, a| *a = rate[i].acc + pacc[i]);
-            }
-            None => exec::for_each_mut(&mut self.acc, |i, a| *a = rate[i].acc),
-        }
+        coupling::merge_accelerations(
+            self.settings.coupling,
+            &self.particles.kind,
+            self.pd.as_ref().map(|pd| &pd.acc[..]),
+            |i| rate[i].acc,
+            &mut self.acc,
+        );
         exec::for_each_mut2(&mut self.drho, &mut self.de, |i, dr, de| {
             *dr = rate[i].drho;
             *de = rate[i].de;
@@ -460,6 +451,12 @@ impl<T: Real, const D: usize> Simulation<T, D> {
 
     /// [`Simulation::step`] with the ghost hooks of a distributed run.
     pub(crate) fn step_with(&mut self, hook: &mut dyn StepHook<T, D>) -> Result<()> {
+        let exec = self.exec;
+        exec.install(|| self.step_in_force(hook))
+    }
+
+    /// [`Simulation::step_with`] under the execution settings in force.
+    fn step_in_force(&mut self, hook: &mut dyn StepHook<T, D>) -> Result<()> {
         let mut sw = Stopwatch::start();
         let dt = self.dt;
         let half = T::lit(0.5) * dt;

@@ -2,11 +2,10 @@
 //! (Cargo feature `simd`, features.md).
 //!
 //! The kernels that have a SIMD path ask [`active`] once per call and branch to the widest
-//! path the CPU supports; without the feature, or with `--simd scalar` / [`set_level`], they
+//! path the CPU supports; without the feature, or with `--simd scalar` (a cap in
+//! [`crate::exec::ExecSettings`]), they
 //! take the scalar path. Within one build and one level, results do not depend on the
 //! number of threads; SIMD and scalar paths agree to the tolerance stated by their tests.
-
-use std::sync::atomic::{AtomicU8, Ordering};
 
 /// An instruction-set level a kernel can be dispatched to.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
@@ -40,12 +39,11 @@ impl SimdLevel {
     }
 }
 
-/// The cap on the level; by default AVX2, so AVX-512 runs only on request
-/// (`--simd avx512`): on the project's AVX-512 machine the 512-bit paths ran both the PD bond
-/// loops and the SPH rates slower than the 256-bit ones (TNT cube, 3375 charge, 1 thread,
-/// 100 steps, 3 alternating runs: PD 3.3–3.9 s AVX2, 4.8–5.4 s AVX-512, 4.1–5.3 s scalar;
-/// BENCHMARKS.md).
-static CAP: AtomicU8 = AtomicU8::new(SimdLevel::Avx2 as u8);
+/// The default cap on the level: AVX2, so AVX-512 runs only on request (`--simd avx512`):
+/// on the project's AVX-512 machine the 512-bit paths ran both the PD bond loops and the SPH
+/// rates slower than the 256-bit ones (TNT cube, 3375 charge, 1 thread, 100 steps, 3
+/// alternating runs: PD 3.3–3.9 s AVX2, 4.8–5.4 s AVX-512, 4.1–5.3 s scalar; BENCHMARKS.md).
+pub const DEFAULT_CAP: SimdLevel = SimdLevel::Avx2;
 
 /// The widest level this CPU supports (independent of the feature).
 pub fn detected() -> SimdLevel {
@@ -74,30 +72,14 @@ pub fn supported_levels() -> Vec<SimdLevel> {
         .collect()
 }
 
-/// Caps the level the kernels may use (`--simd`); a cap above what the CPU supports is
-/// lowered to [`detected`]. Process-wide, like the thread count.
-pub fn set_level(level: SimdLevel) {
-    CAP.store(level as u8, Ordering::Relaxed);
-}
-
 /// The level the kernels use now: [`SimdLevel::Scalar`] without the `simd` feature,
-/// otherwise the smaller of [`detected`] and the cap set by [`set_level`] (AVX2 until one is
-/// set).
+/// otherwise the smaller of [`detected`] and the cap of the execution settings in force
+/// ([`crate::exec::ExecSettings::simd_cap`]).
 pub fn active() -> SimdLevel {
     if !cfg!(feature = "simd") {
         return SimdLevel::Scalar;
     }
-    let d = detected();
-    let cap = CAP.load(Ordering::Relaxed);
-    if (d as u8) <= cap {
-        d
-    } else {
-        match cap {
-            0 => SimdLevel::Scalar,
-            1 => SimdLevel::Avx2,
-            _ => SimdLevel::Avx512,
-        }
-    }
+    detected().min(crate::exec::ExecSettings::current().simd_cap)
 }
 
 #[cfg(test)]

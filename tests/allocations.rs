@@ -31,7 +31,8 @@ static GLOBAL: Counting = Counting;
 /// Allocations (and reallocations) in `counted` steps, after `warm` steps that let the
 /// neighbour lists and work buffers reach their working sizes: (in steps without a
 /// neighbour-list rebuild, in steps with one, the number of rebuilds). The steps run as
-/// `pdsph run` runs them, on a worker of the thread pool (`exec::with_threads`).
+/// `pdsph run` runs them, on a worker of the thread pool (`ExecSettings::run`); `threads`
+/// 0 runs them on the serial backend.
 fn steps<const D: usize>(
     name: &str,
     sets: &[&str],
@@ -44,7 +45,13 @@ fn steps<const D: usize>(
         .join("cases")
         .join(name);
     let case = pdsph::Case::load(&path, &sets).unwrap();
-    pdsph::exec::with_threads(Some(threads), || {
+    // 0 threads: the serial backend
+    let exec = pdsph::exec::ExecSettings {
+        threads: Some(threads.max(1)),
+        serial: threads == 0,
+        ..pdsph::exec::ExecSettings::DEFAULT
+    };
+    exec.run(|| {
         let mut sim: pdsph::Simulation<f64, D> = pdsph::Simulation::from_case(&case, name).unwrap();
         for _ in 0..warm {
             sim.step().unwrap();
@@ -87,9 +94,7 @@ fn steps_allocate_nothing() {
             10,
         ));
     }
-    pdsph::exec::set_serial(true);
-    runs.push(steps::<2>("buried_charge_2d.toml", &[], 1, 20, 60));
-    pdsph::exec::set_serial(false);
+    runs.push(steps::<2>("buried_charge_2d.toml", &[], 0, 20, 60));
     assert!(
         runs.iter().any(|r| r.2 > 0),
         "the window holds neighbour rebuilds"

@@ -7,13 +7,13 @@ use pdsph::{Real, Simulation};
 /// Benchmarks the full PD update of the simulation `make` builds (bond failure, kinematics, constitutive update,
 /// viscosity, PK1, force) per directed bond at SIMD `level` ("scalar", "avx2", "avx512");
 /// skipped when the CPU lacks the level or the build lacks the `simd` feature. The level is
-/// capped through the process-wide `pdsph::simd::set_level`, restored to the default after.
+/// capped by execution settings in force for the benchmark only.
 pub fn pd_update<T: Real, const D: usize>(
     bencher: Bencher,
     level: &str,
     make: impl FnOnce() -> Simulation<T, D>,
 ) {
-    use pdsph::simd::{detected, set_level, SimdLevel};
+    use pdsph::simd::{detected, SimdLevel};
     let level = SimdLevel::parse(level).unwrap();
     if level > detected() || (level > SimdLevel::Scalar && !cfg!(feature = "simd")) {
         return;
@@ -23,9 +23,11 @@ pub fn pd_update<T: Real, const D: usize>(
     let eta = sim.settings.sph.eta;
     let Simulation { pd, particles, .. } = &mut sim;
     let pd = pd.as_mut().unwrap();
-    set_level(level);
+    let exec = pdsph::exec::ExecSettings {
+        simd_cap: level,
+        ..pdsph::exec::ExecSettings::current()
+    };
     bencher
         .counter(ItemsCount::new(pd.families.n_bonds()))
-        .bench_local(|| pd.update(particles, &v, eta));
-    set_level(SimdLevel::Avx2); // the default cap
+        .bench_local(|| exec.install(|| pd.update(particles, &v, eta)));
 }

@@ -157,6 +157,7 @@ fn run<'py>(
         stop: Some(stop.clone()),
         overwrite,
         restart_with_changes,
+        ..RunOptions::default()
     };
     // the run goes on a thread of its own; this one (Python's main thread, where signal
     // handlers run) waits without the GIL and looks for Ctrl-C every 20 ms

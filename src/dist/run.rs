@@ -31,20 +31,16 @@ pub fn run_distributed(
     comm: &dyn Comm,
     progress: &mut (dyn FnMut(Progress) + Send),
 ) -> Result<RunReport> {
-    if let Some(s) = case.parallel.schedule {
-        crate::exec::set_schedule(s);
-    }
     // the ranks block on each other: keep them off the pool's workers (LocalComm)
-    crate::exec::with_threads_here(opts.threads, || {
-        match (case.dimension, case.precision.as_str()) {
+    opts.exec_settings(case)
+        .run_here(|| match (case.dimension, case.precision.as_str()) {
             (1, "f32") => run_generic::<f32, 1>(case, file, opts, comm, progress),
             (1, _) => run_generic::<f64, 1>(case, file, opts, comm, progress),
             (2, "f32") => run_generic::<f32, 2>(case, file, opts, comm, progress),
             (2, _) => run_generic::<f64, 2>(case, file, opts, comm, progress),
             (3, "f32") => run_generic::<f32, 3>(case, file, opts, comm, progress),
             _ => run_generic::<f64, 3>(case, file, opts, comm, progress),
-        }
-    })
+        })
 }
 
 /// The first error of any rank (by rank), on every rank; `Ok` when no rank has one.

@@ -222,7 +222,7 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
         if m > 0.0 {
             c = c.map(|x| x / m);
         }
-        let paper = settings.paper_coupling;
+        let paper = settings.coupling.gas_in_families();
         let delta = horizon_max(&full, &materials, paper);
         let g = global_of(&full, paper);
         let rcb = Rcb::build(&g.x, &g.weight, D, comm.size());
@@ -592,7 +592,7 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
         let ranks = self.comm.size();
         // every rank learns every particle's position, reference position and work
         let p = &self.sim.particles;
-        let paper = self.settings.paper_coupling;
+        let paper = self.settings.coupling.gas_in_families();
         let pd = self.sim.pd.as_ref();
         let mut mine = Vec::new();
         for i in 0..p.len() {
@@ -824,7 +824,7 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
         let p = &full.particles;
         let n = p.len();
         let globals = Simulation::<T, D>::globals_of(p, &settings);
-        let paper = settings.paper_coupling;
+        let paper = settings.coupling.gas_in_families();
         let delta = horizon_max(p, &materials, paper);
         let g = global_of(p, paper);
         let rcb = Rcb::build(&g.x, &g.weight, D, comm.size());

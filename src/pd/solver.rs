@@ -3,6 +3,7 @@
 //! Cauchy → PK1, and the force gather, plus the energy bookkeeping (docs/method.md §3, §7).
 
 use crate::bonds::{build_families_with, Families, FamilySearch, Influence};
+use crate::coupling::Coupling;
 use crate::exec;
 use crate::linalg::{det, embed3, project, Matrix, Vector};
 use crate::material::{
@@ -59,8 +60,8 @@ pub struct PdState<T: Real, const D: usize> {
     pub member: Vec<bool>,
     /// Family membership: the soil, plus the gas under the paper's literal coupling.
     pub family_member: Vec<bool>,
-    /// The paper's literal coupling: gas particles in PD families with P = −J p F⁻ᵀ (11).
-    pub paper_coupling: bool,
+    /// The coupling: under `paper` gas particles are in PD families with P = −J p F⁻ᵀ (11).
+    pub coupling: Coupling,
     /// Displacement at the start of the step (u_n).
     pub u_prev: Vec<Vector<T, D>>,
     /// Stabilisation coefficient per particle (0: off).
@@ -114,22 +115,18 @@ pub fn soil_model<T: Real>(s: &SoilMaterial) -> SoilModel<T> {
 
 impl<T: Real, const D: usize> PdState<T, D> {
     /// Builds the families (the paper's "Linklist") and the initial shape tensors.
-    /// With `paper_coupling` the gas particles join the families (the paper's literal
+    /// Under the paper's coupling the gas particles join the families (the paper's literal
     /// scheme, docs/method.md §5.4), with the horizon factor of the first soil material. `search` picks
     /// the candidate search of the family build (the families do not depend on it).
     pub fn new(
         p: &Particles<T, D>,
         soils: &[Option<&SoilMaterial>],
-        paper_coupling: bool,
+        coupling: Coupling,
         search: FamilySearch,
     ) -> Self {
         let n = p.len();
         let member: Vec<bool> = p.kind.iter().map(|&k| k == Kind::Soil).collect();
-        let family_member: Vec<bool> = p
-            .kind
-            .iter()
-            .map(|&k| k == Kind::Soil || paper_coupling)
-            .collect();
+        let family_member: Vec<bool> = p.kind.iter().map(|&k| coupling.family_member(k)).collect();
         let mat = |i: usize| soils[p.material[i] as usize];
         let gas_factor = soils
             .iter()
@@ -140,7 +137,7 @@ impl<T: Real, const D: usize> PdState<T, D> {
         let horizon: Vec<T> = (0..n)
             .map(|i| match mat(i) {
                 Some(s) => T::lit(s.horizon_factor) * p.spacing[i],
-                None if paper_coupling => T::lit(gas_factor) * p.spacing[i],
+                None if coupling.gas_in_families() => T::lit(gas_factor) * p.spacing[i],
                 None => T::zero(),
             })
             .collect();
@@ -256,7 +253,7 @@ impl<T: Real, const D: usize> PdState<T, D> {
             critical_stretch,
             member,
             family_member,
-            paper_coupling,
+            coupling,
             u_prev: p.u.clone(),
             stab,
             work: 0.0,
@@ -274,15 +271,17 @@ impl<T: Real, const D: usize> PdState<T, D> {
 
     /// Bond failure, kinematics, stress and viscosity for the step u_prev → p.u, velocities
     /// `v` (the predicted v at the new level); then updates the soil's SPH view
-    /// (ρ = ρ⁰/J (23), p = −tr σ/3 (24), c, h) and computes the PD accelerations.
+    /// ([`crate::coupling::soil_seen_as_sph`]: ρ = ρ⁰/J (23), p = −tr σ/3 (24), c, h) and
+    /// computes the PD accelerations.
     pub fn update(&mut self, p: &mut Particles<T, D>, v: &[Vector<T, D>], eta: T) {
-        self.update_kinematics(p, v, eta);
+        self.update_kinematics(p, v);
+        crate::coupling::soil_seen_as_sph(self, p, eta);
         self.update_forces(p);
     }
 
-    /// The first part of [`PdState::update`]: bond failure, kinematics, stress, viscosity,
-    /// P K⁻¹ and the soil's SPH view (ρ, h, p, c).
-    pub fn update_kinematics(&mut self, p: &mut Particles<T, D>, v: &[Vector<T, D>], eta: T) {
+    /// The first part of [`PdState::update`]: bond failure, kinematics, stress, viscosity
+    /// and P K⁻¹ (the soil's SPH view is [`crate::coupling::soil_seen_as_sph`]).
+    pub fn update_kinematics(&mut self, p: &Particles<T, D>, v: &[Vector<T, D>]) {
         // One fused pass per particle over its own bonds (each particle writes only its own
         // bond slots, K⁻¹ and free flag, so the pass is a gather): bond failure on the new
         // configuration (the bitwise-symmetric test, so A→B and B→A break together), the
@@ -385,12 +384,10 @@ impl<T: Real, const D: usize> PdState<T, D> {
                 return;
             }
             if !member[i] {
-                // a gas particle seen as PD (paper coupling): its own F from its reference
-                // family and P = −J p F⁻ᵀ (11) (the D×D block: F_zz = 1 in plane strain)
+                // a gas particle seen as PD (paper coupling, `coupling::gas_seen_as_pd`)
                 let (k, f_inv) = kinematics_from_sums(&a1, &ad, &av, ki);
-                let j = det(&k.f);
-                let finv_t = f_inv.map_or_else(Matrix::<T, D>::zeros, |m| m.transpose());
-                pt.pk_inv = (finv_t * (-(j * gas_p[i]))) * *ki;
+                let (pk_inv, j) = crate::coupling::gas_seen_as_pd(&k.f, f_inv, ki, gas_p[i]);
+                pt.pk_inv = pk_inv;
                 pt.f = k.f;
                 pt.j = j;
                 return;
@@ -430,37 +427,6 @@ impl<T: Real, const D: usize> PdState<T, D> {
         self.broken += newly;
         self.work += exec::sum_ordered(p.len(), 0.0, |i| self.point[i].work);
         self.viscous += exec::sum_ordered(p.len(), 0.0, |i| self.point[i].viscous);
-        // the soil seen as SPH (pair coupling)
-        let point = &self.point;
-        let state = &self.state;
-        let models = &self.models;
-        let inv_d = T::one() / T::count(D);
-        let jj = |i: usize| {
-            if point[i].j > T::zero() {
-                point[i].j
-            } else {
-                T::lit(1e-3)
-            }
-        };
-        let (kind, rho0, vol0, mat) = (&p.kind, &p.rho0, &p.volume0, &p.material);
-        exec::for_each_mut2(&mut p.rho, &mut p.h, |i, rho, h| {
-            if kind[i] == Kind::Soil {
-                let j = jj(i);
-                *rho = rho0[i] / j;
-                *h = eta * (vol0[i] * j).powf(inv_d);
-            }
-        });
-        let rho = &p.rho;
-        exec::for_each_mut2(&mut p.p, &mut p.c, |i, pi, ci| {
-            if kind[i] == Kind::Soil {
-                let j = jj(i);
-                *pi = -(state[i].stress.trace() / T::lit(3.0)) + point[i].q;
-                *ci = models[mat[i] as usize]
-                    .as_ref()
-                    .map(|m| m.sound_speed(rho[i], j))
-                    .unwrap_or(T::zero());
-            }
-        });
     }
 
     /// The second part of [`PdState::update`]: the PD accelerations (25) from the P K⁻¹ and

@@ -33,27 +33,33 @@ fn main() -> ExitCode {
     }
 }
 
-/// Applies `--simd LEVEL` (a cap on the SIMD level of the bond loops) and logs the level in
-/// force.
-fn set_simd(level: Option<SimdArg>) {
-    if let Some(l) = level {
-        let (lv, name) = match l {
-            SimdArg::Scalar => (pdsph::simd::SimdLevel::Scalar, "scalar"),
-            SimdArg::Avx2 => (pdsph::simd::SimdLevel::Avx2, "avx2"),
-            SimdArg::Avx512 => (pdsph::simd::SimdLevel::Avx512, "avx512"),
-        };
-        pdsph::simd::set_level(lv);
+/// The cap on the SIMD level of the kernels that `--simd LEVEL` asks for (None: the
+/// default); logs the level the run will use.
+fn simd_cap(level: Option<SimdArg>) -> Option<pdsph::simd::SimdLevel> {
+    let cap = level.map(|l| match l {
+        SimdArg::Scalar => pdsph::simd::SimdLevel::Scalar,
+        SimdArg::Avx2 => pdsph::simd::SimdLevel::Avx2,
+        SimdArg::Avx512 => pdsph::simd::SimdLevel::Avx512,
+    });
+    if let Some(c) = cap {
         if !cfg!(feature = "simd") {
             log::warn!(
-                "--simd {name}: this build has no SIMD paths (feature `simd`); running scalar"
+                "--simd {}: this build has no SIMD paths (feature `simd`); running scalar",
+                c.name()
             );
         }
     }
+    let used = if cfg!(feature = "simd") {
+        pdsph::simd::detected().min(cap.unwrap_or(pdsph::simd::DEFAULT_CAP))
+    } else {
+        pdsph::simd::SimdLevel::Scalar
+    };
     log::debug!(
         "SIMD level: {} (CPU: {})",
-        pdsph::simd::active().name(),
+        used.name(),
         pdsph::simd::detected().name()
     );
+    cap
 }
 
 /// The case of `pdsph run`/`check` (the built-in TNT cube without a file) and its name in
@@ -171,7 +177,7 @@ fn cmd_bench(a: BenchArgs) -> ExitCode {
         out,
         simd,
     } = a;
-    set_simd(simd);
+    let simd = simd_cap(simd);
     if threads.is_empty() {
         eprintln!("error: --threads: give thread counts of at least 1");
         return ExitCode::from(2);
@@ -181,7 +187,7 @@ fn cmd_bench(a: BenchArgs) -> ExitCode {
         BenchWhat::TntCubeUniform => pdsph::bench::TntLattice::Uniform,
     };
     let (case_name, _) = lattice.case();
-    let r = pdsph::bench::tnt_cube_scaling_on(lattice, &threads, steps, |r| {
+    let r = pdsph::bench::tnt_cube_scaling_on(lattice, &threads, steps, simd, |r| {
         println!(
             "{case_name}, charge {} SPH particles, {} thread(s), {steps} steps:\n{}",
             r.charge,
@@ -321,13 +327,6 @@ fn cmd_comm_model(a: CommModelArgs) -> ExitCode {
 }
 
 fn cmd_run(a: RunArgs, quiet: bool) -> ExitCode {
-    set_simd(a.simd);
-    pdsph::exec::set_serial(a.serial);
-    match a.schedule {
-        Some(ScheduleArg::Static) => pdsph::exec::set_schedule(pdsph::exec::Schedule::Static),
-        Some(ScheduleArg::Dynamic) => pdsph::exec::set_schedule(pdsph::exec::Schedule::Dynamic),
-        None => {}
-    }
     // Ctrl-C: finish the step, write a checkpoint, exit cleanly
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     {
@@ -339,6 +338,12 @@ fn cmd_run(a: RunArgs, quiet: bool) -> ExitCode {
         out: Some(a.out),
         final_csv: a.final_csv,
         threads: a.threads,
+        schedule: a.schedule.map(|s| match s {
+            ScheduleArg::Static => pdsph::exec::Schedule::Static,
+            ScheduleArg::Dynamic => pdsph::exec::Schedule::Dynamic,
+        }),
+        serial: a.serial,
+        simd: simd_cap(a.simd),
         max_steps: a.steps,
         checkpoint_every: a.checkpoint_every,
         restart: a.restart,
