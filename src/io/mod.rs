@@ -4,13 +4,9 @@
 //! Nothing in this module prints; diagnostics go through `log`.
 
 pub mod atomic;
-pub mod gif;
-pub mod render;
 pub mod vtk;
 
 pub use atomic::{check_writable_dir, write_atomic};
-pub use gif::write_gif;
-pub use render::{render_lines_png, render_scatter_png, render_scatter_rgb};
 pub use vtk::{pvtu_xml, read_vtu, write_vtu, Field, FieldData, Frame, PvdSeries};
 
 use std::path::{Path, PathBuf};

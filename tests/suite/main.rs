@@ -12,6 +12,7 @@ mod mesh_import;
 mod mpi;
 mod pd_validation;
 mod python;
+mod regression;
 mod robustness;
 mod sph_validation;
 mod vtk_output;

@@ -248,7 +248,7 @@ fn cmd_bench(a: BenchArgs) -> ExitCode {
         .iter()
         .map(|(n, v)| (n.as_str(), v.clone()))
         .collect();
-    if let Err(e) = pdsph::io::render_lines_png(
+    if let Err(e) = pdsph::render::render_lines_png(
         &out.join("scaling.png"),
         &format!("TNT cube, {steps} steps: speed-up Sp and efficiency Ep"),
         "threads N",

@@ -1,8 +1,8 @@
 //! A minimal animated-GIF (GIF89a) encoder for the rendered cross-sections: a fixed
 //! 256-colour palette (3 bits red, 3 green, 2 blue), LZW-compressed frames, looping forever.
 
-use super::atomic::write_atomic;
-use super::OutputError;
+use crate::io::atomic::write_atomic;
+use crate::io::OutputError;
 use std::collections::HashMap;
 use std::path::Path;
 

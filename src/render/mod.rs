@@ -4,7 +4,16 @@
 //! distributed run), or one animated GIF.
 
 use crate::error::{Error, Result};
-use crate::io::{read_vtu, render_scatter_png, render_scatter_rgb, Field, FieldData, Frame};
+mod canvas;
+mod font;
+pub mod gif;
+pub mod plot;
+mod png;
+
+pub use gif::write_gif;
+pub use plot::{render_lines_png, render_scatter_png, render_scatter_rgb};
+
+use crate::io::{read_vtu, Field, FieldData, Frame};
 use std::path::{Path, PathBuf};
 
 /// What [`render_series`] draws.
@@ -363,7 +372,7 @@ pub fn render_series(out_dir: &Path, opts: &RenderOptions) -> Result<Vec<Rendere
     }
     if opts.gif {
         let gif = dir.join(format!("{}.gif", opts.field));
-        crate::io::write_gif(&gif, size.0, size.1, &gif_frames, 50)?;
+        write_gif(&gif, size.0, size.1, &gif_frames, 50)?;
         written.push(Rendered {
             file: gif,
             titles: gif_titles,
