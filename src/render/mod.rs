@@ -11,7 +11,7 @@ pub mod plot;
 mod png;
 
 pub use gif::write_gif;
-pub use plot::{render_lines_png, render_scatter_png, render_scatter_rgb};
+pub use plot::{render_lines_png, render_scatter_png, render_scatter_rgb, Scatter};
 
 use crate::io::{read_vtu, Field, FieldData, Frame};
 use std::path::{Path, PathBuf};
@@ -347,9 +347,18 @@ pub fn render_series(out_dir: &Path, opts: &RenderOptions) -> Result<Vec<Rendere
             where_(three_d)
         );
         let cb = label(&opts.field);
+        let plot = Scatter {
+            xs: &xs,
+            ys: &ys,
+            values: &vs,
+            title: &title,
+            colorbar_label: &cb,
+            vmin,
+            vmax,
+            marker_px: 0.0,
+        };
         if opts.gif {
-            let (w, h, rgb) = render_scatter_rgb(&xs, &ys, &vs, &title, &cb, vmin, vmax, 0.0)
-                .map_err(Error::Output)?;
+            let (w, h, rgb) = render_scatter_rgb(&plot).map_err(Error::Output)?;
             size = (w, h);
             gif_frames.push(rgb);
             gif_titles.push(title);
@@ -364,7 +373,7 @@ pub fn render_series(out_dir: &Path, opts: &RenderOptions) -> Result<Vec<Rendere
         } else {
             dir.join(format!("{stem}_{}.png", opts.field))
         };
-        render_scatter_png(&png, &xs, &ys, &vs, &title, &cb, vmin, vmax, 0.0)?;
+        render_scatter_png(&png, &plot)?;
         written.push(Rendered {
             file: png,
             titles: vec![title],

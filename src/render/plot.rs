@@ -127,7 +127,7 @@ fn fit_scale(s: &str, width: i32, max_scale: i32) -> i32 {
 // ---------------------------------------------------------------------------------------------
 // Scatter plot
 
-/// Draws a cross-section picture: a coloured marker per point `(xs[i], ys[i])`, coloured by
+/// A cross-section picture: a coloured marker per point `(xs[i], ys[i])`, coloured by
 /// `values[i]` with the jet colour map clamped to `[vmin, vmax]`, in an equal-aspect axis box
 /// with ticks, a vertical colour bar labelled `colorbar_label`, and `title` on top (e.g.
 /// `"t = 20.0 µs"`). The image is [`SCATTER_SIZE`] pixels.
@@ -135,52 +135,51 @@ fn fit_scale(s: &str, width: i32, max_scale: i32) -> i32 {
 /// `marker_px` is the marker diameter in pixels (disks from 3 px up, squares below); `0` or
 /// less picks one from the mean point spacing. Non-finite values are drawn grey, points with
 /// non-finite coordinates are skipped. When `vmin`/`vmax` are not finite or `vmin >= vmax`,
-/// the finite data range is used. Written atomically.
-#[allow(clippy::too_many_arguments)]
-pub fn render_scatter_png(
-    path: &Path,
-    xs: &[f64],
-    ys: &[f64],
-    values: &[f64],
-    title: &str,
-    colorbar_label: &str,
-    vmin: f64,
-    vmax: f64,
-    marker_px: f64,
-) -> Result<(), OutputError> {
-    let cv = scatter_canvas(xs, ys, values, title, colorbar_label, vmin, vmax, marker_px)
-        .map_err(|m| OutputError::format("write", path, m))?;
+/// the finite data range is used.
+#[derive(Clone, Copy, Debug)]
+pub struct Scatter<'a> {
+    /// Horizontal coordinates.
+    pub xs: &'a [f64],
+    /// Vertical coordinates.
+    pub ys: &'a [f64],
+    /// The value of each point.
+    pub values: &'a [f64],
+    /// The title on top.
+    pub title: &'a str,
+    /// The colour bar's label.
+    pub colorbar_label: &'a str,
+    /// Lower end of the colour map.
+    pub vmin: f64,
+    /// Upper end of the colour map.
+    pub vmax: f64,
+    /// Marker diameter in pixels (0: from the point spacing).
+    pub marker_px: f64,
+}
+
+/// Draws `plot` ([`Scatter`]) as a PNG file, written atomically.
+pub fn render_scatter_png(path: &Path, plot: &Scatter) -> Result<(), OutputError> {
+    let cv = scatter_canvas(plot).map_err(|m| OutputError::format("write", path, m))?;
     save(path, &cv)
 }
 
 /// The picture of [`render_scatter_png`] as `(width, height, RGB bytes row by row)`, for
 /// callers that encode it themselves (e.g. as a GIF frame).
-#[allow(clippy::too_many_arguments)]
-pub fn render_scatter_rgb(
-    xs: &[f64],
-    ys: &[f64],
-    values: &[f64],
-    title: &str,
-    colorbar_label: &str,
-    vmin: f64,
-    vmax: f64,
-    marker_px: f64,
-) -> Result<(u32, u32, Vec<u8>), String> {
-    let cv = scatter_canvas(xs, ys, values, title, colorbar_label, vmin, vmax, marker_px)?;
+pub fn render_scatter_rgb(plot: &Scatter) -> Result<(u32, u32, Vec<u8>), String> {
+    let cv = scatter_canvas(plot)?;
     Ok((cv.w as u32, cv.h as u32, cv.px))
 }
 
-#[allow(clippy::too_many_arguments)]
-fn scatter_canvas(
-    xs: &[f64],
-    ys: &[f64],
-    values: &[f64],
-    title: &str,
-    colorbar_label: &str,
-    vmin: f64,
-    vmax: f64,
-    marker_px: f64,
-) -> Result<Canvas, String> {
+fn scatter_canvas(plot: &Scatter) -> Result<Canvas, String> {
+    let Scatter {
+        xs,
+        ys,
+        values,
+        title,
+        colorbar_label,
+        vmin,
+        vmax,
+        marker_px,
+    } = *plot;
     if xs.len() != ys.len() || xs.len() != values.len() {
         return Err(format!(
             "scatter plot needs equally long inputs, got {} x, {} y, {} values",
@@ -286,20 +285,6 @@ fn scatter_canvas(
     // Axis ticks and labels.
     let tick_scale = 2;
     let (xt, xstep) = nice_ticks(x0, x1, ((bw / 110.0).round() as usize).clamp(2, 8));
-    for (t, label) in xt.iter().zip(tick_labels(&xt, xstep)) {
-        let (px, _) = to_px(*t, y0);
-        let px = px.round() as i32;
-        cv.fill_rect(px, box_b, px + 1, box_b + 7, BLACK);
-        cv.text_aligned(
-            px,
-            box_b + 12,
-            &label,
-            tick_scale,
-            BLACK,
-            Align::Center,
-            Align::Start,
-        );
-    }
     let (yt, ystep) = nice_ticks(y0, y1, ((bh / 80.0).round() as usize).clamp(2, 8));
     let ylabels = tick_labels(&yt, ystep);
     let ylabel_w = ylabels
@@ -307,20 +292,17 @@ fn scatter_canvas(
         .map(|l| text_width(l, tick_scale))
         .max()
         .unwrap_or(0);
-    for (t, label) in yt.iter().zip(&ylabels) {
-        let (_, py) = to_px(x0, *t);
-        let py = py.round() as i32;
-        cv.fill_rect(box_l - 6, py, box_l, py + 1, BLACK);
-        cv.text_aligned(
-            box_l - 10,
-            py,
-            label,
-            tick_scale,
-            BLACK,
-            Align::End,
-            Align::Center,
-        );
-    }
+    let ticks = (&xt[..], &tick_labels(&xt, xstep)[..], &yt[..], &ylabels[..]);
+    let plot_box = (box_l, box_t, box_r, box_b);
+    axis_ticks(
+        &mut cv,
+        plot_box,
+        &to_px,
+        (x0, y0),
+        ticks,
+        tick_scale,
+        false,
+    );
     cv.text_aligned(
         (box_l + box_r) / 2,
         box_b + 40,
@@ -442,34 +424,9 @@ pub fn render_lines_png(
     };
 
     // Grid, ticks, labels.
-    for (t, label) in xt.iter().zip(tick_labels(&xt, xstep)) {
-        let px = to_px(*t, y0).0.round() as i32;
-        cv.fill_rect(px, box_t + 1, px + 1, box_b, GRID);
-        cv.fill_rect(px, box_b, px + 1, box_b + 7, BLACK);
-        cv.text_aligned(
-            px,
-            box_b + 12,
-            &label,
-            tick_scale,
-            BLACK,
-            Align::Center,
-            Align::Start,
-        );
-    }
-    for (t, label) in yt.iter().zip(&ylabels) {
-        let py = to_px(x0, *t).1.round() as i32;
-        cv.fill_rect(box_l + 1, py, box_r, py + 1, GRID);
-        cv.fill_rect(box_l - 6, py, box_l, py + 1, BLACK);
-        cv.text_aligned(
-            box_l - 10,
-            py,
-            label,
-            tick_scale,
-            BLACK,
-            Align::End,
-            Align::Center,
-        );
-    }
+    let ticks = (&xt[..], &tick_labels(&xt, xstep)[..], &yt[..], &ylabels[..]);
+    let plot_box = (box_l, box_t, box_r, box_b);
+    axis_ticks(&mut cv, plot_box, &to_px, (x0, y0), ticks, tick_scale, true);
     cv.rect_outline(box_l, box_t, box_r, box_b, BLACK);
     let xl_scale = fit_scale(xlabel, box_r - box_l, 2);
     cv.text_aligned(
@@ -568,6 +525,53 @@ pub fn render_lines_png(
     save(path, &cv)
 }
 
+/// The tick marks and labels of a plot box (left, top, right, bottom) with the data-to-pixel
+/// map `to_px`: the `x` ticks (data values, labels) along the bottom edge at height `y0`,
+/// the `y` ticks along the left edge at `x0`; with `grid`, a light line across the box at
+/// every tick, drawn first.
+fn axis_ticks(
+    cv: &mut Canvas,
+    (box_l, box_t, box_r, box_b): (i32, i32, i32, i32),
+    to_px: &dyn Fn(f64, f64) -> (f64, f64),
+    (x0, y0): (f64, f64),
+    (xt, xlabels, yt, ylabels): (&[f64], &[String], &[f64], &[String]),
+    scale: i32,
+    grid: bool,
+) {
+    for (t, label) in xt.iter().zip(xlabels) {
+        let px = to_px(*t, y0).0.round() as i32;
+        if grid {
+            cv.fill_rect(px, box_t + 1, px + 1, box_b, GRID);
+        }
+        cv.fill_rect(px, box_b, px + 1, box_b + 7, BLACK);
+        cv.text_aligned(
+            px,
+            box_b + 12,
+            label,
+            scale,
+            BLACK,
+            Align::Center,
+            Align::Start,
+        );
+    }
+    for (t, label) in yt.iter().zip(ylabels) {
+        let py = to_px(x0, *t).1.round() as i32;
+        if grid {
+            cv.fill_rect(box_l + 1, py, box_r, py + 1, GRID);
+        }
+        cv.fill_rect(box_l - 6, py, box_l, py + 1, BLACK);
+        cv.text_aligned(
+            box_l - 10,
+            py,
+            label,
+            scale,
+            BLACK,
+            Align::End,
+            Align::Center,
+        );
+    }
+}
+
 fn widen_opt(r: Option<(f64, f64)>) -> (f64, f64) {
     let (a, b) = r.unwrap_or((0.0, 1.0));
     widen(a, b)
@@ -653,18 +657,17 @@ mod tests {
             }
         }
         let path = dir.0.join("cut.png");
-        render_scatter_png(
-            &path,
-            &xs,
-            &ys,
-            &vs,
-            "Pressure, t = 20.0 µs",
-            "pressure (Pa)",
-            0.0,
-            3.0e6,
-            0.0,
-        )
-        .unwrap();
+        let plot = Scatter {
+            xs: &xs,
+            ys: &ys,
+            values: &vs,
+            title: "Pressure, t = 20.0 µs",
+            colorbar_label: "pressure (Pa)",
+            vmin: 0.0,
+            vmax: 3.0e6,
+            marker_px: 0.0,
+        };
+        render_scatter_png(&path, &plot).unwrap();
         let (w, h, rgb) = decode_png(&std::fs::read(&path).unwrap());
         assert_eq!((w, h), SCATTER_SIZE);
         let non_bg = count_pixels(&rgb, |p| p != WHITE);
@@ -681,26 +684,30 @@ mod tests {
     fn scatter_png_tolerates_degenerate_input() {
         let dir = TempDir::new("scatter-degenerate");
         let path = dir.0.join("one.png");
-        render_scatter_png(
-            &path,
-            &[1.0],
-            &[2.0],
-            &[f64::NAN],
-            "t = 0",
-            "",
-            1.0,
-            1.0,
-            5.0,
-        )
-        .unwrap();
+        let one = Scatter {
+            xs: &[1.0],
+            ys: &[2.0],
+            values: &[f64::NAN],
+            title: "t = 0",
+            colorbar_label: "",
+            vmin: 1.0,
+            vmax: 1.0,
+            marker_px: 5.0,
+        };
+        render_scatter_png(&path, &one).unwrap();
         let (w, h, _) = decode_png(&std::fs::read(&path).unwrap());
         assert_eq!((w, h), SCATTER_SIZE);
         let empty = dir.0.join("empty.png");
-        render_scatter_png(&empty, &[], &[], &[], "empty", "v", 0.0, 1.0, 0.0).unwrap();
+        let none = Scatter {
+            xs: &[],
+            ys: &[],
+            values: &[],
+            ..one
+        };
+        render_scatter_png(&empty, &none).unwrap();
         let bad = dir.0.join("bad.png");
-        let msg = render_scatter_png(&bad, &[1.0], &[], &[], "", "", 0.0, 1.0, 1.0)
-            .unwrap_err()
-            .to_string();
+        let unequal = Scatter { ys: &[], ..one };
+        let msg = render_scatter_png(&bad, &unequal).unwrap_err().to_string();
         assert!(msg.contains("bad.png"), "{msg}");
         assert!(!bad.exists());
     }
