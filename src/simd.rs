@@ -65,6 +65,21 @@ pub fn detected() -> SimdLevel {
     SimdLevel::Scalar
 }
 
+/// Whether this CPU supports AVX2 alone (false off x86-64): the condition of the code paths
+/// compiled with `#[target_feature(enable = "avx2")]` that give bitwise the scalar results
+/// (the horizon search's distance test), which need neither the `simd` feature nor FMA.
+/// With [`detected`], the one place where the CPU's features are checked.
+pub fn has_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
 /// Every level this CPU supports, narrowest first (the levels the agreement tests and the
 /// benchmarks compare).
 pub fn supported_levels() -> Vec<SimdLevel> {

@@ -1,7 +1,10 @@
-//! Fixed-radius neighbour search in the current configuration, for the SPH support S_A
-//! (docs/method.md §2.4).
+//! The crate's spatial search: the fixed-radius search in the current configuration for the
+//! SPH support S_A (docs/method.md §2.4; this module, [`CellGrid`], [`RTreeSearch`]) and
+//! the fixed-horizon search in the reference configuration for the PD families
+//! ([`horizon`], docs/method.md §2.3), on one cell grid ([`cells`]) and one rstar point
+//! adapter ([`TreePoint`]), both giving their rows as one CSR type ([`NeighbourList`]).
 //!
-//! A pair (A, B), A ≠ B, is a neighbour pair when |x_A − x_B| < ½ (r_A + r_B), with r the
+//! For the SPH support, a pair (A, B), A ≠ B, is a neighbour pair when |x_A − x_B| < ½ (r_A + r_B), with r the
 //! particle's *reach* (κ h, plus the Verlet skin when one is used). The criterion is
 //! symmetric, so B ∈ S_A ⇔ A ∈ S_B and SPH pair forces stay antisymmetric.
 //!
@@ -9,11 +12,16 @@
 //! seen as SPH) are the transpose, so each of them lists the query particles that see it.
 //! Every row is sorted by particle index, which makes all sums over it deterministic.
 
+pub mod cells;
+pub(crate) mod distance;
 mod grid;
+pub mod horizon;
 mod rtree;
 
+pub use cells::Cells;
 pub use grid::CellGrid;
-pub use rtree::RTreeSearch;
+pub use horizon::{horizon_rows, FamilySearch, HORIZON_TOLERANCE};
+pub use rtree::{RTreeSearch, TreePoint};
 
 use crate::linalg::Vector;
 use crate::real::Real;
@@ -48,6 +56,18 @@ impl NeighbourList {
     pub fn rows(&self) -> usize {
         self.offsets.len().saturating_sub(1)
     }
+}
+
+/// Splits a per-entry array of CSR rows with row starts `offsets` into one mutable slice per
+/// row.
+pub(crate) fn split_rows<'a, X>(mut data: &'a mut [X], offsets: &[usize]) -> Vec<&'a mut [X]> {
+    let mut rows = Vec::with_capacity(offsets.len().saturating_sub(1));
+    for w in offsets.windows(2) {
+        let (head, tail) = std::mem::take(&mut data).split_at_mut(w[1] - w[0]);
+        rows.push(head);
+        data = tail;
+    }
+    rows
 }
 
 /// A fixed-radius search structure. Implementations fill the rows of the query particles;

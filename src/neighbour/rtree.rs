@@ -8,7 +8,8 @@ use rstar::{
     RTree, AABB,
 };
 
-/// A point for rstar, always 3 components in f64 with unused dimensions zero (rstar needs at
+/// The crate's one rstar point (used by the SPH search here and by the PD horizon search,
+/// [`super::horizon`]): always 3 components in f64 with unused dimensions zero (rstar needs at
 /// least 2 dimensions, and its number trait conflicts with nalgebra's, so the tree is kept in
 /// f64 whatever the run's precision; the conversion is exact).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -18,6 +19,12 @@ impl TreePoint {
     /// Pads a D-vector.
     pub fn of<T: Real, const D: usize>(v: &Vector<T, D>) -> Self {
         TreePoint(crate::linalg::pad3(v))
+    }
+
+    /// Pads D coordinates (unused axes zero).
+    #[inline]
+    pub fn of_array<const D: usize>(c: &[f64; D]) -> Self {
+        TreePoint(std::array::from_fn(|k| if k < D { c[k] } else { 0.0 }))
     }
 }
 

@@ -3,14 +3,24 @@
 //! - [`kinematics`](mod@kinematics): shape tensor (5), deformation gradient (8)–(9), Hughes–Winget midpoint
 //!   kinematics (42)–(47), free-particle detection;
 //! - [`force`]: the force gather (10)/(25), zero-energy-mode stabilisation, bond failure;
-//! - [`bondloop`]: the packed (and SIMD) bond loops of the solver's update.
+//! - [`bondloop`]: the packed (and SIMD) bond loops of the solver's update;
+//! - [`family`]: the families (bond lists, CSR) and their queries, built by [`family_build`]
+//!   from the horizon search ([`crate::neighbour::horizon`]) and the bond geometry table
+//!   ([`bond_geometry`]).
 //!
-//! Families (bonds) live in [`crate::bonds`].
+//! The influence function and the public paths of the families are in [`crate::bonds`].
 
+pub mod bond_geometry;
 pub mod bondloop;
+pub mod family;
+pub mod family_build;
+#[cfg(test)]
+mod family_tests;
 pub mod force;
 pub mod kinematics;
 pub mod solver;
+#[cfg(test)]
+pub(crate) mod test_lattice;
 
 pub use force::{
     bond_overstretched, bond_stretch, break_bonds, critical_stretch_from_energy_release,

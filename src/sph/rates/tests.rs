@@ -1,0 +1,223 @@
+//! Tests of the SPH rates: the SIMD levels against the scalar one, thread-count independence.
+
+#![allow(clippy::needless_range_loop)]
+
+use super::*;
+use crate::bonds::lattice::Rng;
+use crate::exec::with_threads;
+use crate::simd::supported_levels as levels;
+
+/// A perturbed lattice of `n`^D particles (spacing 1 mm, positions jittered by ±0.3 Δx),
+/// smoothing lengths 1.0–1.6 Δx, random velocities, densities, pressures and sound
+/// speeds, every 7th particle soil; the brute-force list of all pairs within 1.15 (h_A +
+/// h_B) (so the support test drops a skin of entries).
+struct Set<T: Real, const D: usize> {
+    x: Vec<Vector<T, D>>,
+    v: Vec<Vector<T, D>>,
+    mass: Vec<T>,
+    rho: Vec<T>,
+    p: Vec<T>,
+    c: Vec<T>,
+    h: Vec<T>,
+    kind: Vec<Kind>,
+    list: NeighbourList,
+}
+
+fn set<T: Real, const D: usize>(n: usize, skin: f64) -> Set<T, D> {
+    let dx = 1e-3;
+    let total = n.pow(D as u32);
+    let mut r = Rng(7);
+    let mut x = Vec::new();
+    for k in 0..total {
+        let mut t = k;
+        let mut p = Vector::<T, D>::zeros();
+        for c in 0..D {
+            p[c] = T::lit(((t % n) as f64 + 0.3 * r.next()) * dx);
+            t /= n;
+        }
+        x.push(p);
+    }
+    let mut rv = |lo: f64, hi: f64| -> Vec<T> {
+        (0..total)
+            .map(|_| T::lit(lo + (hi - lo) * 0.5 * (r.next() + 1.0)))
+            .collect()
+    };
+    let h = rv(1.0 * dx, 1.6 * dx);
+    let rho = rv(1400.0, 1800.0);
+    let p = rv(1e8, 3e9);
+    let c = rv(1500.0, 5000.0);
+    let vel = rv(-300.0, 300.0);
+    let v = (0..total)
+        .map(|i| Vector::<T, D>::from_fn(|c, _| vel[(i + 17 * c) % total]))
+        .collect();
+    let mass = rho.iter().map(|&r| r * T::lit(dx.powi(D as i32))).collect();
+    let kind = (0..total)
+        .map(|i| if i % 7 == 3 { Kind::Soil } else { Kind::Gas })
+        .collect();
+    let mut offsets = vec![0];
+    let mut index = Vec::new();
+    for i in 0..total {
+        for j in 0..total {
+            let reach = T::lit(skin) * (h[i] + h[j]);
+            if j != i && (x[i] - x[j]).norm_squared() < reach * reach {
+                index.push(j as u32);
+            }
+        }
+        offsets.push(index.len());
+    }
+    Set {
+        x,
+        v,
+        mass,
+        rho,
+        p,
+        c,
+        h,
+        kind,
+        list: NeighbourList { offsets, index },
+    }
+}
+
+/// Guarded count, M⁻ᵀ, rates, live entries per row, and the kept (F, B) of every row.
+type Out<T, const D: usize> = (
+    usize,
+    Vec<Matrix<T, D>>,
+    Vec<SphRate<T, D>>,
+    Vec<u32>,
+    Vec<(T, u32)>,
+);
+
+fn eval<T: Real, const D: usize>(
+    s: &Set<T, D>,
+    level: SimdLevel,
+    threads: usize,
+    paper: bool,
+) -> Out<T, D> {
+    let view = SphView {
+        x: &s.x,
+        v: &s.v,
+        mass: &s.mass,
+        rho: &s.rho,
+        p: &s.p,
+        c: &s.c,
+        h: &s.h,
+        kind: &s.kind,
+    };
+    let params = SphParams {
+        alpha: T::lit(1.0),
+        beta: T::lit(2.0),
+        epsilon: T::lit(0.01),
+        corrected_gradient: true,
+        guard: T::lit(0.3),
+        eta: T::lit(1.3),
+    };
+    let mut w = SphWork::<T, D>::default();
+    let mut out = vec![SphRate::default(); s.x.len()];
+    let g = with_threads(Some(threads), || {
+        let g = w.prepare_at(level, &view, &s.list, &params);
+        w.rates_at(level, &s.list, &params, paper, &mut out);
+        g
+    });
+    let kept = (0..s.x.len())
+        .flat_map(|i| {
+            let a = s.list.offsets[i];
+            (a..a + w.live[i] as usize).map(|e| (w.fac[e], w.nbr[e]))
+        })
+        .collect();
+    (g, w.minv_t.clone(), out, w.live.clone(), kept)
+}
+
+fn bits<T: Real, const D: usize>(o: &Out<T, D>) -> Vec<u64> {
+    let mut b = vec![o.0 as u64];
+    for m in &o.1 {
+        b.extend(m.iter().map(|x| x.to_f64().to_bits()));
+    }
+    for r in &o.2 {
+        b.extend(r.acc.iter().map(|x| x.to_f64().to_bits()));
+        b.push(r.drho.to_f64().to_bits());
+        b.push(r.de.to_f64().to_bits());
+    }
+    b.extend(o.3.iter().map(|&k| k as u64));
+    b
+}
+
+/// Max-norm of a field over the particles.
+fn max_abs<T: Real>(it: impl Iterator<Item = T>) -> f64 {
+    it.map(|x| x.to_f64().abs()).fold(0.0, f64::max)
+}
+
+/// Every SIMD level the CPU has against the scalar level: the same entries kept and
+/// guarded particles, and every rate within `tol` × the field's max-norm; each level
+/// bitwise the same on 1 and 2 threads and with a wider skin in the list.
+fn agree<T: Real, const D: usize>(n: usize, tol: f64) {
+    let s = set::<T, D>(n, 1.15);
+    // the same particles with a wider skin in the list
+    let wide = set::<T, D>(n, 1.4);
+    assert!(wide.list.len() > s.list.len());
+    for paper in [false, true] {
+        let reference = eval(&s, SimdLevel::Scalar, 1, paper);
+        assert!(D == 1 || reference.0 > 0, "some particles are guarded");
+        let live: usize = reference.3.iter().map(|&k| k as usize).sum();
+        assert!(live < s.list.len(), "the support test drops the skin");
+        let scale = [
+            max_abs(reference.2.iter().flat_map(|r| r.acc.iter().copied())),
+            max_abs(reference.2.iter().map(|r| r.drho)),
+            max_abs(reference.2.iter().map(|r| r.de)),
+        ];
+        assert!(scale.iter().all(|&s| s > 0.0));
+        for level in levels() {
+            let a = eval(&s, level, 1, paper);
+            let b = eval(&s, level, 2, paper);
+            assert_eq!(
+                bits(&a),
+                bits(&b),
+                "{} D={D} {level:?}: 1 vs 2 threads",
+                T::NAME
+            );
+            // the skin entries of a list change nothing (a Verlet list is rebuilt at
+            // different steps, e.g. after a restart)
+            let c = eval(&wide, level, 1, paper);
+            assert_eq!(bits(&a), bits(&c), "{} D={D} {level:?}: skin", T::NAME);
+            assert_eq!(a.0, reference.0, "guarded count");
+            assert_eq!(a.3, reference.3, "entries kept");
+            // the kernel factors are bitwise those of the scalar loop
+            assert!(
+                a.4 == reference.4,
+                "{} D={D} {level:?}: kernel factors",
+                T::NAME
+            );
+            let mut worst = [0.0f64; 4];
+            for i in 0..s.x.len() {
+                let (p, q) = (&a.2[i], &reference.2[i]);
+                for c in 0..D {
+                    let e = (p.acc[c] - q.acc[c]).to_f64().abs() / scale[0];
+                    worst[0] = worst[0].max(e);
+                }
+                worst[1] = worst[1].max((p.drho - q.drho).to_f64().abs() / scale[1]);
+                worst[2] = worst[2].max((p.de - q.de).to_f64().abs() / scale[2]);
+                let mn = max_abs(reference.1[i].iter().copied());
+                for (x, y) in a.1[i].iter().zip(reference.1[i].iter()) {
+                    worst[3] = worst[3].max((*x - *y).to_f64().abs() / mn);
+                }
+            }
+            assert!(
+                worst.iter().all(|&w| w <= tol),
+                "{} D={D} {level:?}: acc/drho/de/M⁻ᵀ relative differences {worst:?} > {tol:e}",
+                T::NAME
+            );
+            if level == SimdLevel::Scalar {
+                assert_eq!(bits(&a), bits(&reference));
+            }
+        }
+    }
+}
+
+#[test]
+fn simd_and_scalar_sph_rates_agree_on_a_perturbed_set() {
+    agree::<f64, 3>(9, 1e-12);
+    agree::<f32, 3>(9, 1e-5);
+    agree::<f64, 2>(24, 1e-12);
+    agree::<f32, 2>(24, 1e-5);
+    agree::<f64, 1>(60, 1e-12);
+    agree::<f32, 1>(60, 1e-5);
+}
