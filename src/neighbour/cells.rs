@@ -265,3 +265,85 @@ pub fn stencil<const D: usize>(r: f64, block: usize) -> Vec<([i64; D], i64)> {
     });
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Random points, some not entered: each cell lists its particles in index order, every
+    /// entered particle once, and the runs of a ball of any radius about any point cover
+    /// every entered particle inside the ball (the exact test is the caller's).
+    fn check<const D: usize>(seed: u64) {
+        let mut s = seed;
+        let mut rnd = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let n = 500;
+        let pts: Vec<[f64; D]> = (0..n)
+            .map(|_| std::array::from_fn(|k| (1.0 + k as f64) * rnd()))
+            .collect();
+        let enter = |i: usize| i % 5 != 1;
+        let mut lo = [f64::INFINITY; D];
+        let mut hi = [f64::NEG_INFINITY; D];
+        for p in pts
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| enter(*i))
+            .map(|e| e.1)
+        {
+            for k in 0..D {
+                lo[k] = lo[k].min(p[k]);
+                hi[k] = hi[k].max(p[k]);
+            }
+        }
+        let side = 0.07;
+        let dims = std::array::from_fn(|k| axis_cells(lo[k], hi[k], side) as usize);
+        let mut cells = Cells::default();
+        // twice, to check that a rebuild reuses the buffers cleanly
+        for _ in 0..2 {
+            cells.rebuild(lo, side, dims, n, enter, |i| pts[i]);
+        }
+        let ncell: usize = dims.iter().product();
+        let mut seen = vec![0; n];
+        for c in 0..ncell {
+            let ids = &cells.ids[cells.start[c] as usize..cells.start[c + 1] as usize];
+            assert!(ids.windows(2).all(|w| w[0] < w[1]), "cell {c} sorted");
+            for &i in ids {
+                assert_eq!(cells.cell_index(&cells.cell(&pts[i as usize])), c);
+                seen[i as usize] += 1;
+            }
+        }
+        assert!((0..n).all(|i| seen[i] == enter(i) as usize));
+        for q in 0..60 {
+            let p: [f64; D] = std::array::from_fn(|k| (1.0 + k as f64) * (1.2 * rnd() - 0.1));
+            let l = 0.3 * rnd() + if q % 7 == 0 { 2.0 } else { 0.0 };
+            let mut got = vec![false; n];
+            cells.for_runs(&p, l, |r| {
+                for &i in &cells.ids[r] {
+                    assert!(!got[i as usize], "particle {i} in two runs");
+                    got[i as usize] = true;
+                }
+            });
+            for i in (0..n).filter(|&i| enter(i)) {
+                let d2: f64 = (0..D).map(|k| (pts[i][k] - p[k]).powi(2)).sum();
+                if d2 < l * l {
+                    assert!(
+                        got[i],
+                        "particle {i} at {} from the centre, radius {l}",
+                        d2.sqrt()
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn cells_sort_by_cell_and_runs_cover_the_ball_in_1d_2d_3d() {
+        check::<1>(1);
+        check::<2>(2);
+        check::<3>(3);
+    }
+}

@@ -22,7 +22,8 @@ use rstar::RTree;
 /// lattice point at exactly δ is either in or out independently of the coordinates' rounding).
 pub const HORIZON_TOLERANCE: f64 = 1e-9;
 
-/// not depend on it).
+/// How the horizon search ([`horizon_rows`], hence the family build) finds the candidate
+/// neighbours of each member (the bonds do not depend on it).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum FamilySearch {
@@ -54,6 +55,7 @@ pub(crate) fn in_horizon(d2: f64, ha: f64, hb: f64) -> bool {
     d2 > 0.0 && d2 <= rab * rab
 }
 
+/// Fine cells per axis of a group of the grid search: the members of a block of 3 × 3 × 3
 /// cells (about a horizon wide) share one sorted candidate list.
 const GROUP: usize = 3;
 

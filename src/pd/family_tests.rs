@@ -482,3 +482,74 @@ fn damage_and_intact_count() {
     let j = f.neighbour[b0] as usize;
     assert_eq!(f.intact_count(j), f.bonds(j).len() - 1);
 }
+
+#[test]
+fn searches_match_brute_force_in_1d_and_on_graded_lattices_with_ties() {
+    let mut rng = Rng(23);
+    // 1D: random points with varying horizons, a coincident pair, some non-members
+    let n = 600;
+    let mut x0: Vec<Vector<f64, 1>> = (0..n)
+        .map(|_| Vector::<f64, 1>::new(40.0 * rng.next()))
+        .collect();
+    x0[9] = x0[4];
+    let h: Vec<f64> = (0..n).map(|_| 0.3 + 0.2 * rng.next()).collect();
+    let member: Vec<bool> = (0..n).map(|i| i % 13 != 2).collect();
+    check_searches(&x0, &vec![0.5; n], &h, &member, Influence::Linear);
+    // 1D and 2D integer lattices with integer horizons: many pairs exactly at δ_AB (ties
+    // decided by the tolerance, the same way by every search)
+    let lat = Lattice::<f64, 1>::new([200], 1.0, 3.0);
+    check_searches(
+        &lat.x0,
+        &lat.volume,
+        &lat.horizon,
+        &[true; 200],
+        Influence::Constant,
+    );
+    let lat = Lattice::<f64, 2>::new([24, 21], 1.0, 2.0);
+    let m = lat.len();
+    let h: Vec<f64> = (0..m).map(|i| [2.0, 3.0, 2.0, 4.0][i % 4]).collect();
+    check_searches(
+        &lat.x0,
+        &lat.volume,
+        &h,
+        &vec![true; m],
+        Influence::Constant,
+    );
+    // graded lattices: the spacing grows by 6 % a cell along each axis, the horizon is
+    // 3.015 local spacings (varying horizon, as the graded soil meshes)
+    fn graded(n: usize) -> (Vec<f64>, Vec<f64>) {
+        let mut x = vec![0.0];
+        let mut dx = vec![1.0];
+        for i in 1..n {
+            let d = 1.06_f64.powi(i as i32);
+            x.push(x[i - 1] + d);
+            dx.push(d);
+        }
+        (x, dx)
+    }
+    let (gx, gd) = graded(30);
+    let (gy, ge) = graded(22);
+    let mut x0 = Vec::new();
+    let mut h = Vec::new();
+    for j in 0..gy.len() {
+        for i in 0..gx.len() {
+            x0.push(Vector::<f64, 2>::new(gx[i], gy[j]));
+            h.push(3.015 * gd[i].max(ge[j]));
+        }
+    }
+    let m = x0.len();
+    check_searches(&x0, &vec![1.0; m], &h, &vec![true; m], Influence::Inverse);
+    let (gz, gf) = graded(9);
+    let mut x0 = Vec::new();
+    let mut h = Vec::new();
+    for k in 0..gz.len() {
+        for j in 0..12 {
+            for i in 0..gx.len() {
+                x0.push(Vector::<f64, 3>::new(gx[i], j as f64, gz[k]));
+                h.push(3.015 * gd[i].max(gf[k]));
+            }
+        }
+    }
+    let m = x0.len();
+    check_searches(&x0, &vec![1.0; m], &h, &vec![true; m], Influence::Constant);
+}
