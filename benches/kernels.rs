@@ -173,7 +173,13 @@ fn sph_rates_on<T: Real>(bencher: Bencher, sim: &Simulation<T, 3>, level: pdsph:
         .counter(ItemsCount::new(v.list.len()))
         .bench_local(|| {
             work.prepare_at(level, &view, &v.list, &params);
-            work.rates_at(level, &v.list, &params, false, &mut out);
+            work.rates_at(
+                level,
+                &v.list,
+                &params,
+                pdsph::coupling::Coupling::Pair,
+                &mut out,
+            );
         });
 }
 

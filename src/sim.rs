@@ -425,7 +425,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         self.sph_work.rates(
             &self.neighbours.list,
             &self.settings.sph,
-            self.settings.coupling == Coupling::Paper,
+            self.settings.coupling,
             &mut self.rate,
         );
         let rate = &self.rate;

@@ -6,6 +6,7 @@
 //! §5.2) have rows listing the gas particles that see them; they receive the exact reaction of
 //! each pair force and no density or energy rate.
 
+use crate::coupling::Coupling;
 use crate::linalg::{inverse, min_singular_value, Matrix, Vector};
 use crate::neighbour::NeighbourList;
 use crate::particles::Kind;
@@ -299,10 +300,10 @@ impl<T: Real, const D: usize> SphWork<T, D> {
         &self,
         list: &NeighbourList,
         params: &SphParams<T>,
-        paper_coupling: bool,
+        coupling: Coupling,
         out: &mut [SphRate<T, D>],
     ) {
-        self.rates_at(crate::simd::active(), list, params, paper_coupling, out);
+        self.rates_at(crate::simd::active(), list, params, coupling, out);
     }
 
     /// [`Self::rates`] at a given SIMD level (lowered to [`crate::simd::detected`]; scalar
@@ -315,7 +316,7 @@ impl<T: Real, const D: usize> SphWork<T, D> {
         level: SimdLevel,
         list: &NeighbourList,
         params: &SphParams<T>,
-        paper_coupling: bool,
+        coupling: Coupling,
         out: &mut [SphRate<T, D>],
     ) {
         let level = level.min(crate::simd::detected());
@@ -326,10 +327,8 @@ impl<T: Real, const D: usize> SphWork<T, D> {
             (0..n).all(|i| list.offsets[i] + self.live[i] as usize <= list.offsets[i + 1]),
             "prepare() was given another list"
         );
-        let half = T::lit(0.5);
-        // share of a gas–soil pair's work the gas takes: all of it (pair coupling, docs/method.md §5.3)
-        // or half, as the symmetric (20) reads (the paper's literal coupling)
-        let soil_share = if paper_coupling { half } else { T::one() };
+        // share of a gas–soil pair's work the gas takes (docs/method.md §5.3)
+        let soil_share = coupling.gas_work_share::<T>();
         let (part, minv) = (&self.part, &self.minv_t);
         let (fac, nbr, live) = (&self.fac, &self.nbr, &self.live);
         let k = Consts {
@@ -399,11 +398,11 @@ pub fn rates<T: Real, const D: usize>(
     list: &NeighbourList,
     minv_t: &[Matrix<T, D>],
     params: &SphParams<T>,
-    paper_coupling: bool,
+    coupling: Coupling,
     out: &mut [SphRate<T, D>],
 ) {
     let mut w = SphWork::default();
     w.prepare(s, list, params);
     w.minv_t.copy_from_slice(minv_t);
-    w.rates(list, params, paper_coupling, out);
+    w.rates(list, params, coupling, out);
 }

@@ -115,7 +115,12 @@ fn eval<T: Real, const D: usize>(
     let mut out = vec![SphRate::default(); s.x.len()];
     let g = with_threads(Some(threads), || {
         let g = w.prepare_at(level, &view, &s.list, &params);
-        w.rates_at(level, &s.list, &params, paper, &mut out);
+        let coupling = if paper {
+            crate::coupling::Coupling::Paper
+        } else {
+            crate::coupling::Coupling::Pair
+        };
+        w.rates_at(level, &s.list, &params, coupling, &mut out);
         g
     });
     let kept = (0..s.x.len())
