@@ -50,7 +50,6 @@ pub mod bench;
 pub mod bonds;
 pub mod case;
 pub mod check;
-pub mod checkpoint;
 pub mod dist;
 pub mod error;
 pub mod exact;
@@ -62,7 +61,6 @@ pub mod linalg;
 pub mod material;
 pub mod mesh;
 pub mod neighbour;
-pub mod output;
 pub mod particles;
 pub mod pd;
 pub mod provenance;
@@ -76,6 +74,11 @@ pub mod simd;
 pub mod soil;
 pub mod sph;
 pub mod timing;
+
+/// Checkpoints ([`io::checkpoint`], kept at this path for callers of the library).
+pub use io::checkpoint;
+/// A run's output directory and frames ([`io::frames`], kept at this path for callers).
+pub use io::frames as output;
 
 pub use case::Case;
 pub use error::{Error, Result};

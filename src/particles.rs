@@ -1,9 +1,21 @@
-//! Structure-of-arrays particle storage (docs/method.md §2.1).
+//! Structure-of-arrays particle storage (docs/method.md §2.1), from one list of the
+//! particle fields.
 //!
 //! Every field is its own contiguous array indexed by particle, so a kernel reads only the
 //! arrays it needs; a rank of a distributed run ([`crate::dist`]) holds its part the same way.
+//!
+//! The list in [`particle_fields!`](self) is the only place the fields are written out. From
+//! it come the [`Particles`] struct, the one-particle [`ParticleRecord`] (what a distributed
+//! run sends when a particle moves to another rank, [`ParticleRecord::encode`]),
+//! [`Particles::push_record`], [`Particles::retain`], [`Particles::permute`], the particle
+//! section of a checkpoint ([`Particles::write_checkpoint_fields`]) and the frame's point
+//! arrays ([`Particles::frame_fields`]). Adding a field is one line in the list, with its
+//! meaning; a field given `=> POSITION "name"` is written to every frame under that name, at
+//! that position among the frame's arrays.
 
-use crate::linalg::Vector;
+use crate::io::codec::{DecodeError, Reader, Writer};
+use crate::io::{Field, FieldData};
+use crate::linalg::{pad3, Vector};
 use crate::real::Real;
 
 /// What a particle discretises.
@@ -21,6 +33,15 @@ impl Kind {
     pub fn code(self) -> i32 {
         self as i32
     }
+
+    /// The kind of a [`Kind::code`] (`None` for an unknown code).
+    pub fn from_code(c: u64) -> Option<Kind> {
+        match c {
+            0 => Some(Kind::Gas),
+            1 => Some(Kind::Soil),
+            _ => None,
+        }
+    }
 }
 
 /// The storage order of the particles after set-up (`[neighbour] reorder`).
@@ -34,39 +55,280 @@ pub enum Reorder {
     None,
 }
 
-/// The particle state of a run: reference configuration, motion and the SPH fields.
-#[derive(Clone, Debug, Default)]
-pub struct Particles<T: Real, const D: usize> {
-    /// Stable particle id (generation order), written to output.
-    pub id: Vec<u32>,
+/// One value of a particle field: how it is encoded in a record, in a checkpoint and in a
+/// frame. Implemented for the integer fields (`u32`, `u16`, [`Kind`]), the real fields (`T`)
+/// and the vector fields (`Vector<T, D>`).
+pub trait FieldValue<T: Real>: Clone + Sized {
+    /// An integer field: written per particle in a checkpoint's integer block (as `u64`)
+    /// before the real fields, which are written field by field.
+    const INTEGER: bool;
+    /// The value a new particle's field takes when [`Particles::push`] does not set it.
+    fn zero() -> Self;
+    /// Appends the value to a record (integers at their own width, reals as `f64`).
+    fn encode(&self, w: &mut Writer);
+    /// Reads a value written by [`FieldValue::encode`].
+    fn decode(r: &mut Reader) -> Result<Self, DecodeError>;
+    /// Appends the value to a checkpoint (integers as `u64`, reals as `f64`: format 2).
+    fn encode_checkpoint(&self, w: &mut Writer) {
+        self.encode(w)
+    }
+    /// Reads a value written by [`FieldValue::encode_checkpoint`].
+    fn decode_checkpoint(r: &mut Reader) -> Result<Self, DecodeError> {
+        Self::decode(r)
+    }
+    /// The frame array of a field's values: its components per point and its data
+    /// (`f32s`: a single-precision run, written as `Float32`).
+    fn frame(values: &[Self], f32s: bool) -> (usize, FieldData);
+}
+
+fn reals_frame(v: impl Iterator<Item = f64>, f32s: bool) -> FieldData {
+    if f32s {
+        FieldData::F32(v.map(|x| x as f32).collect())
+    } else {
+        FieldData::F64(v.collect())
+    }
+}
+
+macro_rules! integer_field {
+    ($ty:ty, $put:ident, $get:ident, $name:literal) => {
+        impl<T: Real> FieldValue<T> for $ty {
+            const INTEGER: bool = true;
+            fn zero() -> Self {
+                0
+            }
+            fn encode(&self, w: &mut Writer) {
+                w.$put(*self)
+            }
+            fn decode(r: &mut Reader) -> Result<Self, DecodeError> {
+                r.$get()
+            }
+            fn encode_checkpoint(&self, w: &mut Writer) {
+                w.u64(*self as u64)
+            }
+            fn decode_checkpoint(r: &mut Reader) -> Result<Self, DecodeError> {
+                r.u64_as($name)
+            }
+            fn frame(values: &[Self], _: bool) -> (usize, FieldData) {
+                (
+                    1,
+                    FieldData::I32(values.iter().map(|&x| x as i32).collect()),
+                )
+            }
+        }
+    };
+}
+integer_field!(u32, u32, u32, "particle id");
+integer_field!(u16, u16, u16, "material index");
+
+impl<T: Real> FieldValue<T> for Kind {
+    const INTEGER: bool = true;
+    fn zero() -> Self {
+        Kind::Gas
+    }
+    fn encode(&self, w: &mut Writer) {
+        w.u8(*self as u8)
+    }
+    fn decode(r: &mut Reader) -> Result<Self, DecodeError> {
+        let b = r.u8()?;
+        Kind::from_code(b as u64).ok_or_else(|| r.invalid(format!("particle kind {b}")))
+    }
+    fn encode_checkpoint(&self, w: &mut Writer) {
+        w.u64(*self as u64)
+    }
+    fn decode_checkpoint(r: &mut Reader) -> Result<Self, DecodeError> {
+        let c = r.u64()?;
+        Kind::from_code(c).ok_or_else(|| r.invalid(format!("particle kind {c}")))
+    }
+    fn frame(values: &[Self], _: bool) -> (usize, FieldData) {
+        (1, FieldData::I32(values.iter().map(|k| k.code()).collect()))
+    }
+}
+
+impl<T: Real> FieldValue<T> for T {
+    const INTEGER: bool = false;
+    fn zero() -> Self {
+        T::zero()
+    }
+    fn encode(&self, w: &mut Writer) {
+        w.real(*self)
+    }
+    fn decode(r: &mut Reader) -> Result<Self, DecodeError> {
+        r.real()
+    }
+    fn frame(values: &[Self], f32s: bool) -> (usize, FieldData) {
+        (1, reals_frame(values.iter().map(|x| x.to_f64()), f32s))
+    }
+}
+
+impl<T: Real, const D: usize> FieldValue<T> for Vector<T, D> {
+    const INTEGER: bool = false;
+    fn zero() -> Self {
+        Vector::<T, D>::zeros()
+    }
+    fn encode(&self, w: &mut Writer) {
+        w.vector(self)
+    }
+    fn decode(r: &mut Reader) -> Result<Self, DecodeError> {
+        r.vector()
+    }
+    fn frame(values: &[Self], f32s: bool) -> (usize, FieldData) {
+        (3, reals_frame(values.iter().flat_map(pad3), f32s))
+    }
+}
+
+/// Writes the particle structs and their derived code from the one list of fields.
+macro_rules! particle_fields {
+    ($(
+        $(#[doc = $doc:literal])*
+        $name:ident : $ty:ty $(=> $pos:literal $frame:literal)? ;
+    )*) => {
+        /// The particle state of a run: reference configuration, motion and the SPH fields,
+        /// one array per field.
+        #[derive(Clone, Debug, Default)]
+        pub struct Particles<T: Real, const D: usize> {
+            $( $(#[doc = $doc])* pub $name: Vec<$ty>, )*
+        }
+
+        /// The state of one particle: every field of [`Particles`] at one index.
+        #[derive(Clone, Debug, PartialEq)]
+        pub struct ParticleRecord<T: Real, const D: usize> {
+            $( $(#[doc = $doc])* pub $name: $ty, )*
+        }
+
+        impl<T: Real, const D: usize> Default for ParticleRecord<T, D> {
+            fn default() -> Self {
+                ParticleRecord { $( $name: <$ty as FieldValue<T>>::zero(), )* }
+            }
+        }
+
+        impl<T: Real, const D: usize> ParticleRecord<T, D> {
+            /// Appends the record (every field in list order, integers at their own width,
+            /// reals as `f64`).
+            pub fn encode(&self, w: &mut Writer) {
+                $( FieldValue::<T>::encode(&self.$name, w); )*
+            }
+
+            /// Reads a record written by [`ParticleRecord::encode`].
+            pub fn decode(r: &mut Reader) -> Result<Self, DecodeError> {
+                Ok(ParticleRecord { $( $name: <$ty as FieldValue<T>>::decode(r)?, )* })
+            }
+        }
+
+        impl<T: Real, const D: usize> Particles<T, D> {
+            /// The names of the fields, in list order.
+            pub const FIELDS: &'static [&'static str] = &[$( stringify!($name) ),*];
+
+            /// The state of particle `i`.
+            pub fn record(&self, i: usize) -> ParticleRecord<T, D> {
+                ParticleRecord { $( $name: self.$name[i].clone(), )* }
+            }
+
+            /// Appends a particle in the state `r`.
+            pub fn push_record(&mut self, r: ParticleRecord<T, D>) {
+                $( self.$name.push(r.$name); )*
+            }
+
+            /// Sets particle `i` to the state `r`.
+            pub fn set_record(&mut self, i: usize, r: ParticleRecord<T, D>) {
+                $( self.$name[i] = r.$name; )*
+            }
+
+            /// Keeps only the particles for which `keep[i]` is true (ids are kept).
+            pub fn retain(&mut self, keep: &[bool]) {
+                fn filt<X>(v: &mut Vec<X>, keep: &[bool]) {
+                    let mut k = keep.iter();
+                    v.retain(|_| *k.next().unwrap());
+                }
+                $( filt(&mut self.$name, keep); )*
+            }
+
+            /// Reorders the storage: the particle at new position `i` is the old `perm[i]`
+            /// (ids move with their particles). `perm` must be a permutation of `0..len()`.
+            pub fn permute(&mut self, perm: &[usize]) {
+                assert_eq!(perm.len(), self.len());
+                fn take<X: Clone>(v: &mut Vec<X>, perm: &[usize]) {
+                    *v = perm.iter().map(|&i| v[i].clone()).collect();
+                }
+                $( take(&mut self.$name, perm); )*
+            }
+
+            /// The particle section of a checkpoint (format 2): the integer fields of each
+            /// particle in turn (as `u64`), then each real and vector field over all
+            /// particles (as `f64`), in list order.
+            pub fn write_checkpoint_fields(&self, w: &mut Writer) {
+                for i in 0..self.len() {
+                    $( if <$ty as FieldValue<T>>::INTEGER {
+                        self.$name[i].encode_checkpoint(w);
+                    } )*
+                }
+                $( if !<$ty as FieldValue<T>>::INTEGER {
+                    for x in &self.$name {
+                        x.encode_checkpoint(w);
+                    }
+                } )*
+            }
+
+            /// Reads the section of [`Particles::write_checkpoint_fields`] into these
+            /// particles (of the same count).
+            pub fn read_checkpoint_fields(&mut self, r: &mut Reader) -> Result<(), DecodeError> {
+                for i in 0..self.len() {
+                    $( if <$ty as FieldValue<T>>::INTEGER {
+                        self.$name[i] = <$ty as FieldValue<T>>::decode_checkpoint(r)?;
+                    } )*
+                }
+                $( if !<$ty as FieldValue<T>>::INTEGER {
+                    for x in self.$name.iter_mut() {
+                        *x = <$ty as FieldValue<T>>::decode_checkpoint(r)?;
+                    }
+                } )*
+                Ok(())
+            }
+
+            /// The frame arrays of the fields written to frames, with their positions among
+            /// the frame's arrays (`f32s`: single precision).
+            pub fn frame_fields(&self, f32s: bool) -> Vec<(u32, Field)> {
+                let mut out = Vec::new();
+                $( $(
+                    let (components, data) = FieldValue::<T>::frame(&self.$name, f32s);
+                    out.push(($pos, Field::new($frame, components, data)));
+                )? )*
+                out
+            }
+        }
+    };
+}
+
+particle_fields! {
+    /// Stable particle id (generation order).
+    id: u32 => 0 "id";
     /// Gas (SPH) or soil (PD).
-    pub kind: Vec<Kind>,
+    kind: Kind => 1 "kind";
     /// Index into the run's material table.
-    pub material: Vec<u16>,
+    material: u16 => 2 "material";
     /// Reference position X.
-    pub x0: Vec<Vector<T, D>>,
+    x0: Vector<T, D>;
     /// Displacement u (current position x = X + u; u is stored, not x, for precision).
-    pub u: Vec<Vector<T, D>>,
+    u: Vector<T, D> => 4 "displacement";
     /// Velocity v.
-    pub v: Vec<Vector<T, D>>,
+    v: Vector<T, D> => 3 "velocity";
     /// Reference volume V⁰.
-    pub volume0: Vec<T>,
+    volume0: T;
     /// Reference density ρ⁰.
-    pub rho0: Vec<T>,
+    rho0: T;
     /// Mass m = ρ⁰ V⁰.
-    pub mass: Vec<T>,
+    mass: T => 11 "mass";
     /// Current density ρ (SPH: evolved by continuity; PD: ρ⁰/J, Eq. 23).
-    pub rho: Vec<T>,
+    rho: T => 6 "density";
     /// Specific internal energy e (SPH gas).
-    pub e: Vec<T>,
+    e: T => 8 "energy";
     /// Pressure p (SPH: equation of state; PD: −tr σ / 3, Eq. 24).
-    pub p: Vec<T>,
+    p: T => 7 "pressure";
     /// Sound speed c.
-    pub c: Vec<T>,
+    c: T => 10 "sound_speed";
     /// Smoothing length h (SPH, and PD particles when they are seen as SPH).
-    pub h: Vec<T>,
+    h: T => 9 "smoothing_length";
     /// Lattice spacing Δx the particle was generated with.
-    pub spacing: Vec<T>,
+    spacing: T;
 }
 
 impl<T: Real, const D: usize> Particles<T, D> {
@@ -91,7 +353,8 @@ impl<T: Real, const D: usize> Particles<T, D> {
         self.kind.iter().filter(|&&k| k == kind).count()
     }
 
-    /// Appends one particle at rest with the given reference state.
+    /// Appends one particle at rest with the given reference state (id: its index; ρ = ρ⁰,
+    /// m = ρ⁰ V⁰, h = Δx; every other field zero).
     #[allow(clippy::too_many_arguments)]
     pub fn push(
         &mut self,
@@ -104,68 +367,21 @@ impl<T: Real, const D: usize> Particles<T, D> {
         v: Vector<T, D>,
         e: T,
     ) {
-        self.id.push(self.x0.len() as u32);
-        self.kind.push(kind);
-        self.material.push(material);
-        self.x0.push(x0);
-        self.u.push(Vector::<T, D>::zeros());
-        self.v.push(v);
-        self.volume0.push(volume);
-        self.rho0.push(rho0);
-        self.mass.push(rho0 * volume);
-        self.rho.push(rho0);
-        self.e.push(e);
-        self.p.push(T::zero());
-        self.c.push(T::zero());
-        self.h.push(spacing);
-        self.spacing.push(spacing);
-    }
-
-    /// Keeps only the particles for which `keep[i]` is true (ids are kept).
-    pub fn retain(&mut self, keep: &[bool]) {
-        fn filt<X: Clone>(v: &mut Vec<X>, keep: &[bool]) {
-            let mut k = keep.iter();
-            v.retain(|_| *k.next().unwrap());
-        }
-        filt(&mut self.id, keep);
-        filt(&mut self.kind, keep);
-        filt(&mut self.material, keep);
-        filt(&mut self.x0, keep);
-        filt(&mut self.u, keep);
-        filt(&mut self.v, keep);
-        filt(&mut self.volume0, keep);
-        filt(&mut self.rho0, keep);
-        filt(&mut self.mass, keep);
-        filt(&mut self.rho, keep);
-        filt(&mut self.e, keep);
-        filt(&mut self.p, keep);
-        filt(&mut self.c, keep);
-        filt(&mut self.h, keep);
-        filt(&mut self.spacing, keep);
-    }
-
-    /// Reorders the storage: the particle at new position `i` is the old `perm[i]` (ids move
-    /// with their particles). `perm` must be a permutation of `0..len()`.
-    pub fn permute(&mut self, perm: &[usize]) {
-        assert_eq!(perm.len(), self.len());
-        fn take<X: Clone>(v: &mut Vec<X>, perm: &[usize]) {
-            *v = perm.iter().map(|&i| v[i].clone()).collect();
-        }
-        take(&mut self.id, perm);
-        take(&mut self.kind, perm);
-        take(&mut self.material, perm);
-        take(&mut self.x0, perm);
-        take(&mut self.u, perm);
-        take(&mut self.v, perm);
-        take(&mut self.volume0, perm);
-        take(&mut self.rho0, perm);
-        take(&mut self.mass, perm);
-        take(&mut self.rho, perm);
-        take(&mut self.e, perm);
-        take(&mut self.p, perm);
-        take(&mut self.c, perm);
-        take(&mut self.h, perm);
-        take(&mut self.spacing, perm);
+        self.push_record(ParticleRecord {
+            id: self.len() as u32,
+            kind,
+            material,
+            x0,
+            v,
+            volume0: volume,
+            rho0,
+            mass: rho0 * volume,
+            rho: rho0,
+            e,
+            h: spacing,
+            spacing,
+            ..Default::default()
+        });
     }
 
     /// The storage order along a Morton (Z-order) curve of the reference positions: X is

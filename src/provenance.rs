@@ -58,15 +58,7 @@ pub fn case_toml(case: &Case) -> Result<String> {
     toml::to_string(case).map_err(|e| Error::Output(format!("cannot write the case as TOML: {e}")))
 }
 
-/// FNV-1a 64 of `bytes`.
-pub fn fnv1a(bytes: &[u8]) -> u64 {
-    let mut h: u64 = 0xcbf29ce484222325;
-    for &b in bytes {
-        h ^= b as u64;
-        h = h.wrapping_mul(0x100000001b3);
-    }
-    h
-}
+pub use crate::io::codec::fnv1a;
 
 /// Every leaf of a TOML tree as (dotted key, value), in the tree's order; array entries are
 /// indexed (`region.1.spacing`), arrays of plain values are leaves.

@@ -1,9 +1,14 @@
-//! Output: crash-safe file writing, VTK XML frames (`.vtu`) with a ParaView `.pvd` series, and
-//! self-contained PNG figures.
+//! Input and output: crash-safe file writing ([`atomic`]), VTK XML frames (`.vtu`) with a
+//! ParaView `.pvd` series ([`vtk`]), a run's output directory and the frame's fields
+//! ([`frames`]), checkpoints ([`checkpoint`]) and the byte codec they and the distributed
+//! run's messages share ([`codec`]), and self-contained PNG figures.
 //!
 //! Nothing in this module prints; diagnostics go through `log`.
 
 pub mod atomic;
+pub mod checkpoint;
+pub mod codec;
+pub mod frames;
 pub mod gif;
 pub mod render;
 pub mod vtk;

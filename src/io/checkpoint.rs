@@ -11,8 +11,8 @@
 //! the free flags (from the broken-bond flags), and all per-step work arrays.
 
 use crate::error::{Error, Result};
-use crate::linalg::{Matrix, Vector};
-use crate::particles::Kind;
+use crate::io::codec::{fnv1a, DecodeError, Reader, Writer};
+use crate::linalg::Matrix;
 use crate::real::Real;
 use crate::sim::Simulation;
 use std::path::Path;
@@ -55,125 +55,29 @@ impl OutputState {
     }
 }
 
-fn fnv1a(bytes: &[u8]) -> u64 {
-    let mut h: u64 = 0xcbf29ce484222325;
-    for &b in bytes {
-        h ^= b as u64;
-        h = h.wrapping_mul(0x100000001b3);
-    }
-    h
-}
-
-struct W(Vec<u8>);
-impl W {
-    fn u64(&mut self, x: u64) {
-        self.0.extend_from_slice(&x.to_le_bytes());
-    }
-    fn f64(&mut self, x: f64) {
-        self.0.extend_from_slice(&x.to_le_bytes());
-    }
-    fn str(&mut self, s: &str) {
-        self.u64(s.len() as u64);
-        self.0.extend_from_slice(s.as_bytes());
-    }
-    fn reals<T: Real>(&mut self, v: &[T]) {
-        for x in v {
-            self.f64(x.to_f64());
-        }
-    }
-    fn vecs<T: Real, const D: usize>(&mut self, v: &[Vector<T, D>]) {
-        for x in v {
-            for k in 0..D {
-                self.f64(x[k].to_f64());
-            }
-        }
-    }
-}
-
-struct R<'a> {
-    b: &'a [u8],
-    at: usize,
-    file: &'a str,
-}
-impl R<'_> {
-    fn take(&mut self, n: usize) -> Result<&[u8]> {
-        if self.at + n > self.b.len() {
-            return Err(Error::Case {
-                file: self.file.into(),
-                message: format!(
-                    "checkpoint is truncated (needs {} bytes at offset {}, has {})",
-                    n,
-                    self.at,
-                    self.b.len()
-                ),
-            });
-        }
-        let s = &self.b[self.at..self.at + n];
-        self.at += n;
-        Ok(s)
-    }
-    fn u64(&mut self) -> Result<u64> {
-        Ok(u64::from_le_bytes(self.take(8)?.try_into().unwrap()))
-    }
-    fn f64(&mut self) -> Result<f64> {
-        Ok(f64::from_le_bytes(self.take(8)?.try_into().unwrap()))
-    }
-    fn str(&mut self) -> Result<String> {
-        let n = self.u64()? as usize;
-        if n > self.b.len() {
-            return Err(self.bad("string length out of range"));
-        }
-        String::from_utf8(self.take(n)?.to_vec()).map_err(|_| self.bad("invalid UTF-8 string"))
-    }
-    fn reals<T: Real>(&mut self, v: &mut [T]) -> Result<()> {
-        for x in v.iter_mut() {
-            *x = T::lit(self.f64()?);
-        }
-        Ok(())
-    }
-    fn vecs<T: Real, const D: usize>(&mut self, v: &mut [Vector<T, D>]) -> Result<()> {
-        for x in v.iter_mut() {
-            for k in 0..D {
-                x[k] = T::lit(self.f64()?);
-            }
-        }
-        Ok(())
-    }
-    fn bad(&self, what: &str) -> Error {
-        Error::Case {
-            file: self.file.into(),
-            message: format!("not a valid checkpoint: {what}"),
-        }
+/// The error of a checkpoint `file` that could not be decoded.
+fn bad_bytes(file: &str, e: DecodeError) -> Error {
+    Error::Case {
+        file: file.into(),
+        message: format!("not a valid checkpoint: {e}"),
     }
 }
 
 impl<T: Real, const D: usize> Simulation<T, D> {
     /// Serialises the complete state (and the output bookkeeping) to checkpoint bytes.
     pub fn checkpoint_bytes(&self, out: &OutputState) -> Vec<u8> {
-        let mut w = W(Vec::new());
-        w.0.extend_from_slice(MAGIC);
-        w.0.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
-        w.0.extend_from_slice(&(D as u32).to_le_bytes());
+        let mut w = Writer::new();
+        w.raw(MAGIC);
+        w.u32(FORMAT_VERSION);
+        w.u32(D as u32);
         w.str(T::NAME);
         let p = &self.particles;
         w.u64(p.len() as u64);
         w.u64(self.step);
         w.f64(self.time);
-        w.f64(self.dt.to_f64());
-        for i in 0..p.len() {
-            w.u64(p.id[i] as u64);
-            w.u64(p.kind[i].code() as u64);
-            w.u64(p.material[i] as u64);
-        }
-        w.vecs(&p.x0);
-        w.vecs(&p.u);
-        w.vecs(&p.v);
-        for a in [
-            &p.volume0, &p.rho0, &p.mass, &p.rho, &p.e, &p.p, &p.c, &p.h, &p.spacing,
-        ] {
-            w.reals(a);
-        }
-        w.vecs(&self.acc);
+        w.real(self.dt);
+        p.write_checkpoint_fields(&mut w);
+        w.vectors(&self.acc);
         w.reals(&self.drho);
         w.reals(&self.de);
         match &self.pd {
@@ -181,24 +85,14 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             Some(pd) => {
                 w.u64(1);
                 w.u64(pd.families.broken.len() as u64);
-                for chunk in pd.families.broken.chunks(8) {
-                    let mut byte = 0u8;
-                    for (k, &b) in chunk.iter().enumerate() {
-                        byte |= (b as u8) << k;
-                    }
-                    w.0.push(byte);
-                }
+                w.bits(&pd.families.broken);
                 for s in &pd.state {
-                    for x in s.values() {
-                        w.f64(x);
-                    }
+                    w.f64s(&s.values());
                 }
                 for pt in &pd.point {
-                    for x in pt.f.iter() {
-                        w.f64(x.to_f64());
-                    }
-                    w.f64(pt.j.to_f64());
-                    w.f64(pt.q.to_f64());
+                    w.reals(pt.f.as_slice());
+                    w.real(pt.j);
+                    w.real(pt.q);
                 }
                 w.f64(pd.work);
                 w.f64(pd.viscous);
@@ -224,9 +118,9 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                 w.u64(c.fingerprint);
             }
         }
-        let sum = fnv1a(&w.0);
+        let sum = fnv1a(&w.bytes);
         w.u64(sum);
-        w.0
+        w.into_bytes()
     }
 
     /// Writes a checkpoint file atomically.
@@ -257,62 +151,53 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                 "checkpoint checksum does not match (the file is truncated or corrupted)".into(),
             ));
         }
-        let version = u32::from_le_bytes(bytes[8..12].try_into().unwrap());
+        // the header: magic, version, dimension (its length checked above)
+        let mut r = Reader::at(body, MAGIC.len());
+        let version = r.u32().map_err(|e| bad_bytes(&file, e))?;
         if !(OLDEST_FORMAT_VERSION..=FORMAT_VERSION).contains(&version) {
             return Err(bad(format!("checkpoint format version {version} is not supported (this build reads versions {OLDEST_FORMAT_VERSION} to {FORMAT_VERSION})")));
         }
-        let dim = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
-        let mut r = R {
-            b: body,
-            at: 16,
-            file: &file,
-        };
+        let dim = r.u32().map_err(|e| bad_bytes(&file, e))? as usize;
+        self.read_checkpoint_body(&mut r, dim, version)
+            .map_err(|e| match e {
+                Fail::Bytes(e) => bad_bytes(&file, e),
+                Fail::Case(m) => bad(m),
+            })
+    }
+
+    fn read_checkpoint_body(
+        &mut self,
+        r: &mut Reader,
+        dim: usize,
+        version: u32,
+    ) -> std::result::Result<OutputState, Fail> {
         let prec = r.str()?;
         if dim != D || prec != T::NAME {
-            return Err(bad(format!(
+            return Err(Fail::Case(format!(
                 "checkpoint is {dim}D {prec}, the case is {D}D {}",
                 T::NAME
             )));
         }
         let n = r.u64()? as usize;
         if n != self.particles.len() {
-            return Err(bad(format!(
+            return Err(Fail::Case(format!(
                 "checkpoint has {n} particles, the case generates {}",
                 self.particles.len()
             )));
         }
         self.step = r.u64()?;
         self.time = r.f64()?;
-        self.dt = T::lit(r.f64()?);
+        self.dt = r.real()?;
         let p = &mut self.particles;
-        for i in 0..n {
-            let id = r.u64()? as u32;
-            if id != p.id[i] {
-                return Err(bad(format!(
-                    "particle {i} has id {id} in the checkpoint but {} in the case (a different particle order: was it written with another `neighbour.reorder`?)",
-                    p.id[i]
-                )));
-            }
-            p.kind[i] = if r.u64()? == 0 { Kind::Gas } else { Kind::Soil };
-            p.material[i] = r.u64()? as u16;
+        let ids = p.id.clone();
+        p.read_checkpoint_fields(r)?;
+        if let Some(i) = (0..n).find(|&i| p.id[i] != ids[i]) {
+            return Err(Fail::Case(format!(
+                "particle {i} has id {} in the checkpoint but {} in the case (a different particle order: was it written with another `neighbour.reorder`?)",
+                p.id[i], ids[i]
+            )));
         }
-        r.vecs(&mut p.x0)?;
-        r.vecs(&mut p.u)?;
-        r.vecs(&mut p.v)?;
-        for a in [
-            &mut p.volume0,
-            &mut p.rho0,
-            &mut p.mass,
-            &mut p.rho,
-            &mut p.e,
-            &mut p.p,
-            &mut p.c,
-            &mut p.h,
-            &mut p.spacing,
-        ] {
-            r.reals(a)?;
-        }
-        r.vecs(&mut self.acc)?;
+        r.vectors(&mut self.acc)?;
         r.reals(&mut self.drho)?;
         r.reals(&mut self.de)?;
         let has_pd = r.u64()?;
@@ -321,30 +206,23 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             (Some(pd), 1) => {
                 let nb = r.u64()? as usize;
                 if nb != pd.families.broken.len() {
-                    return Err(bad(format!(
+                    return Err(Fail::Case(format!(
                         "checkpoint has {nb} bonds, the case has {}",
                         pd.families.broken.len()
                     )));
                 }
-                let packed = r.take(nb.div_ceil(8))?.to_vec();
-                for (b, flag) in pd.families.broken.iter_mut().enumerate() {
-                    *flag = packed[b / 8] >> (b % 8) & 1 == 1;
-                }
+                r.bits(&mut pd.families.broken)?;
                 for s in pd.state.iter_mut() {
                     let mut v = [0.0; 14];
-                    for x in v.iter_mut() {
-                        *x = r.f64()?;
-                    }
+                    r.f64s(&mut v)?;
                     s.set_values(&v);
                 }
                 for pt in pd.point.iter_mut() {
                     let mut f = Matrix::<T, D>::zeros();
-                    for x in f.iter_mut() {
-                        *x = T::lit(r.f64()?);
-                    }
+                    r.reals(f.as_mut_slice())?;
                     pt.f = f;
-                    pt.j = T::lit(r.f64()?);
-                    pt.q = T::lit(r.f64()?);
+                    pt.j = r.real()?;
+                    pt.q = r.real()?;
                 }
                 pd.work = r.f64()?;
                 pd.viscous = r.f64()?;
@@ -352,19 +230,19 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                 pd.refresh_shape();
             }
             _ => {
-                return Err(bad(
-                    "checkpoint and case disagree on whether there is soil".into()
+                return Err(Fail::Case(
+                    "checkpoint and case disagree on whether there is soil".into(),
                 ))
             }
         }
         let nf = r.u64()? as usize;
         let mut out = OutputState::default();
-        for _ in 0..nf.min(body.len()) {
+        for _ in 0..nf.min(r.remaining()) {
             let t = r.f64()?;
             out.frames.push((t, r.str()?));
         }
         let ns = r.u64()? as usize;
-        for _ in 0..ns.min(body.len()) {
+        for _ in 0..ns.min(r.remaining()) {
             out.summary.push(r.str()?);
         }
         out.next_frame = r.f64()?;
@@ -378,13 +256,28 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                     let fingerprint = r.u64()?;
                     out.case = Some(crate::provenance::CaseRecord { toml, fingerprint });
                 }
-                _ => return Err(bad("invalid case-record flag".into())),
+                _ => return Err(Fail::Case("invalid case-record flag".into())),
             }
         }
-        if r.at != body.len() {
-            return Err(bad("trailing bytes after the checkpoint data".into()));
+        if !r.is_done() {
+            return Err(Fail::Case(
+                "trailing bytes after the checkpoint data".into(),
+            ));
         }
         Ok(out)
+    }
+}
+
+/// Why a checkpoint's body could not be read: undecodable bytes, or a state that does not
+/// fit the case.
+enum Fail {
+    Bytes(DecodeError),
+    Case(String),
+}
+
+impl From<DecodeError> for Fail {
+    fn from(e: DecodeError) -> Self {
+        Fail::Bytes(e)
     }
 }
 

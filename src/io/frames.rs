@@ -13,58 +13,84 @@ fn out_err(e: io::OutputError) -> Error {
     Error::Output(e.to_string())
 }
 
-/// The particle fields of the current state as a VTK frame.
+/// The position of the speed |v| among the frame's arrays (between the particle fields
+/// of [`Particles::frame_fields`](crate::particles::Particles::frame_fields)).
+const SPEED_POSITION: u32 = 5;
+
+/// The particle fields of the current state as a VTK frame: every field the particle list
+/// marks for frames ([`crate::particles`]) with the speed |v| at its position, then the
+/// soil's state ([`soil_fields`]).
 pub fn frame<T: Real, const D: usize>(sim: &Simulation<T, D>) -> Frame {
     let p = &sim.particles;
-    let n = p.len();
-    let points = (0..n).map(|i| pad3(&p.x(i))).collect();
-    let scalar = |f: &dyn Fn(usize) -> f64| -> FieldData {
-        if T::NAME == "f32" {
-            FieldData::F32((0..n).map(|i| f(i) as f32).collect())
-        } else {
-            FieldData::F64((0..n).map(f).collect())
-        }
-    };
-    let vector = |f: &dyn Fn(usize) -> [f64; 3]| -> FieldData {
-        let flat = |i: usize| f(i);
-        if T::NAME == "f32" {
-            FieldData::F32((0..n).flat_map(|i| flat(i).map(|x| x as f32)).collect())
-        } else {
-            FieldData::F64((0..n).flat_map(flat).collect())
-        }
-    };
-    let mut fields = vec![
-        Field::new(
-            "id",
-            1,
-            FieldData::I32(p.id.iter().map(|&i| i as i32).collect()),
-        ),
-        Field::new(
-            "kind",
-            1,
-            FieldData::I32(p.kind.iter().map(|k| k.code()).collect()),
-        ),
-        Field::new(
-            "material",
-            1,
-            FieldData::I32(p.material.iter().map(|&m| m as i32).collect()),
-        ),
-        Field::new("velocity", 3, vector(&|i| pad3(&p.v[i]))),
-        Field::new("displacement", 3, vector(&|i| pad3(&p.u[i]))),
-        Field::new("speed", 1, scalar(&|i| p.v[i].norm().to_f64())),
-        Field::new("density", 1, scalar(&|i| p.rho[i].to_f64())),
-        Field::new("pressure", 1, scalar(&|i| p.p[i].to_f64())),
-        Field::new("energy", 1, scalar(&|i| p.e[i].to_f64())),
-        Field::new("smoothing_length", 1, scalar(&|i| p.h[i].to_f64())),
-        Field::new("sound_speed", 1, scalar(&|i| p.c[i].to_f64())),
-        Field::new("mass", 1, scalar(&|i| p.mass[i].to_f64())),
-    ];
-    fields.extend(sim.extra_fields());
+    let f32s = T::NAME == "f32";
+    let points = (0..p.len()).map(|i| pad3(&p.x(i))).collect();
+    let mut fields = p.frame_fields(f32s);
+    let speed = reals(p.v.iter().map(|v| v.norm().to_f64()), f32s);
+    fields.push((SPEED_POSITION, Field::new("speed", 1, speed)));
+    // stable: a field keeps its place among those of the same position
+    fields.sort_by_key(|f| f.0);
+    let mut fields: Vec<Field> = fields.into_iter().map(|f| f.1).collect();
+    fields.extend(soil_fields(sim));
     Frame {
         points,
         fields,
         time: sim.time,
     }
+}
+
+fn reals(v: impl Iterator<Item = f64>, f32s: bool) -> FieldData {
+    if f32s {
+        FieldData::F32(v.map(|x| x as f32).collect())
+    } else {
+        FieldData::F64(v.collect())
+    }
+}
+
+/// The soil's per-particle state in a frame (none without soil): damage, Cauchy stress and
+/// deformation gradient (row by row, 3 × 3), J, equivalent plastic strain, viscous pressure
+/// and the free-particle flag.
+pub fn soil_fields<T: Real, const D: usize>(sim: &Simulation<T, D>) -> Vec<Field> {
+    let Some(pd) = sim.pd.as_ref() else {
+        return Vec::new();
+    };
+    let n = sim.particles.len();
+    let f32s = T::NAME == "f32";
+    let stress = (0..n).flat_map(|i| {
+        let s = pd.state[i].stress.transpose();
+        s.iter().map(|x| x.to_f64()).collect::<Vec<_>>()
+    });
+    let fgrad = (0..n).flat_map(|i| {
+        let f = crate::linalg::embed3(&pd.point[i].f, T::one()).transpose();
+        f.iter().map(|x| x.to_f64()).collect::<Vec<_>>()
+    });
+    let damage = (0..n).map(|i| {
+        if pd.member[i] {
+            pd.families.damage(i).to_f64()
+        } else {
+            0.0
+        }
+    });
+    vec![
+        Field::new("damage", 1, reals(damage, f32s)),
+        Field::new("stress", 9, reals(stress, f32s)),
+        Field::new("deformation_gradient", 9, reals(fgrad, f32s)),
+        Field::new("J", 1, reals((0..n).map(|i| pd.point[i].j.to_f64()), f32s)),
+        Field::new(
+            "eq_plastic_strain",
+            1,
+            reals((0..n).map(|i| pd.state[i].eq_plastic_strain.to_f64()), f32s),
+        ),
+        Field::new(
+            "viscous_pressure",
+            1,
+            reals((0..n).map(|i| pd.point[i].q.to_f64()), f32s),
+        ),
+        Field::new(
+            "free",
+            1,
+            FieldData::I32((0..n).map(|i| pd.shape.free[i] as i32).collect()),
+        ),
+    ]
 }
 
 /// The header of `summary.csv`.
