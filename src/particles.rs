@@ -258,12 +258,12 @@ macro_rules! particle_fields {
             pub fn write_checkpoint_fields(&self, w: &mut Writer) {
                 for i in 0..self.len() {
                     $( if <$ty as FieldValue<T>>::INTEGER {
-                        self.$name[i].encode_checkpoint(w);
+                        FieldValue::<T>::encode_checkpoint(&self.$name[i], w);
                     } )*
                 }
                 $( if !<$ty as FieldValue<T>>::INTEGER {
                     for x in &self.$name {
-                        x.encode_checkpoint(w);
+                        FieldValue::<T>::encode_checkpoint(x, w);
                     }
                 } )*
             }

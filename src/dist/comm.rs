@@ -5,7 +5,13 @@
 //! Every collective is deterministic: reductions gather the ranks' values and add them in
 //! rank order on every rank, so all ranks hold the same bits.
 
+use crate::io::codec::{bytes_to_f64s, f64s_to_bytes};
 use std::sync::{Arc, Barrier, Mutex};
+
+/// The numbers of every rank's message of a reduction (each rank sends whole `f64`s).
+fn numbers(b: &[u8]) -> Vec<f64> {
+    bytes_to_f64s(b).expect("a reduction message of whole f64s")
+}
 
 /// A communicator over `size()` ranks.
 pub trait Comm: Send + Sync {
@@ -25,7 +31,7 @@ pub trait Comm: Send + Sync {
         let all = self.allgather(f64s_to_bytes(x));
         x.iter_mut().for_each(|v| *v = 0.0);
         for b in &all {
-            for (v, y) in x.iter_mut().zip(bytes_to_f64s(b)) {
+            for (v, y) in x.iter_mut().zip(numbers(b)) {
                 *v += y;
             }
         }
@@ -36,7 +42,7 @@ pub trait Comm: Send + Sync {
         let all = self.allgather(f64s_to_bytes(x));
         x.iter_mut().for_each(|v| *v = f64::NEG_INFINITY);
         for b in &all {
-            for (v, y) in x.iter_mut().zip(bytes_to_f64s(b)) {
+            for (v, y) in x.iter_mut().zip(numbers(b)) {
                 *v = v.max(y);
             }
         }
@@ -51,17 +57,6 @@ pub fn first_message(comm: &dyn Comm, mine: String) -> Option<(usize, String)> {
         .enumerate()
         .find(|(_, b)| !b.is_empty())
         .map(|(r, b)| (r, String::from_utf8_lossy(&b).into_owned()))
-}
-
-/// The bytes of a slice of f64 (little-endian).
-pub fn f64s_to_bytes(x: &[f64]) -> Vec<u8> {
-    x.iter().flat_map(|v| v.to_le_bytes()).collect()
-}
-
-/// The f64 of little-endian bytes.
-pub fn bytes_to_f64s(b: &[u8]) -> impl Iterator<Item = f64> + '_ {
-    b.chunks_exact(8)
-        .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
 }
 
 struct Shared {

@@ -182,10 +182,10 @@ fn timings_rows(
         st.exchange_bytes as f64,
         st.rebalances as f64,
     ];
-    comm.allgather(super::comm::f64s_to_bytes(&mine))
+    comm.allgather(crate::io::codec::f64s_to_bytes(&mine))
         .iter()
         .map(|b| {
-            let v: Vec<f64> = super::comm::bytes_to_f64s(b).collect();
+            let v = crate::io::codec::bytes_to_f64s(b).expect("whole f64s");
             std::array::from_fn(|k| v[k])
         })
         .collect()

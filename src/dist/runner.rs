@@ -24,10 +24,23 @@
 //! rebuilt when the most loaded rank carries more than `rebalance` × the mean work, and the
 //! layers are cut again.
 
+//!
+//! The code is split by what it holds: the set-up, the step, the collective checks, the
+//! summary and the redistribution here; the ghost exchanges in [`exchange`]; the one-particle
+//! records sent between ranks in [`records`]; the whole run's state gathered from the ranks
+//! (checkpoints, final CSV) in [`gather`].
+
+mod exchange;
+mod gather;
+mod records;
+
+use self::exchange::Exchanger;
+use self::records::{build_from, read_records, write_record, Record};
 use super::comm::Comm;
 use super::decomp::{Plan, Rcb};
 use crate::error::{Error, Result};
-use crate::linalg::{pad3, Matrix, Vector};
+use crate::io::codec::{Reader, Writer};
+use crate::linalg::pad3;
 use crate::particles::{Kind, Particles};
 use crate::real::Real;
 use crate::sim::{Material, PartGlobals, Settings, Simulation, Summary};
@@ -172,17 +185,6 @@ fn global_of<T: Real, const D: usize>(p: &Particles<T, D>, paper: bool) -> Globa
         family_member: p.kind.iter().map(|&k| k == Kind::Soil || paper).collect(),
         weight: vec![1.0; p.len()],
     }
-}
-
-fn read_records<const D: usize>(bufs: &[Vec<u8>]) -> Vec<Record> {
-    let mut recs = Vec::new();
-    for b in bufs {
-        let mut at = 0;
-        while at < b.len() {
-            recs.push(Record::read::<D>(b, &mut at));
-        }
-    }
-    recs
 }
 
 fn subset<T: Real, const D: usize>(p: &Particles<T, D>, rows: &[u32]) -> Particles<T, D> {
@@ -371,44 +373,6 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
         self.owned.iter().filter(|&&o| o).count()
     }
 
-    /// Overwrites every ghost's state with its owner's (the per-step exchange).
-    pub fn exchange(&mut self) {
-        let t = std::time::Instant::now();
-        let per = 3 * D + 7;
-        let (p, acc, drho, de) = (
-            &self.sim.particles,
-            &self.sim.acc,
-            &self.sim.drho,
-            &self.sim.de,
-        );
-        let bufs = pack(&self.send, per, |i, b| {
-            for k in 0..D {
-                b.extend([p.u[i][k], p.v[i][k], acc[i][k]].map(|x| x.to_f64()));
-            }
-            b.extend(
-                [p.rho[i], p.e[i], p.p[i], p.c[i], p.h[i], drho[i], de[i]].map(|x| x.to_f64()),
-            );
-        });
-        let got = self.comm.alltoallv(bufs);
-        let sim = &mut self.sim;
-        let p = &mut sim.particles;
-        self.stats.exchange_bytes += unpack(&got, &self.recv, per, |i, it| {
-            for k in 0..D {
-                p.u[i][k] = next(it);
-                p.v[i][k] = next(it);
-                sim.acc[i][k] = next(it);
-            }
-            p.rho[i] = next(it);
-            p.e[i] = next(it);
-            p.p[i] = next(it);
-            p.c[i] = next(it);
-            p.h[i] = next(it);
-            sim.drho[i] = next(it);
-            sim.de[i] = next(it);
-        });
-        self.stats.exchange_seconds += t.elapsed().as_secs_f64();
-    }
-
     /// Adds this step's PD work, viscous dissipation and newly broken bonds of all ranks.
     fn accumulate(&mut self) {
         let Some(pd) = self.sim.pd.as_ref() else {
@@ -594,7 +558,9 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
         let p = &self.sim.particles;
         let paper = self.settings.paper_coupling;
         let pd = self.sim.pd.as_ref();
-        let mut mine = Vec::new();
+        // per owned particle: global index, work, x, X and the flags (1: family member,
+        // 2: gas)
+        let mut mine = Writer::new();
         for i in 0..p.len() {
             if !self.owned[i] {
                 continue;
@@ -602,15 +568,13 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
             let work = 1.0
                 + pd.map_or(0, |pd| pd.families.offsets[i + 1] - pd.families.offsets[i]) as f64
                 + self.sim.neighbour_list().row(i).len() as f64;
-            let rec = [self.gidx[i] as f64, work]
-                .into_iter()
-                .chain(pad3(&p.x(i)))
-                .chain(pad3(&p.x0[i]))
-                .chain([((p.kind[i] == Kind::Soil || paper) as u8
-                    + 2 * (p.kind[i] == Kind::Gas) as u8) as f64]);
-            mine.extend(rec);
+            mine.u32(self.gidx[i]);
+            mine.f64(work);
+            mine.f64s(&pad3(&p.x(i)));
+            mine.f64s(&pad3(&p.x0[i]));
+            mine.u8((p.kind[i] == Kind::Soil || paper) as u8 + 2 * (p.kind[i] == Kind::Gas) as u8);
         }
-        let all = self.comm.allgather(super::comm::f64s_to_bytes(&mine));
+        let all = self.comm.allgather(mine.into_bytes());
         let n = self.n_global;
         let mut g = Global {
             gas: vec![false; n],
@@ -621,15 +585,25 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
         };
         let mut rank_work = vec![0.0; ranks];
         for (r, b) in all.iter().enumerate() {
-            let v: Vec<f64> = super::comm::bytes_to_f64s(b).collect();
-            for c in v.chunks_exact(9) {
-                let k = c[0] as usize;
-                g.weight[k] = c[1];
-                g.x[k] = [c[2], c[3], c[4]];
-                g.x0[k] = [c[5], c[6], c[7]];
-                g.family_member[k] = (c[8] as u8) & 1 != 0;
-                g.gas[k] = (c[8] as u8) & 2 != 0;
-                rank_work[r] += c[1];
+            let mut rd = Reader::new(b);
+            while !rd.is_done() {
+                let mut read = || -> std::result::Result<(), crate::io::codec::DecodeError> {
+                    let k = rd.u32()? as usize;
+                    if k >= n {
+                        return Err(rd.invalid(format!("particle index {k} of {n}")));
+                    }
+                    g.weight[k] = rd.f64()?;
+                    rd.f64s(&mut g.x[k])?;
+                    rd.f64s(&mut g.x0[k])?;
+                    let flags = rd.u8()?;
+                    g.family_member[k] = flags & 1 != 0;
+                    g.gas[k] = flags & 2 != 0;
+                    rank_work[r] += g.weight[k];
+                    Ok(())
+                };
+                read().map_err(|e| {
+                    Error::Output(format!("redistribution: positions from rank {r}: {e}"))
+                })?;
             }
         }
         let mean = rank_work.iter().sum::<f64>() / ranks as f64;
@@ -675,7 +649,7 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
             t.elapsed().as_secs_f64()
         );
         let got = self.comm.alltoallv(send);
-        let mut recs = read_records::<D>(&got);
+        let mut recs = read_records::<T, D>(&got)?;
         recs.sort_by_key(|r| r.gidx);
         let rows = &pl.local[me];
         if recs.len() != rows.len() || recs.iter().zip(rows).any(|(r, &g)| r.gidx != g) {
@@ -716,7 +690,7 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
     }
 
     /// A simulation of the particles of `recs` (sorted by global index) in their states.
-    fn build_from(&self, recs: &[Record]) -> Result<Simulation<T, D>> {
+    fn build_from(&self, recs: &[Record<T, D>]) -> Result<Simulation<T, D>> {
         build_from(
             recs,
             &self.materials,
@@ -725,437 +699,6 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
             self.centroid0,
             (self.sim.step, self.sim.time, self.sim.dt),
         )
-    }
-}
-
-/// A simulation of the particles of `recs` (sorted by global index) in their states, at
-/// (step, time, dt) `at`.
-fn build_from<T: Real, const D: usize>(
-    recs: &[Record],
-    materials: &[Material<T>],
-    settings: &Settings<T>,
-    globals: PartGlobals,
-    centroid0: [f64; 3],
-    at: (u64, f64, T),
-) -> Result<Simulation<T, D>> {
-    {
-        let mut p = Particles::<T, D>::default();
-        let vec = |v: &[f64]| Vector::<T, D>::from_fn(|k, _| T::lit(v[k]));
-        for r in recs {
-            let s = &r.scalars;
-            p.push(
-                if r.kind == 0 { Kind::Gas } else { Kind::Soil },
-                r.material,
-                vec(&r.x0),
-                T::lit(s[0]),
-                T::lit(s[1]),
-                T::lit(s[8]),
-                vec(&r.v),
-                T::lit(s[4]),
-            );
-        }
-        let fill = |p: &mut Particles<T, D>| {
-            for (i, r) in recs.iter().enumerate() {
-                let s = &r.scalars;
-                p.id[i] = r.id;
-                p.u[i] = vec(&r.u);
-                p.v[i] = vec(&r.v);
-                p.mass[i] = T::lit(s[2]);
-                p.rho[i] = T::lit(s[3]);
-                p.e[i] = T::lit(s[4]);
-                p.p[i] = T::lit(s[5]);
-                p.c[i] = T::lit(s[6]);
-                p.h[i] = T::lit(s[7]);
-            }
-        };
-        fill(&mut p);
-        let mut sim = Simulation::new_with(p, materials.to_vec(), settings.clone(), Some(globals))?;
-        sim.distributed = true;
-        // the first rates of `new_with` changed fields: put the states back
-        fill(&mut sim.particles);
-        for (i, r) in recs.iter().enumerate() {
-            sim.acc[i] = vec(&r.acc);
-            sim.drho[i] = T::lit(r.scalars[9]);
-            sim.de[i] = T::lit(r.scalars[10]);
-        }
-        (sim.step, sim.time, sim.dt) = at;
-        if let Some(pd) = sim.pd.as_mut() {
-            pd.centroid0 = centroid0;
-            let gidx: Vec<u32> = recs.iter().map(|r| r.gidx).collect();
-            for (i, r) in recs.iter().enumerate() {
-                let pr = r.pd.as_ref().expect("PD state in every record of a PD run");
-                let f = &mut pd.families;
-                // the local row is the part of the owner's row whose ends are here
-                let mut k = 0;
-                for b in f.offsets[i]..f.offsets[i + 1] {
-                    let g = gidx[f.neighbour[b] as usize] as u64;
-                    while k < pr.row.len() && pr.row[k] / 2 < g {
-                        k += 1;
-                    }
-                    assert!(
-                        k < pr.row.len() && pr.row[k] / 2 == g,
-                        "bond {} → {g} of the local family is not in its owner's",
-                        r.gidx
-                    );
-                    f.broken[b] = pr.row[k] % 2 == 1;
-                }
-                pd.state[i].set_values(&pr.state);
-                let pt = &mut pd.point[i];
-                pt.f = Matrix::<T, D>::from_iterator(pr.f.iter().map(|&x| T::lit(x)));
-                pt.j = T::lit(pr.j);
-                pt.q = T::lit(pr.q);
-            }
-            pd.refresh_shape();
-        }
-        Ok(sim)
-    }
-}
-
-impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
-    /// This rank's part of the run whose whole state is `full` (every rank passes the same,
-    /// e.g. a single-process simulation restored from a checkpoint).
-    pub fn from_full(
-        comm: &'c dyn Comm,
-        full: &Simulation<T, D>,
-        materials: Vec<Material<T>>,
-        settings: Settings<T>,
-        opts: DistOptions,
-    ) -> Result<Self> {
-        let p = &full.particles;
-        let n = p.len();
-        let globals = Simulation::<T, D>::globals_of(p, &settings);
-        let paper = settings.paper_coupling;
-        let delta = horizon_max(p, &materials, paper);
-        let g = global_of(p, paper);
-        let rcb = Rcb::build(&g.x, &g.weight, D, comm.size());
-        let width = width_of(
-            &opts,
-            reach_of(p.h.iter().copied(), globals.hmin * settings.skin),
-        );
-        let pl = plan::<D>(&g, &rcb, width, delta, opts.thin);
-        let me = comm.rank();
-        let ident: Vec<u32> = (0..n as u32).collect();
-        let mut buf = Vec::new();
-        for &i in &pl.local[me] {
-            write_record(full, &ident, i as usize, &mut buf);
-        }
-        let recs = read_records::<D>(&[buf]);
-        let centroid0 = full.pd.as_ref().map_or([0.0; 3], |pd| pd.centroid0);
-        let sim = build_from(
-            &recs,
-            &materials,
-            &settings,
-            globals,
-            centroid0,
-            (full.step, full.time, full.dt),
-        )?;
-        let sums = full
-            .pd
-            .as_ref()
-            .map_or((0.0, 0.0, 0), |pd| (pd.work, pd.viscous, pd.broken as u64));
-        Ok(DistSim::assemble(
-            comm,
-            sim,
-            &pl,
-            (
-                n, opts, materials, settings, globals, centroid0, delta, rcb, width,
-            ),
-            sums,
-        ))
-    }
-
-    /// Writes a checkpoint of the whole run in the single-process format (collective: rank 0
-    /// gathers the states and writes; the others only send). It restarts on any number of
-    /// ranks.
-    pub fn write_checkpoint(
-        &self,
-        path: &std::path::Path,
-        st: &crate::checkpoint::OutputState,
-    ) -> Result<()> {
-        let mut snap = Snapshot::default();
-        self.snapshot(&mut snap);
-        self.write_snapshot(&snap, path, st)
-    }
-
-    /// Keeps this rank's owned particle states and the run's clock and global accumulators
-    /// in `into` (its buffer reused), so that the checkpoint of this state can still be
-    /// written after a later step has gone unstable. Local: no communication.
-    pub fn snapshot(&self, into: &mut Snapshot) {
-        into.records.clear();
-        for i in 0..self.owned.len() {
-            if self.owned[i] {
-                write_record(&self.sim, &self.gidx, i, &mut into.records);
-            }
-        }
-        into.clock = (self.sim.step, self.sim.time, self.sim.dt.to_f64());
-        into.accumulators = (self.work, self.viscous, self.broken);
-    }
-
-    /// Writes the checkpoint of the state kept by [`DistSim::snapshot`] (collective; every
-    /// rank passes its own snapshot of the same step).
-    pub fn write_snapshot(
-        &self,
-        snap: &Snapshot,
-        path: &std::path::Path,
-        st: &crate::checkpoint::OutputState,
-    ) -> Result<()> {
-        let mut send = vec![Vec::new(); self.comm.size()];
-        send[0].extend_from_slice(&snap.records);
-        let got = self.comm.alltoallv(send);
-        if self.comm.rank() != 0 {
-            return Ok(());
-        }
-        let mut recs = read_records::<D>(&got);
-        recs.sort_by_key(|r| r.gidx);
-        if recs.len() != self.n_global {
-            return Err(Error::Output(format!(
-                "checkpoint: gathered {} particle states of {}",
-                recs.len(),
-                self.n_global
-            )));
-        }
-        let (step, time, dt) = snap.clock;
-        let mut full = build_from::<T, D>(
-            &recs,
-            &self.materials,
-            &self.settings,
-            self.globals,
-            self.centroid0,
-            (step, time, T::lit(dt)),
-        )?;
-        if let Some(pd) = full.pd.as_mut() {
-            (pd.work, pd.viscous) = (snap.accumulators.0, snap.accumulators.1);
-            pd.broken = snap.accumulators.2 as usize;
-        }
-        full.write_checkpoint(path, st)
-    }
-
-    /// The rows of the final CSV of this rank's owned particles, keyed by id.
-    pub fn final_rows(&self) -> Vec<(u32, String)> {
-        (0..self.owned.len())
-            .filter(|&i| self.owned[i])
-            .map(|i| {
-                (
-                    self.sim.particles.id[i],
-                    crate::output::final_csv_row(&self.sim, i),
-                )
-            })
-            .collect()
-    }
-
-    /// The final CSV of the whole run, gathered on rank 0 (`None` on the others): the
-    /// same bytes as [`crate::output::write_final_csv`] of a single-process run.
-    pub fn final_csv(&self) -> Option<String> {
-        let mut mine = Vec::new();
-        for (id, row) in self.final_rows() {
-            mine.extend_from_slice(&id.to_le_bytes());
-            mine.extend_from_slice(&(row.len() as u32).to_le_bytes());
-            mine.extend_from_slice(row.as_bytes());
-        }
-        let all = self.comm.allgather(mine);
-        if self.comm.rank() != 0 {
-            return None;
-        }
-        let mut rows = Vec::new();
-        for b in &all {
-            let mut at = 0;
-            while at < b.len() {
-                let id = u32::from_le_bytes(b[at..at + 4].try_into().unwrap());
-                let len = u32::from_le_bytes(b[at + 4..at + 8].try_into().unwrap()) as usize;
-                rows.push((
-                    id,
-                    String::from_utf8_lossy(&b[at + 8..at + 8 + len]).into_owned(),
-                ));
-                at += 8 + len;
-            }
-        }
-        rows.sort_by_key(|r| r.0);
-        let mut s = String::from(crate::output::FINAL_CSV_HEADER);
-        s.push('\n');
-        for (_, r) in rows {
-            s.push_str(&r);
-            s.push('\n');
-        }
-        Some(s)
-    }
-}
-
-/// Appends the whole state of local particle `i` of `sim` (global indices `gidx`) to `b`.
-fn write_record<T: Real, const D: usize>(
-    sim: &Simulation<T, D>,
-    gidx: &[u32],
-    i: usize,
-    b: &mut Vec<u8>,
-) {
-    let p = &sim.particles;
-    let mut w = |x: f64| b.extend_from_slice(&x.to_le_bytes());
-    w(gidx[i] as f64);
-    w(p.id[i] as f64);
-    w(p.kind[i].code() as f64);
-    w(p.material[i] as f64);
-    for k in 0..D {
-        for a in [&p.x0, &p.u, &p.v, &sim.acc] {
-            w(a[i][k].to_f64());
-        }
-    }
-    for a in [
-        &p.volume0, &p.rho0, &p.mass, &p.rho, &p.e, &p.p, &p.c, &p.h, &p.spacing, &sim.drho,
-        &sim.de,
-    ] {
-        w(a[i].to_f64());
-    }
-    match sim.pd.as_ref() {
-        None => w(-1.0),
-        Some(pd) => {
-            let f = &pd.families;
-            let (lo, hi) = (f.offsets[i], f.offsets[i + 1]);
-            w((hi - lo) as f64);
-            for b in lo..hi {
-                let j = f.neighbour[b] as usize;
-                // the global index and the flag in one number: 2 g + broken
-                w((2 * gidx[j] as u64 + f.broken[b] as u64) as f64);
-            }
-            for x in pd.state[i].values() {
-                w(x);
-            }
-            let pt = &pd.point[i];
-            for x in pt.f.iter() {
-                w(x.to_f64());
-            }
-            w(pt.j.to_f64());
-            w(pt.q.to_f64());
-        }
-    }
-}
-
-/// The owner's side of a ghost exchange of `per` numbers per particle: `put` packs each of
-/// its particles on each rank's list (in increasing global index).
-fn pack(send: &[Vec<u32>], per: usize, put: impl Fn(usize, &mut Vec<f64>)) -> Vec<Vec<u8>> {
-    send.iter()
-        .map(|rows| {
-            let mut v = Vec::with_capacity(rows.len() * per);
-            for &i in rows {
-                put(i as usize, &mut v);
-            }
-            super::comm::f64s_to_bytes(&v)
-        })
-        .collect()
-}
-
-/// The receiver's side: `get` unpacks each ghost from its owner's message. Returns the bytes
-/// received.
-fn unpack(
-    got: &[Vec<u8>],
-    recv: &[Vec<u32>],
-    per: usize,
-    mut get: impl FnMut(usize, &mut dyn Iterator<Item = f64>),
-) -> u64 {
-    let mut bytes = 0;
-    for (from, b) in got.iter().enumerate() {
-        assert_eq!(
-            b.len(),
-            recv[from].len() * per * 8,
-            "ghost exchange size from rank {from}"
-        );
-        bytes += b.len() as u64;
-        let mut it = super::comm::bytes_to_f64s(b);
-        for &i in &recv[from] {
-            get(i as usize, &mut it);
-        }
-    }
-    bytes
-}
-
-fn next<T: Real>(it: &mut dyn Iterator<Item = f64>) -> T {
-    T::lit(it.next().expect("length checked"))
-}
-
-/// The three exchanges inside a step with thin ghost layers ([`crate::sim::StepHook`]).
-struct Exchanger<'a> {
-    comm: &'a dyn Comm,
-    send: &'a [Vec<u32>],
-    recv: &'a [Vec<u32>],
-    stats: &'a mut DistStats,
-}
-
-impl Exchanger<'_> {
-    fn all_to_all(&mut self, bufs: Vec<Vec<u8>>) -> Vec<Vec<u8>> {
-        self.comm.alltoallv(bufs)
-    }
-}
-
-impl<T: Real, const D: usize> crate::sim::StepHook<T, D> for Exchanger<'_> {
-    fn after_drift(
-        &mut self,
-        p: &mut Particles<T, D>,
-        v_pred: &mut [Vector<T, D>],
-        rho_pred: &mut [T],
-        e_pred: &mut [T],
-    ) {
-        let t = std::time::Instant::now();
-        let per = 3 * D + 4;
-        let bufs = pack(self.send, per, |i, b| {
-            for k in 0..D {
-                b.extend([p.u[i][k], p.v[i][k], v_pred[i][k]].map(|x| x.to_f64()));
-            }
-            b.extend([p.rho[i], rho_pred[i], p.e[i], e_pred[i]].map(|x| x.to_f64()));
-        });
-        let got = self.all_to_all(bufs);
-        self.stats.exchange_bytes += unpack(&got, self.recv, per, |i, it| {
-            for k in 0..D {
-                p.u[i][k] = next(it);
-                p.v[i][k] = next(it);
-                v_pred[i][k] = next(it);
-            }
-            p.rho[i] = next(it);
-            rho_pred[i] = next(it);
-            p.e[i] = next(it);
-            e_pred[i] = next(it);
-        });
-        self.stats.exchange_seconds += t.elapsed().as_secs_f64();
-    }
-
-    fn after_kinematics(
-        &mut self,
-        p: &mut Particles<T, D>,
-        point: &mut [crate::pd::solver::PdPoint<T, D>],
-    ) {
-        let t = std::time::Instant::now();
-        let per = 2 * D * D + 4;
-        let bufs = pack(self.send, per, |i, b| {
-            b.extend(point[i].pk_inv.iter().map(|x| x.to_f64()));
-            b.extend(point[i].f.iter().map(|x| x.to_f64()));
-            b.extend([p.rho[i], p.h[i], p.p[i], p.c[i]].map(|x| x.to_f64()));
-        });
-        let got = self.all_to_all(bufs);
-        self.stats.exchange_bytes += unpack(&got, self.recv, per, |i, it| {
-            for x in point[i].pk_inv.iter_mut() {
-                *x = next(it);
-            }
-            for x in point[i].f.iter_mut() {
-                *x = next(it);
-            }
-            p.rho[i] = next(it);
-            p.h[i] = next(it);
-            p.p[i] = next(it);
-            p.c[i] = next(it);
-        });
-        self.stats.exchange_seconds += t.elapsed().as_secs_f64();
-    }
-
-    fn after_prepare(&mut self, minv_t: &mut [Matrix<T, D>]) {
-        let t = std::time::Instant::now();
-        let per = D * D;
-        let bufs = pack(self.send, per, |i, b| {
-            b.extend(minv_t[i].iter().map(|x| x.to_f64()));
-        });
-        let got = self.all_to_all(bufs);
-        self.stats.exchange_bytes += unpack(&got, self.recv, per, |i, it| {
-            for x in minv_t[i].iter_mut() {
-                *x = next(it);
-            }
-        });
-        self.stats.exchange_seconds += t.elapsed().as_secs_f64();
     }
 }
 
@@ -1195,76 +738,4 @@ fn lists(pl: &Plan, me: usize, gidx: &[u32]) -> (Vec<Vec<u32>>, Vec<Vec<u32>>) {
         }
     }
     (send, recv)
-}
-
-struct PdRecord {
-    row: Vec<u64>,
-    /// [`crate::material::SoilState::values`].
-    state: [f64; 14],
-    f: Vec<f64>,
-    j: f64,
-    q: f64,
-}
-
-struct Record {
-    gidx: u32,
-    id: u32,
-    kind: u8,
-    material: u16,
-    x0: [f64; 3],
-    u: [f64; 3],
-    v: [f64; 3],
-    acc: [f64; 3],
-    /// volume0, rho0, mass, rho, e, p, c, h, spacing, drho, de
-    scalars: [f64; 11],
-    pd: Option<PdRecord>,
-}
-
-impl Record {
-    fn read<const D: usize>(b: &[u8], at: &mut usize) -> Record {
-        let mut r = || {
-            let x = f64::from_le_bytes(b[*at..*at + 8].try_into().unwrap());
-            *at += 8;
-            x
-        };
-        let gidx = r() as u32;
-        let id = r() as u32;
-        let kind = r() as u8;
-        let material = r() as u16;
-        let (mut x0, mut u, mut v, mut acc) = ([0.0; 3], [0.0; 3], [0.0; 3], [0.0; 3]);
-        for k in 0..D {
-            x0[k] = r();
-            u[k] = r();
-            v[k] = r();
-            acc[k] = r();
-        }
-        let scalars = std::array::from_fn(|_| r());
-        let nb = r();
-        let pd = (nb >= 0.0).then(|| {
-            let row = (0..nb as usize).map(|_| r() as u64).collect();
-            let state = std::array::from_fn(|_| r());
-            let f = (0..D * D).map(|_| r()).collect();
-            let j = r();
-            let q = r();
-            PdRecord {
-                row,
-                state,
-                f,
-                j,
-                q,
-            }
-        });
-        Record {
-            gidx,
-            id,
-            kind,
-            material,
-            x0,
-            u,
-            v,
-            acc,
-            scalars,
-            pd,
-        }
-    }
 }

@@ -335,7 +335,7 @@ mod tests {
 
     fn sod(sets: &[&str]) -> crate::Case {
         let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-        crate::Case::from_str_with("sod", include_str!("../cases/sod_1d.toml"), &sets).unwrap()
+        crate::Case::from_str_with("sod", include_str!("../../cases/sod_1d.toml"), &sets).unwrap()
     }
 
     #[test]
@@ -365,6 +365,89 @@ mod tests {
         let ch = check_restart(&st, &other, true, "c.ckpt").unwrap();
         assert_eq!(ch.len(), 1);
         assert_eq!(ch[0].before.as_deref(), Some("1.0"));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// A soil-and-gas state written, read into a fresh simulation and written again gives
+    /// the same bytes: every field of the particle list (and the PD state) round-trips
+    /// bitwise through the checkpoint.
+    #[test]
+    fn a_checkpoint_round_trips_every_particle_field_bitwise() {
+        let case = crate::Case::from_str_with(
+            "buried_charge_2d",
+            include_str!("../../cases/buried_charge_2d.toml"),
+            &["region.0.spacing=0.004".into()],
+        )
+        .unwrap();
+        let mut sim = Simulation::<f64, 2>::from_case(&case, "b").unwrap();
+        for _ in 0..3 {
+            sim.step().unwrap();
+        }
+        let st = OutputState {
+            frames: vec![(1e-6, "frames/frame_000000.vtu".into())],
+            summary: vec!["0,1".into()],
+            next_frame: 2e-6,
+            last_frame_step: 2,
+            case: Some(crate::provenance::CaseRecord::of(&case).unwrap()),
+            format_version: 0,
+        };
+        let bytes = sim.checkpoint_bytes(&st);
+        let dir = std::env::temp_dir().join(format!("pdsph-ckpt-rt-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("c.ckpt");
+        std::fs::write(&path, &bytes).unwrap();
+        let mut again = Simulation::<f64, 2>::from_case(&case, "b").unwrap();
+        let back = again.restore_checkpoint(&path).unwrap();
+        assert_eq!(back.format_version, FORMAT_VERSION);
+        assert_eq!(back.frames, st.frames);
+        assert_eq!(back.case, st.case);
+        for i in 0..sim.len() {
+            assert_eq!(again.particles.record(i), sim.particles.record(i));
+        }
+        assert!(again.checkpoint_bytes(&back) == bytes);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// A damaged byte, a cut file and a body cut short under a valid checksum are each
+    /// refused with a message naming the file and what is wrong.
+    #[test]
+    fn a_damaged_or_truncated_checkpoint_is_refused_with_a_message() {
+        let case = sod(&[]);
+        let mut sim = Simulation::<f64, 1>::from_case(&case, "sod").unwrap();
+        sim.step().unwrap();
+        let bytes = sim.checkpoint_bytes(&OutputState::for_case(&case).unwrap());
+        let dir = std::env::temp_dir().join(format!("pdsph-ckpt-bad-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("bad.ckpt");
+        let mut flipped = bytes.clone();
+        flipped[200] ^= 1;
+        let cut = bytes[..bytes.len() / 2].to_vec();
+        // a body ending inside the particle section, re-sealed with a valid checksum
+        let mut short = bytes[..100].to_vec();
+        let sum = fnv1a(&short);
+        short.extend_from_slice(&sum.to_le_bytes());
+        let mut version = bytes.clone();
+        version[8..12].copy_from_slice(&9u32.to_le_bytes());
+        let n = version.len() - 8;
+        let sum = fnv1a(&version[..n]);
+        version[n..].copy_from_slice(&sum.to_le_bytes());
+        for (b, want) in [
+            (flipped, "checksum does not match"),
+            (cut, "checksum does not match"),
+            (
+                short,
+                "not a valid checkpoint: truncated (needs 8 bytes at offset 99, has 100)",
+            ),
+            (
+                version,
+                "format version 9 is not supported (this build reads versions 1 to 2)",
+            ),
+        ] {
+            std::fs::write(&path, &b).unwrap();
+            let mut again = Simulation::<f64, 1>::from_case(&case, "sod").unwrap();
+            let e = again.restore_checkpoint(&path).unwrap_err().to_string();
+            assert!(e.contains(want) && e.contains("bad.ckpt"), "{e}");
+        }
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
