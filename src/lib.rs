@@ -51,6 +51,7 @@ pub mod bonds;
 pub mod case;
 pub mod check;
 pub mod dist;
+mod driver;
 pub mod error;
 pub mod exact;
 pub mod exec;

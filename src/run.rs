@@ -3,6 +3,8 @@
 //! [`Simulation`].
 
 use crate::case::Case;
+use crate::checkpoint::OutputState;
+use crate::driver::{drive, FrameSchedule, Stepper};
 use crate::error::{Error, Result};
 use crate::output::{write_final_csv, OutputDir};
 use crate::real::Real;
@@ -134,20 +136,14 @@ fn run_generic<T: Real, const D: usize>(
     let end = case.time.end;
     let interval = case.output.interval;
     let mut sw = Stopwatch::start();
-    let mut last_frame_step = 0;
-    let mut next_frame = if interval > 0.0 {
-        interval
-    } else {
-        f64::INFINITY
-    };
+    let mut sched = FrameSchedule::new(interval);
     if let Some(ck) = &opts.restart {
         let st = sim.restore_checkpoint(ck)?;
         restart_changes(&st, &record, opts, ck, sim.step, sim.time)?;
         if let Some(o) = out.as_mut() {
             o.resume(&st);
         }
-        next_frame = st.next_frame;
-        last_frame_step = st.last_frame_step;
+        sched = FrameSchedule::resumed(interval, &st);
         log::info!(
             "{}: restarted at step {} (t = {:.6e} s)",
             ck.display(),
@@ -166,87 +162,22 @@ fn run_generic<T: Real, const D: usize>(
         first
     };
     sw.lap(&mut sim.timings.solve_others);
-    let ckpt_path = opts.out.as_ref().map(|d| d.join("checkpoint.ckpt"));
-    let mut last_good: Option<Vec<u8>> = match (out.as_ref(), opts.restart.is_none()) {
-        (Some(o), true) => Some(sim.checkpoint_bytes(&o.state(next_frame, 0))),
-        _ => None,
+    let mut run = Single {
+        sim,
+        out,
+        last_good: None,
     };
-    let mut interrupted = false;
-    let total_steps = ((end / sim.dt.to_f64()).round() as u64).max(1);
-    let max_steps = opts.max_steps.unwrap_or(u64::MAX);
-    let result = (|| -> Result<()> {
-        while sim.time + 0.5 * sim.dt.to_f64() < end && sim.step < max_steps {
-            sim.step()?;
-            let mut sw = Stopwatch::start();
-            if sim.time + 0.5 * sim.dt.to_f64() >= next_frame {
-                if let Some(o) = out.as_mut() {
-                    o.write_frame(&sim)?;
-                    last_frame_step = sim.step;
-                }
-                while next_frame <= sim.time + 0.5 * sim.dt.to_f64() {
-                    next_frame += interval;
-                }
-                // the state of the last good frame, written as the checkpoint if a later step
-                // goes unstable
-                if let (Some(o), true) = (out.as_ref(), last_frame_step == sim.step) {
-                    last_good = Some(sim.checkpoint_bytes(&o.state(next_frame, last_frame_step)));
-                }
-            }
-            let stop = opts
-                .stop
-                .as_ref()
-                .is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed));
-            let due = opts
-                .checkpoint_every
-                .is_some_and(|k| k > 0 && sim.step % k == 0);
-            if due || stop {
-                if let (Some(path), Some(o)) = (&ckpt_path, out.as_ref()) {
-                    sim.write_checkpoint(path, &o.state(next_frame, last_frame_step))?;
-                }
-            }
-            sw.lap(&mut sim.timings.solve_others);
-            if stop {
-                interrupted = true;
-                log::info!(
-                    "interrupted at step {} (t = {:.6e} s): checkpoint written",
-                    sim.step,
-                    sim.time
-                );
-                break;
-            }
-            progress(Progress {
-                step: sim.step,
-                total_steps,
-                time: sim.time,
-                end,
-            });
-        }
-        Ok(())
-    })();
-    if let Err(e) = result {
-        // the last good frame (and checkpoint, if any) is already on disk; add the failed
-        // state for diagnosis and the timing breakdown, and stop
-        if let Some(o) = out.as_ref() {
-            if matches!(e, Error::Unstable(_)) {
-                let _ = o.write_failed(&sim);
-                if let (Some(bytes), Some(path)) = (&last_good, &ckpt_path) {
-                    let _ = crate::io::write_atomic(path, |w| w.write_all(bytes));
-                    log::info!(
-                        "checkpoint of the last good frame written to {}",
-                        path.display()
-                    );
-                }
-            }
-            let _ = o.write_timings(&sim.timings);
-        }
-        return Err(e);
-    }
+    let result = drive(
+        &mut run,
+        &mut sched,
+        opts,
+        end,
+        opts.restart.is_some(),
+        progress,
+    );
+    let interrupted = run.finish(result)?;
+    let Single { mut sim, out, .. } = run;
     let mut sw = Stopwatch::start();
-    if let Some(o) = out.as_mut() {
-        if last_frame_step != sim.step && !interrupted {
-            o.write_frame(&sim)?;
-        }
-    }
     if let Some(path) = &opts.final_csv {
         write_final_csv(&sim, path)?;
     }
@@ -271,6 +202,80 @@ fn run_generic<T: Real, const D: usize>(
         interrupted,
         neighbours: sim.neighbour_stats,
     })
+}
+
+/// A single-process run as the driver steps it.
+struct Single<T: Real, const D: usize> {
+    sim: Simulation<T, D>,
+    out: Option<OutputDir>,
+    /// The checkpoint of the last good frame.
+    last_good: Option<Vec<u8>>,
+}
+
+impl<T: Real, const D: usize> Single<T, D> {
+    /// The end of the driven run: on an error, the last good frame (and checkpoint, if any)
+    /// is already on disk; the failed state is added for diagnosis with the checkpoint of
+    /// the last good frame and the timing breakdown, and the error returned.
+    fn finish(&self, result: Result<bool>) -> Result<bool> {
+        let e = match result {
+            Ok(interrupted) => return Ok(interrupted),
+            Err(e) => e,
+        };
+        if let Some(o) = self.out.as_ref() {
+            if matches!(e, Error::Unstable(_)) {
+                let _ = o.write_failed(&self.sim);
+                let path = o.path().join("checkpoint.ckpt");
+                if let Some(bytes) = &self.last_good {
+                    let _ = crate::io::write_atomic(&path, |w| w.write_all(bytes));
+                    log::info!(
+                        "checkpoint of the last good frame written to {}",
+                        path.display()
+                    );
+                }
+            }
+            let _ = o.write_timings(&self.sim.timings);
+        }
+        Err(e)
+    }
+}
+
+impl<T: Real, const D: usize> Stepper for Single<T, D> {
+    fn clock(&self) -> (u64, f64, f64) {
+        (self.sim.step, self.sim.time, self.sim.dt.to_f64())
+    }
+    fn has_output(&self) -> bool {
+        self.out.is_some()
+    }
+    fn is_root(&self) -> bool {
+        true
+    }
+    fn step(&mut self) -> Result<()> {
+        self.sim.step()
+    }
+    fn write_frame(&mut self) -> Result<()> {
+        match self.out.as_mut() {
+            Some(o) => o.write_frame(&self.sim),
+            None => Ok(()),
+        }
+    }
+    fn output_state(&self, sched: &FrameSchedule) -> OutputState {
+        match self.out.as_ref() {
+            Some(o) => o.state(sched.next, sched.last_step),
+            None => OutputState::default(),
+        }
+    }
+    fn keep_good(&mut self, st: OutputState) {
+        self.last_good = Some(self.sim.checkpoint_bytes(&st));
+    }
+    fn write_checkpoint(&mut self, path: &std::path::Path, st: &OutputState) -> Result<()> {
+        self.sim.write_checkpoint(path, st)
+    }
+    fn stop_seen(&self, set: bool) -> bool {
+        set
+    }
+    fn solve_others(&mut self) -> &mut f64 {
+        &mut self.sim.timings.solve_others
+    }
 }
 
 /// Checks a restart's case against its checkpoint's ([`crate::checkpoint::check_restart`]);

@@ -9,6 +9,8 @@
 use super::comm::Comm;
 use super::runner::{DistOptions, DistSim};
 use crate::case::Case;
+use crate::checkpoint::OutputState;
+use crate::driver::{drive, FrameSchedule, Stepper};
 use crate::error::{Error, Result};
 use crate::io;
 use crate::output::{frame, summary_row};
@@ -231,6 +233,90 @@ fn write_timings(dir: &Path, rows: &[[f64; 15]]) -> Result<Timings> {
     Ok(t)
 }
 
+/// One rank's part of a distributed run as the driver steps it.
+struct Ranked<'c, T: Real, const D: usize> {
+    d: DistSim<'c, T, D>,
+    out: Option<Output>,
+    /// This rank's share of the state of the last good frame, and its bookkeeping.
+    last_good: super::runner::Snapshot,
+    last_good_state: Option<OutputState>,
+}
+
+impl<T: Real, const D: usize> Ranked<'_, T, D> {
+    /// The end of the driven run. An instability is found by a collective check, so every
+    /// rank is here with it: the last good frame is on disk; each rank's piece of the failed
+    /// state, the checkpoint of the last good frame and the timings are added, and the
+    /// error returned.
+    fn finish(&self, result: Result<bool>) -> Result<bool> {
+        let e = match result {
+            Ok(interrupted) => return Ok(interrupted),
+            Err(e) => e,
+        };
+        let d = &self.d;
+        if let (Some(o), Error::Unstable(_)) = (self.out.as_ref(), &e) {
+            let _ = o.write_failed(d);
+            let path = o.dir.join("checkpoint.ckpt");
+            if let Some(st) = &self.last_good_state {
+                if d.write_snapshot(&self.last_good, &path, st).is_ok() && d.comm().rank() == 0 {
+                    log::info!(
+                        "checkpoint of the last good frame written to {}",
+                        path.display()
+                    );
+                }
+            }
+            let rows = timings_rows(d.comm(), &d.sim.timings, &d.stats, d.n_owned());
+            if d.comm().rank() == 0 {
+                let _ = write_timings(&o.dir, &rows);
+            }
+        }
+        Err(e)
+    }
+}
+
+impl<T: Real, const D: usize> Stepper for Ranked<'_, T, D> {
+    fn clock(&self) -> (u64, f64, f64) {
+        (self.d.sim.step, self.d.sim.time, self.d.sim.dt.to_f64())
+    }
+    fn has_output(&self) -> bool {
+        self.out.is_some()
+    }
+    fn is_root(&self) -> bool {
+        self.d.comm().rank() == 0
+    }
+    fn step(&mut self) -> Result<()> {
+        self.d.step()
+    }
+    fn write_frame(&mut self) -> Result<()> {
+        match self.out.as_mut() {
+            Some(o) => o.write_frame(&self.d),
+            None => Ok(()),
+        }
+    }
+    fn output_state(&self, sched: &FrameSchedule) -> OutputState {
+        match self.out.as_ref() {
+            Some(o) => o.state(sched.next, sched.last_step),
+            None => OutputState::default(),
+        }
+    }
+    fn keep_good(&mut self, st: OutputState) {
+        self.d.snapshot(&mut self.last_good);
+        self.last_good_state = Some(st);
+    }
+    fn write_checkpoint(&mut self, path: &Path, st: &OutputState) -> Result<()> {
+        let r = self.d.write_checkpoint(path, st);
+        collective(self.d.comm(), r)
+    }
+    /// Ctrl-C (or SIGTERM) on any rank stops every rank after the same step.
+    fn stop_seen(&self, set: bool) -> bool {
+        let mut seen = [f64::from(u8::from(set))];
+        self.d.comm().allreduce_max(&mut seen);
+        seen[0] > 0.0
+    }
+    fn solve_others(&mut self) -> &mut f64 {
+        &mut self.d.sim.timings.solve_others
+    }
+}
+
 fn run_generic<T: Real, const D: usize>(
     case: &Case,
     file: &str,
@@ -347,117 +433,30 @@ fn run_generic<T: Real, const D: usize>(
     }
     let first = d.summary();
     let end = case.time.end;
-    let interval = case.output.interval;
-    let mut next_frame = if interval > 0.0 {
-        interval
-    } else {
-        f64::INFINITY
-    };
-    let mut last_frame_step = 0;
+    let mut sched = FrameSchedule::new(case.output.interval);
     if let (Some(o), None) = (out.as_mut(), &opts.restart) {
         o.write_frame(&d)?;
     } else if opts.restart.is_some() {
         // continue the frame schedule of the checkpointed run
-        while next_frame <= d.sim.time + 0.5 * d.sim.dt.to_f64() {
-            next_frame += interval;
-        }
-        last_frame_step = d.sim.step;
+        sched.pass(d.sim.time, d.sim.dt.to_f64());
+        sched.last_step = d.sim.step;
     }
-    let total_steps = ((end / d.sim.dt.to_f64()).round() as u64).max(1);
-    let max_steps = opts.max_steps.unwrap_or(u64::MAX);
-    let ckpt = opts.out.as_ref().map(|o| o.join("checkpoint.ckpt"));
-    // the state of the last good frame, written as the checkpoint if a later step goes
-    // unstable (each rank keeps its own share; nothing is communicated until then)
-    let mut last_good = super::runner::Snapshot::default();
-    let mut last_good_state = None;
-    if let (Some(o), None) = (out.as_ref(), &opts.restart) {
-        d.snapshot(&mut last_good);
-        last_good_state = Some(o.state(next_frame, last_frame_step));
-    }
-    let mut interrupted = false;
-    let result = (|| -> Result<()> {
-        while d.sim.time + 0.5 * d.sim.dt.to_f64() < end && d.sim.step < max_steps {
-            d.step()?;
-            let mut sw = Stopwatch::start();
-            if d.sim.time + 0.5 * d.sim.dt.to_f64() >= next_frame {
-                if let Some(o) = out.as_mut() {
-                    o.write_frame(&d)?;
-                    last_frame_step = d.sim.step;
-                }
-                while next_frame <= d.sim.time + 0.5 * d.sim.dt.to_f64() {
-                    next_frame += interval;
-                }
-                if let (Some(o), true) = (out.as_ref(), last_frame_step == d.sim.step) {
-                    d.snapshot(&mut last_good);
-                    last_good_state = Some(o.state(next_frame, last_frame_step));
-                }
-            }
-            // Ctrl-C (or SIGTERM) on any rank stops every rank after the same step
-            let stop = opts.stop.as_ref().is_some_and(|s| {
-                let mut seen = [f64::from(u8::from(
-                    s.load(std::sync::atomic::Ordering::Relaxed),
-                ))];
-                comm.allreduce_max(&mut seen);
-                seen[0] > 0.0
-            });
-            let due = opts
-                .checkpoint_every
-                .is_some_and(|k| k > 0 && d.sim.step % k == 0);
-            if due || stop {
-                if let (Some(path), Some(o)) = (&ckpt, out.as_ref()) {
-                    let r = d.write_checkpoint(path, &o.state(next_frame, last_frame_step));
-                    collective(comm, r)?;
-                }
-            }
-            sw.lap(&mut d.sim.timings.solve_others);
-            if stop {
-                interrupted = true;
-                if root {
-                    log::info!(
-                        "interrupted at step {} (t = {:.6e} s): checkpoint written",
-                        d.sim.step,
-                        d.sim.time
-                    );
-                }
-                break;
-            }
-            if root {
-                progress(Progress {
-                    step: d.sim.step,
-                    total_steps,
-                    time: d.sim.time,
-                    end,
-                });
-            }
-        }
-        Ok(())
-    })();
-    if let Err(e) = result {
-        // an instability is found by a collective check, so every rank is here with it: the
-        // last good frame is on disk; add each rank's piece of the failed state, the
-        // checkpoint of the last good frame and the timings, and stop
-        if let (Some(o), Error::Unstable(_)) = (out.as_ref(), &e) {
-            let _ = o.write_failed(&d);
-            if let (Some(st), Some(path)) = (&last_good_state, &ckpt) {
-                if d.write_snapshot(&last_good, path, st).is_ok() && root {
-                    log::info!(
-                        "checkpoint of the last good frame written to {}",
-                        path.display()
-                    );
-                }
-            }
-            let rows = timings_rows(comm, &d.sim.timings, &d.stats, d.n_owned());
-            if root {
-                let _ = write_timings(&o.dir, &rows);
-            }
-        }
-        return Err(e);
-    }
-    if let Some(o) = out.as_mut() {
-        if last_frame_step != d.sim.step && !interrupted {
-            o.write_frame(&d)?;
-        }
-    }
+    let mut run = Ranked {
+        d,
+        out,
+        last_good: super::runner::Snapshot::default(),
+        last_good_state: None,
+    };
+    let result = drive(
+        &mut run,
+        &mut sched,
+        opts,
+        end,
+        opts.restart.is_some(),
+        progress,
+    );
+    let interrupted = run.finish(result)?;
+    let Ranked { d, out, .. } = run;
     if let Some(path) = &opts.final_csv {
         let csv = d.final_csv();
         let r = match csv {
