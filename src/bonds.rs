@@ -19,30 +19,7 @@ use std::ops::Range;
 /// lattice point at exactly δ is either in or out independently of the coordinates' rounding).
 pub const HORIZON_TOLERANCE: f64 = 1e-9;
 
-/// The influence function ω(|ξ|) of a bond (Eq. (4)), evaluated with the pair horizon δ_AB.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Influence {
-    /// ω = 1 (the default, docs/method.md §2.3).
-    #[default]
-    Constant,
-    /// ω = 1 − r/δ (clipped at 0).
-    Linear,
-    /// ω = δ/r.
-    Inverse,
-}
-
-impl Influence {
-    /// ω(r) for a bond of reference length `r` and pair horizon `delta`.
-    #[inline]
-    pub fn eval(self, r: f64, delta: f64) -> f64 {
-        match self {
-            Influence::Constant => 1.0,
-            Influence::Linear => (1.0 - r / delta).max(0.0),
-            Influence::Inverse => delta / r,
-        }
-    }
-}
+pub use crate::pd::influence::Influence;
 
 /// All PD families, one CSR row per particle (non-members have empty rows).
 #[derive(Clone, Debug)]

@@ -7,7 +7,7 @@ use crate::linalg::Vector;
 use crate::neighbour::{make_search, SearchMethod, VerletList};
 use crate::particles::{Kind, Particles};
 use crate::real::Real;
-use crate::soil::SoilMaterial;
+use crate::material::soil::SoilMaterial;
 use crate::sph::rates::{SphView, SphWork};
 use crate::sph::{kernel, IdealGas, SphParams, SphRate};
 use crate::timing::{Stopwatch, Timings};

@@ -48,6 +48,7 @@
 pub mod drucker_prager;
 pub mod elastic;
 pub mod hughes_winget;
+pub mod soil;
 
 #[cfg(test)]
 mod tests;

@@ -9,6 +9,7 @@
 
 pub mod bondloop;
 pub mod force;
+pub mod influence;
 pub mod kinematics;
 pub mod solver;
 

@@ -16,7 +16,7 @@ use crate::pd::{
     shape_of, stabilisation_coefficient, ShapeState, Stabilisation,
 };
 use crate::real::Real;
-use crate::soil::SoilMaterial;
+use crate::material::soil::SoilMaterial;
 use nalgebra::Matrix3;
 use std::sync::atomic::Ordering;
 

@@ -65,7 +65,7 @@ pub fn validate_material(file: &str, m: usize, mat: &MaterialSpec) -> Result<()>
             }
             Ok(())
         }
-        "elastic" | "drucker_prager" => crate::soil::validate_soil(file, m, mat),
+        "elastic" | "drucker_prager" => crate::material::soil::validate_soil(file, m, mat),
         other => bad(
             "model",
             &format!("{other:?}"),
@@ -126,7 +126,7 @@ fn add_mesh_region<T: Real, const D: usize>(
     p: &mut Particles<T, D>,
 ) -> Result<()> {
     use crate::case::TagRef;
-    use crate::mesh::{Mesh, SharedNodes};
+    use crate::case::mesh::{Mesh, SharedNodes};
     let reg = &case.regions[r];
     let key = |k: &str| format!("region[{r}].{k}");
     let rel = reg.file.as_deref().expect("validated");
@@ -289,7 +289,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                         gamma: T::lit(spec.gamma.unwrap_or(1.4)),
                     },
                 },
-                _ => Material::Soil(Box::new(crate::soil::SoilMaterial::from_spec(
+                _ => Material::Soil(Box::new(crate::material::soil::SoilMaterial::from_spec(
                     file, m, spec, D,
                 )?)),
             });
@@ -385,7 +385,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             p.retain(&keep);
             if let (Some(g), crate::geometry::Shape::Box { min, max }) = (&reg.grading, &shape) {
                 let outer = g.validate(min, max).expect("validated");
-                for n in crate::grading::graded_nodes::<T, D>(&g.axes(min, max, outer)) {
+                for n in crate::case::grading::graded_nodes::<T, D>(&g.axes(min, max, outer)) {
                     p.push(
                         kind,
                         mi as u16,

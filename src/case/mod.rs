@@ -10,6 +10,10 @@ use crate::geometry::{Lattice, Shape};
 use crate::neighbour::SearchMethod;
 use serde::{Deserialize, Serialize};
 
+pub mod generate;
+pub mod grading;
+pub mod mesh;
+
 /// The case-file format version this build reads.
 pub const VERSION: u32 = 1;
 
@@ -406,9 +410,9 @@ pub struct RegionSpec {
     #[serde(default)]
     pub lattice: Option<Lattice>,
     /// Box only, instead of `spacing`: a graded node lattice, fine in a core and coarser
-    /// outside (`crate::grading`).
+    /// outside (`crate::case::grading`).
     #[serde(default)]
-    pub grading: Option<crate::grading::GradingSpec>,
+    pub grading: Option<crate::case::grading::GradingSpec>,
     /// `"fill"` (default): remove earlier particles inside the shape and fill it;
     /// `"modify"`: change the initial fields of the particles already inside.
     #[serde(default)]
@@ -699,7 +703,7 @@ impl Case {
             });
         }
         for (m, mat) in self.materials.iter().enumerate() {
-            crate::setup::validate_material(file, m, mat)?;
+            crate::case::generate::validate_material(file, m, mat)?;
         }
         if self.regions.is_empty() {
             return Err(Error::Case {
@@ -972,7 +976,7 @@ impl Case {
             }
         }
         if let Some(s) = &reg.shared_nodes {
-            if crate::mesh::SharedNodes::parse(s).is_none() {
+            if crate::case::mesh::SharedNodes::parse(s).is_none() {
                 return bad(
                     "shared_nodes",
                     &format!("{s:?}"),
