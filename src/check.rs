@@ -37,14 +37,7 @@ pub struct CheckReport {
 /// up is an error; a case that sets up but would not run (dt above the CFL limit) is
 /// reported in [`CheckReport::problem`].
 pub fn check_case(case: &Case, file: &str) -> Result<CheckReport> {
-    match (case.dimension, case.precision.as_str()) {
-        (1, "f32") => check_generic::<f32, 1>(case, file),
-        (1, _) => check_generic::<f64, 1>(case, file),
-        (2, "f32") => check_generic::<f32, 2>(case, file),
-        (2, _) => check_generic::<f64, 2>(case, file),
-        (3, "f32") => check_generic::<f32, 3>(case, file),
-        _ => check_generic::<f64, 3>(case, file),
-    }
+    crate::dispatch_case!(case, |T, D| check_generic::<T, D>(case, file))
 }
 
 /// The number of frames a run to `end` with frames every `interval` writes: the initial

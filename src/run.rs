@@ -84,14 +84,7 @@ pub fn run_case(
         crate::exec::set_schedule(s);
     }
     crate::exec::with_threads(opts.threads, || {
-        match (case.dimension, case.precision.as_str()) {
-            (1, "f32") => run_generic::<f32, 1>(case, file, opts, progress),
-            (1, _) => run_generic::<f64, 1>(case, file, opts, progress),
-            (2, "f32") => run_generic::<f32, 2>(case, file, opts, progress),
-            (2, _) => run_generic::<f64, 2>(case, file, opts, progress),
-            (3, "f32") => run_generic::<f32, 3>(case, file, opts, progress),
-            _ => run_generic::<f64, 3>(case, file, opts, progress),
-        }
+        crate::dispatch_case!(case, |T, D| run_generic::<T, D>(case, file, opts, progress))
     })
 }
 

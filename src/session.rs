@@ -28,6 +28,25 @@ pub enum DynSimulation {
     F64D3(Simulation<f64, 3>),
 }
 
+macro_rules! from_simulation {
+    ($($v:ident: $t:ty, $d:literal;)+) => {
+        $(impl From<Simulation<$t, $d>> for DynSimulation {
+            fn from(s: Simulation<$t, $d>) -> Self {
+                DynSimulation::$v(s)
+            }
+        })+
+    };
+}
+
+from_simulation! {
+    F32D1: f32, 1;
+    F64D1: f64, 1;
+    F32D2: f32, 2;
+    F64D2: f64, 2;
+    F32D3: f32, 3;
+    F64D3: f64, 3;
+}
+
 /// Runs `$body` with `$s` bound to the inner simulation, whatever its type.
 macro_rules! each {
     ($self:expr, $s:ident => $body:expr) => {
@@ -90,14 +109,9 @@ impl DynSimulation {
     /// Sets up the simulation of a validated case (`file` names it in messages), with the
     /// same dispatch on `dimension` and `precision` as [`crate::run::run_case`].
     pub fn from_case(case: &Case, file: &str) -> Result<Self> {
-        Ok(match (case.dimension, case.precision.as_str()) {
-            (1, "f32") => DynSimulation::F32D1(Simulation::from_case(case, file)?),
-            (1, _) => DynSimulation::F64D1(Simulation::from_case(case, file)?),
-            (2, "f32") => DynSimulation::F32D2(Simulation::from_case(case, file)?),
-            (2, _) => DynSimulation::F64D2(Simulation::from_case(case, file)?),
-            (3, "f32") => DynSimulation::F32D3(Simulation::from_case(case, file)?),
-            _ => DynSimulation::F64D3(Simulation::from_case(case, file)?),
-        })
+        Ok(crate::dispatch_case!(case, |T, D| DynSimulation::from(
+            Simulation::<T, D>::from_case(case, file)?
+        )))
     }
 
     /// The dimension (1, 2 or 3).

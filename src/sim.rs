@@ -4,12 +4,13 @@
 use crate::error::{Error, Result};
 use crate::exec;
 use crate::linalg::Vector;
+use crate::material::soil::SoilMaterial;
 use crate::neighbour::{make_search, SearchMethod, VerletList};
 use crate::particles::{Kind, Particles};
 use crate::real::Real;
-use crate::material::soil::SoilMaterial;
+use crate::sph::eos::GasEos;
 use crate::sph::rates::{SphView, SphWork};
-use crate::sph::{kernel, IdealGas, SphParams, SphRate};
+use crate::sph::{kernel, SphParams, SphRate};
 use crate::timing::{Stopwatch, Timings};
 
 /// An entry of the material table.
@@ -19,11 +20,11 @@ pub enum Material<T: Real> {
     Gas {
         /// Name in the case.
         name: String,
-        /// Ideal-gas EOS (22).
-        eos: IdealGas<T>,
+        /// Its equation of state.
+        eos: GasEos<T>,
     },
     /// Soil (PD).
-    Soil(Box<SoilMaterial>),
+    Soil(Box<SoilMaterial<T>>),
 }
 
 impl<T: Real> Material<T> {
@@ -134,7 +135,7 @@ pub struct Simulation<T: Real, const D: usize> {
     reach: Vec<T>,
     query: Vec<bool>,
     member: Vec<bool>,
-    gas_eos: Vec<Option<IdealGas<T>>>,
+    gas_eos: Vec<Option<GasEos<T>>>,
     /// The soil's peridynamic state (None without soil).
     pub pd: Option<crate::pd::solver::PdState<T, D>>,
     /// Neighbour statistics summed over every rate evaluation (for ns per neighbour-step).
@@ -260,7 +261,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         let mut sw = Stopwatch::start();
         let mut linklist = 0.0;
         let pd = if particles.kind.contains(&Kind::Soil) {
-            let soils: Vec<Option<&SoilMaterial>> = materials
+            let soils: Vec<Option<&SoilMaterial<T>>> = materials
                 .iter()
                 .map(|m| match m {
                     Material::Soil(s) => Some(&**s),

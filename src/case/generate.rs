@@ -1,84 +1,20 @@
-//! Turning a [`Case`] into a [`Simulation`]: the material table, particle generation from the
-//! regions in order, and the run settings.
+//! Turning a [`Case`] into a [`Simulation`]: the material table (resolved by
+//! [`super::model`]), particle generation from the regions in order, and the run settings.
 
-use crate::case::{Case, MaterialSpec, RegionSpec};
+use crate::case::{Case, Coupling, MaterialSpec, RegionMode, RegionSpec, ShapeKind};
 use crate::error::{Error, Result};
 use crate::geometry::Lattice;
 use crate::linalg::Vector;
 use crate::particles::{Kind, Particles};
 use crate::real::Real;
 use crate::sim::{Material, Settings, Simulation};
-use crate::sph::{IdealGas, SphParams};
-
-/// Checks the keys of material `m` for its model.
-pub fn validate_material(file: &str, m: usize, mat: &MaterialSpec) -> Result<()> {
-    let key = |k: &str| format!("material[{m}].{k}");
-    let bad = |k: &str, v: &dyn std::fmt::Display, e: &str| Err(Error::invalid(file, key(k), v, e));
-    if !(mat.density > 0.0 && mat.density.is_finite()) {
-        return bad("density", &mat.density, "must be > 0");
-    }
-    match mat.model.as_str() {
-        "ideal_gas" => {
-            let g = mat.gamma.unwrap_or(1.4);
-            if !(g > 1.0 && g < 10.0) {
-                return bad("gamma", &g, "must be in (1, 10)");
-            }
-            if let (Some(_), Some(pr)) = (mat.energy, mat.pressure) {
-                return bad("pressure", &pr, "cannot be given together with energy");
-            }
-            for (k, v) in [("energy", mat.energy), ("pressure", mat.pressure)] {
-                if let Some(v) = v {
-                    if !(v >= 0.0 && v.is_finite()) {
-                        return bad(k, &v, "must be ≥ 0");
-                    }
-                }
-            }
-            // a soil key on a gas material would be silently ignored: refuse it
-            let soil_keys = [
-                ("youngs_modulus", mat.youngs_modulus),
-                ("poisson_ratio", mat.poisson_ratio),
-                ("cohesion", mat.cohesion),
-                ("friction_angle", mat.friction_angle),
-                ("dilation_angle", mat.dilation_angle),
-                ("beta", mat.beta),
-                ("hardening_cohesion", mat.hardening_cohesion),
-                ("hardening_friction", mat.hardening_friction),
-                ("hardening_dilation", mat.hardening_dilation),
-                ("compaction_exponent", mat.compaction_exponent),
-                ("compaction_j_min", mat.compaction_j_min),
-                ("critical_stretch", mat.critical_stretch),
-                ("energy_release_rate", mat.energy_release_rate),
-                ("horizon_factor", mat.horizon_factor),
-                ("viscosity_quadratic", mat.viscosity_quadratic),
-                ("viscosity_linear", mat.viscosity_linear),
-                ("stabilisation", mat.stabilisation),
-            ];
-            let only_soil = "applies only to a soil model (\"elastic\" or \"drucker_prager\")";
-            if let Some((k, Some(v))) = soil_keys.iter().find(|(_, v)| v.is_some()) {
-                return bad(k, v, only_soil);
-            }
-            if let Some(s) = &mat.influence {
-                return bad("influence", &format!("{s:?}"), only_soil);
-            }
-            if mat.initial_stress.is_some() {
-                return bad("initial_stress", &"[..]", only_soil);
-            }
-            Ok(())
-        }
-        "elastic" | "drucker_prager" => crate::material::soil::validate_soil(file, m, mat),
-        other => bad(
-            "model",
-            &format!("{other:?}"),
-            "must be \"ideal_gas\", \"elastic\" or \"drucker_prager\"",
-        ),
-    }
-}
+use crate::sph::SphParams;
 
 /// The kind, reference density and initial specific internal energy of the particles of
 /// material `spec` made by region `reg` (the region's `density`, `energy`, `pressure` override
 /// the material's).
 fn initial_state(reg: &RegionSpec, spec: &MaterialSpec) -> (Kind, f64, f64) {
-    let is_gas = spec.model == "ideal_gas";
+    let is_gas = spec.model.is_gas();
     let rho0 = reg.density.unwrap_or(spec.density);
     let gamma = spec.gamma.unwrap_or(1.4);
     let energy_of = |e: Option<f64>, pr: Option<f64>| -> Option<f64> {
@@ -125,8 +61,8 @@ fn add_mesh_region<T: Real, const D: usize>(
     r: usize,
     p: &mut Particles<T, D>,
 ) -> Result<()> {
+    use crate::case::mesh::Mesh;
     use crate::case::TagRef;
-    use crate::case::mesh::{Mesh, SharedNodes};
     let reg = &case.regions[r];
     let key = |k: &str| format!("region[{r}].{k}");
     let rel = reg.file.as_deref().expect("validated");
@@ -210,11 +146,7 @@ fn add_mesh_region<T: Real, const D: usize>(
             .find(|(t, _)| t.is_none_or(|t| t == tag))
             .map(|m| m.1)
     };
-    let rule = reg
-        .shared_nodes
-        .as_deref()
-        .and_then(SharedNodes::parse)
-        .unwrap_or_default();
+    let rule = reg.shared_nodes.unwrap_or_default();
     let nodes = mesh.particles(|t| material_of(t).is_some(), rule);
     let scale = reg.scale.unwrap_or(1.0);
     let offset = reg.offset.clone().unwrap_or_else(|| vec![0.0; D]);
@@ -282,21 +214,11 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         assert_eq!(case.dimension, D, "dimension dispatch");
         let mut materials = Vec::new();
         for (m, spec) in case.materials.iter().enumerate() {
-            materials.push(match spec.model.as_str() {
-                "ideal_gas" => Material::Gas {
-                    name: spec.name.clone(),
-                    eos: IdealGas {
-                        gamma: T::lit(spec.gamma.unwrap_or(1.4)),
-                    },
-                },
-                _ => Material::Soil(Box::new(crate::material::soil::SoilMaterial::from_spec(
-                    file, m, spec, D,
-                )?)),
-            });
+            materials.push(super::model::resolve_material::<T>(file, m, spec, D)?);
         }
         let mut p = Particles::<T, D>::default();
         for (r, reg) in case.regions.iter().enumerate() {
-            if reg.shape == "mesh" {
+            if reg.shape == ShapeKind::Mesh {
                 add_mesh_region(case, file, r, &mut p)?;
                 continue;
             }
@@ -307,7 +229,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                 .position(|m| m.name == reg.material)
                 .expect("validated");
             let spec = &case.materials[mi];
-            let is_gas = spec.model == "ideal_gas";
+            let is_gas = spec.model.is_gas();
             let kind = if is_gas { Kind::Gas } else { Kind::Soil };
             let velocity = reg
                 .velocity
@@ -336,7 +258,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                     shape.contains(&xi)
                 })
                 .collect();
-            if reg.mode.as_deref() == Some("modify") {
+            if reg.mode == Some(RegionMode::Modify) {
                 let mass_in: f64 = (0..p.len())
                     .filter(|&i| inside[i])
                     .map(|i| p.mass[i].to_f64())
@@ -345,7 +267,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                     return Err(Error::invalid(
                         file,
                         format!("region[{r}].shape"),
-                        format!("{:?}", reg.shape),
+                        format!("\"{}\"", reg.shape),
                         "contains no particle of the earlier regions (mode = \"modify\")",
                     ));
                 }
@@ -447,7 +369,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             skin: case.neighbour.skin,
             search: case.neighbour.method,
             family_search: case.neighbour.families,
-            paper_coupling: case.coupling == "paper",
+            paper_coupling: case.coupling == Coupling::Paper,
         };
         Ok((p, materials, settings))
     }

@@ -11,7 +11,7 @@
 //! intervals on either side of it along axis k (one of them zero on a face), so the volumes
 //! sum exactly to the box volume; its spacing is the D-th root of the mean volume of its
 //! adjacent cells, Δx = (Π_k m_k)^{1/D} with m_k the mean of its adjacent intervals (the rule
-//! of mesh import, `crate::mesh`), from which the horizon δ = m Δx and the smoothing length
+//! of mesh import, `crate::case::mesh`), from which the horizon δ = m Δx and the smoothing length
 //! follow. A uniform box (`core` = the whole box) gives the mesh-import volumes: Δx^D inside,
 //! halved on each face.
 

@@ -1,18 +1,186 @@
-//! Case files: TOML, read with serde, every key documented in `docs/cases.md`.
+//! The case stage: a TOML case file read with serde (every key documented in
+//! `docs/cases.md`), checked, resolved into the typed values the solver takes, and turned into
+//! particles.
 //!
-//! Unknown keys are errors. `--set key=value` overrides (see [`apply_override`]) are applied
-//! to the parsed TOML tree before it is turned into a [`Case`], so they are checked exactly
-//! like keys in the file.
+//! - this module: the spec, the structs and enums the file is read into (every choice is an
+//!   enum with the file's spelling; unknown keys and values are errors naming the file, the
+//!   key and the allowed values);
+//! - [`overrides`]: `--set key=value` and `[aliases]`, applied to the TOML tree before it is
+//!   read, so that an override is checked exactly like a key in the file;
+//! - [`validate`](mod@validate): the range checks of the regions and the run settings;
+//! - [`model`]: each material resolved into its typed model (the soil's [`SoilModel`] with its
+//!   peridynamic parameters, the gas's equation of state);
+//! - [`generate`]: the particles of the regions, and [`crate::Simulation::from_case`];
+//! - [`grading`], [`mesh`]: graded lattices and the FEM-mesh readers that regions fill from.
+//!
+//! [`SoilModel`]: crate::material::SoilModel
 
 use crate::error::{Error, Result};
 use crate::exec::Schedule;
-use crate::geometry::{Lattice, Shape};
+use crate::geometry::Lattice;
 use crate::neighbour::SearchMethod;
 use serde::{Deserialize, Serialize};
 
 pub mod generate;
 pub mod grading;
 pub mod mesh;
+pub mod model;
+pub mod overrides;
+pub mod validate;
+
+pub use overrides::apply_override;
+
+/// A choice in a case file: a plain enum read and written with the file's spellings, with
+/// [`std::fmt::Display`] printing that spelling.
+macro_rules! choice {
+    ($(#[$m:meta])* $name:ident { $($(#[$vm:meta])* $v:ident = $s:literal),+ $(,)? } default $d:ident) => {
+        $(#[$m])*
+        #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
+        pub enum $name {
+            $($(#[$vm])* #[serde(rename = $s)] $v),+
+        }
+        impl $name {
+            /// Every spelling a case may use, in order.
+            pub const NAMES: &'static [&'static str] = &[$($s),+];
+            /// The spelling in a case file.
+            pub fn name(self) -> &'static str {
+                match self {
+                    $($name::$v => $s),+
+                }
+            }
+        }
+        impl Default for $name {
+            fn default() -> Self {
+                $name::$d
+            }
+        }
+        impl std::fmt::Display for $name {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str(self.name())
+            }
+        }
+    };
+}
+
+/// Evaluates `$body` with the type `$T` and the constant `$D` set to a validated case's
+/// precision and dimension: the one place where a case picks its `Simulation::<T, D>`.
+///
+/// ```
+/// let case = pdsph::Case::new(2, 1e-6, 1e-5);
+/// let bytes = pdsph::dispatch_case!(case, |T, D| std::mem::size_of::<T>() * D);
+/// assert_eq!(bytes, 16);
+/// ```
+#[macro_export]
+macro_rules! dispatch_case {
+    ($case:expr, |$T:ident, $D:ident| $body:expr) => {
+        match ($case.dimension, $case.precision) {
+            (1, $crate::case::Precision::F32) => {
+                type $T = f32;
+                const $D: usize = 1;
+                $body
+            }
+            (1, $crate::case::Precision::F64) => {
+                type $T = f64;
+                const $D: usize = 1;
+                $body
+            }
+            (2, $crate::case::Precision::F32) => {
+                type $T = f32;
+                const $D: usize = 2;
+                $body
+            }
+            (2, $crate::case::Precision::F64) => {
+                type $T = f64;
+                const $D: usize = 2;
+                $body
+            }
+            (_, $crate::case::Precision::F32) => {
+                type $T = f32;
+                const $D: usize = 3;
+                $body
+            }
+            (_, $crate::case::Precision::F64) => {
+                type $T = f64;
+                const $D: usize = 3;
+                $body
+            }
+        }
+    };
+}
+
+choice! {
+    /// `precision`: the floating-point type of the particle fields.
+    Precision {
+        /// Single precision.
+        F32 = "f32",
+        /// Double precision (the default).
+        F64 = "f64",
+    } default F64
+}
+
+choice! {
+    /// `coupling`: how the soil and the gas act on each other (docs/method.md §5).
+    Coupling {
+        /// Pairwise SPH interaction of the gas with the soil seen as SPH (the default,
+        /// docs/method.md §5.2).
+        Pair = "pair",
+        /// The paper's literal scheme: the gas in the PD families (docs/method.md §5.4).
+        Paper = "paper",
+    } default Pair
+}
+
+choice! {
+    /// `[[material]] model`: which constitutive model, and so which keys apply.
+    Model {
+        /// The explosive gas (SPH), γ-law equation of state (22).
+        IdealGas = "ideal_gas",
+        /// Linear elastic soil (PD), with compaction.
+        Elastic = "elastic",
+        /// Drucker–Prager soil (PD), Eqs. (26)–(41).
+        DruckerPrager = "drucker_prager",
+    } default IdealGas
+}
+
+impl Model {
+    /// `true` for the explosive gas (SPH particles), `false` for a soil (PD particles).
+    pub fn is_gas(self) -> bool {
+        self == Model::IdealGas
+    }
+}
+
+choice! {
+    /// `[[region]] shape`.
+    ShapeKind {
+        /// An axis-aligned box (`min`/`max`, or `count`/`particles` about `center`).
+        Box = "box",
+        /// A sphere (disc in 2D) of `center` and `radius`.
+        Sphere = "sphere",
+        /// A cylinder of `center`, `radius`, `length` along `axis`.
+        Cylinder = "cylinder",
+        /// The nodes of a finite-element mesh `file`.
+        Mesh = "mesh",
+    } default Box
+}
+
+choice! {
+    /// `[[region]] mode`.
+    RegionMode {
+        /// Remove the earlier particles inside the shape and fill it (the default).
+        Fill = "fill",
+        /// Change the initial fields of the particles already inside.
+        Modify = "modify",
+    } default Fill
+}
+
+choice! {
+    /// `parallel.layers`: the ghost layers of a distributed run.
+    Layers {
+        /// One interaction radius, three exchanges inside each step (the default).
+        Thin = "thin",
+        /// Two radii, one exchange after the step.
+        Deep = "deep",
+    } default Thin
+}
 
 /// The case-file format version this build reads.
 pub const VERSION: u32 = 1;
@@ -29,11 +197,11 @@ pub struct Case {
     /// Spatial dimension: 1, 2 (plane strain for soil) or 3.
     pub dimension: usize,
     /// `"f64"` (default) or `"f32"`.
-    #[serde(default = "default_precision")]
-    pub precision: String,
+    #[serde(default)]
+    pub precision: Precision,
     /// PD–SPH coupling: `"pair"` (default, docs/method.md §5.2) or `"paper"` (the literal scheme).
-    #[serde(default = "default_coupling")]
-    pub coupling: String,
+    #[serde(default)]
+    pub coupling: Coupling,
     /// Time control.
     pub time: TimeControl,
     /// Output control.
@@ -62,14 +230,6 @@ pub struct Case {
     /// directory when read by [`Case::load`], else `None` (the working directory).
     #[serde(skip)]
     pub base_dir: Option<std::path::PathBuf>,
-}
-
-fn default_precision() -> String {
-    "f64".into()
-}
-
-fn default_coupling() -> String {
-    "pair".into()
 }
 
 /// One entry of `[aliases]`: a short name for one key, or named choices each setting
@@ -259,7 +419,7 @@ pub struct ParallelControl {
     /// Distributed runs: `"thin"` ghost layers (one interaction radius, three exchanges
     /// inside each step) or `"deep"` ones (two radii, one exchange after the step).
     #[serde(default)]
-    pub layers: Option<String>,
+    pub layers: Option<Layers>,
 }
 
 /// `[[material]]`: one flat table; `model` says which keys apply.
@@ -269,7 +429,7 @@ pub struct MaterialSpec {
     /// Name regions refer to.
     pub name: String,
     /// `"ideal_gas"` (SPH), `"elastic"` or `"drucker_prager"` (PD soil).
-    pub model: String,
+    pub model: Model,
     /// Reference density ρ⁰ (kg/m³).
     pub density: f64,
     /// Ideal gas: adiabatic index γ.
@@ -325,7 +485,7 @@ pub struct MaterialSpec {
     pub horizon_factor: Option<f64>,
     /// Soil: influence function `"constant"`, `"linear"` (1 − r/δ) or `"inverse"` (δ/r).
     #[serde(default)]
-    pub influence: Option<String>,
+    pub influence: Option<crate::pd::influence::Influence>,
     /// Soil: artificial-viscosity quadratic coefficient C_q.
     #[serde(default)]
     pub viscosity_quadratic: Option<f64>,
@@ -349,7 +509,7 @@ pub struct RegionSpec {
     #[serde(default)]
     pub material: String,
     /// `"box"`, `"sphere"`, `"cylinder"` or `"mesh"`.
-    pub shape: String,
+    pub shape: ShapeKind,
     /// Mesh: the mesh file (`.msh` Gmsh 4.1 ASCII, `.vtu`, `.vtk`), relative to the case
     /// file's directory.
     #[serde(default)]
@@ -369,7 +529,7 @@ pub struct RegionSpec {
     /// Mesh: the tag of a node shared by elements of different tags: `"majority"` (default:
     /// the tag holding most of its volume, a tie to the lowest), `"lowest"` or `"highest"`.
     #[serde(default)]
-    pub shared_nodes: Option<String>,
+    pub shared_nodes: Option<mesh::SharedNodes>,
     /// Mesh: coordinates are multiplied by `scale` (e.g. 0.001 for a mesh in mm) …
     #[serde(default)]
     pub scale: Option<f64>,
@@ -412,11 +572,11 @@ pub struct RegionSpec {
     /// Box only, instead of `spacing`: a graded node lattice, fine in a core and coarser
     /// outside (`crate::case::grading`).
     #[serde(default)]
-    pub grading: Option<crate::case::grading::GradingSpec>,
+    pub grading: Option<grading::GradingSpec>,
     /// `"fill"` (default): remove earlier particles inside the shape and fill it;
     /// `"modify"`: change the initial fields of the particles already inside.
     #[serde(default)]
-    pub mode: Option<String>,
+    pub mode: Option<RegionMode>,
     /// Initial velocity.
     #[serde(default)]
     pub velocity: Option<Vec<f64>>,
@@ -464,7 +624,7 @@ impl MaterialSpec {
     pub fn sand(name: &str) -> Self {
         MaterialSpec {
             name: name.into(),
-            model: "drucker_prager".into(),
+            model: Model::DruckerPrager,
             density: 1900.0,
             youngs_modulus: Some(150e6),
             poisson_ratio: Some(0.3),
@@ -481,7 +641,7 @@ impl MaterialSpec {
     pub fn tnt(name: &str) -> Self {
         MaterialSpec {
             name: name.into(),
-            model: "ideal_gas".into(),
+            model: Model::IdealGas,
             density: 1630.0,
             gamma: Some(1.4),
             energy: Some(4.69e6),
@@ -495,7 +655,7 @@ impl RegionSpec {
     pub fn boxed(material: &str, min: &[f64], max: &[f64], dx: f64) -> Self {
         RegionSpec {
             material: material.into(),
-            shape: "box".into(),
+            shape: ShapeKind::Box,
             min: Some(min.to_vec()),
             max: Some(max.to_vec()),
             spacing: Some(dx),
@@ -507,7 +667,7 @@ impl RegionSpec {
     pub fn centred_cube(material: &str, center: &[f64], count: usize, dx: f64) -> Self {
         RegionSpec {
             material: material.into(),
-            shape: "box".into(),
+            shape: ShapeKind::Box,
             center: Some(center.to_vec()),
             count: Some(count),
             spacing: Some(dx),
@@ -525,8 +685,8 @@ impl Case {
             version: VERSION,
             name: None,
             dimension,
-            precision: default_precision(),
-            coupling: default_coupling(),
+            precision: Precision::F64,
+            coupling: Coupling::Pair,
             time: TimeControl {
                 dt,
                 end,
@@ -558,10 +718,10 @@ impl Case {
                 message: m,
             })?;
         }
-        let case: Case = tree.try_into().map_err(|e: toml::de::Error| Error::Case {
-            file: file.into(),
-            message: one_line(&e.to_string()),
-        })?;
+        let case: Case = match Case::deserialize(tree.clone()) {
+            Ok(c) => c,
+            Err(e) => return Err(de_error(file, &tree, e)),
+        };
         case.validate(file)?;
         Ok(case)
     }
@@ -585,623 +745,88 @@ impl Case {
             None => std::path::PathBuf::from(file),
         }
     }
+}
 
-    /// Checks every value against its allowed range.
-    pub fn validate(&self, file: &str) -> Result<()> {
-        let bad = |k: &str, v: &dyn std::fmt::Display, e: &str| Err(Error::invalid(file, k, v, e));
-        if self.version != VERSION {
-            return bad(
-                "version",
-                &self.version,
-                "is not supported (this build reads version 1)",
-            );
+/// The error of a case tree that does not deserialize, naming the key: the entry of
+/// `[[material]]` or `[[region]]` that fails is found and named (`region[1].mode`), and an
+/// unknown choice is reported as `key = "value" must be "a", "b" or "c"`.
+fn de_error(file: &str, tree: &toml::Value, e: toml::de::Error) -> Error {
+    // toml ends a message with ` in `dotted.key`` where it knows the key
+    let split = |m: &str| -> (String, Option<String>) {
+        let m = one_line(m);
+        match m.rfind(" in `") {
+            Some(at) if m.ends_with('`') => (
+                m[..at].to_string(),
+                Some(m[at + 5..m.len() - 1].to_string()),
+            ),
+            _ => (m, None),
         }
-        if !(1..=3).contains(&self.dimension) {
-            return bad("dimension", &self.dimension, "must be 1, 2 or 3");
-        }
-        const TOP: [&str; 12] = [
-            "version",
-            "name",
-            "dimension",
-            "precision",
-            "coupling",
-            "time",
-            "output",
-            "sph",
-            "neighbour",
-            "parallel",
-            "material",
-            "region",
-        ];
-        for (short, full) in &self.aliases {
-            let empty = match full {
-                Alias::Key(k) => k.is_empty(),
-                Alias::Choices(c) => c.is_empty() || c.values().any(|t| t.is_empty()),
-            };
-            if short.contains('.') || TOP.contains(&short.as_str()) || empty {
-                return bad(
-                    &format!("aliases.{short}"),
-                    full,
-                    "an alias is a plain name (no dots, not a top-level key) for a non-empty dotted key or for non-empty tables of choices",
-                );
-            }
-        }
-        if self.precision != "f64" && self.precision != "f32" {
-            return bad(
-                "precision",
-                &format!("{:?}", self.precision),
-                "must be \"f32\" or \"f64\"",
-            );
-        }
-        if self.coupling != "pair" && self.coupling != "paper" {
-            return bad(
-                "coupling",
-                &format!("{:?}", self.coupling),
-                "must be \"pair\" or \"paper\"",
-            );
-        }
-        if let Some(m) = self.parallel.ghost_margin {
-            if !(0.0..=10.0).contains(&m) {
-                return bad("parallel.ghost_margin", &m, "must be in 0 ..= 10");
-            }
-        }
-        if let Some(l) = &self.parallel.layers {
-            if l != "thin" && l != "deep" {
-                return bad(
-                    "parallel.layers",
-                    &format!("{l:?}"),
-                    "must be \"thin\" or \"deep\"",
-                );
-            }
-        }
-        if let Some(r) = self.parallel.rebalance {
-            if !(r >= 1.0 && r.is_finite()) {
-                return bad("parallel.rebalance", &r, "must be ≥ 1");
-            }
-        }
-        let t = &self.time;
-        if !(t.dt > 0.0 && t.dt.is_finite()) {
-            return bad("time.dt", &t.dt, "must be > 0");
-        }
-        if !(t.end >= 0.0 && t.end.is_finite()) {
-            return bad("time.end", &t.end, "must be ≥ 0");
-        }
-        if !(t.cfl > 0.0 && t.cfl <= 1.0) {
-            return bad("time.cfl", &t.cfl, "must be in (0, 1]");
-        }
-        if t.end / t.dt > 1e9 {
-            return bad("time.dt", &t.dt, "gives more than 10⁹ steps to time.end");
-        }
-        if !(self.output.interval >= 0.0) {
-            return bad("output.interval", &self.output.interval, "must be ≥ 0");
-        }
-        let s = &self.sph;
-        if !(s.eta > 0.5 && s.eta <= 3.0) {
-            return bad("sph.eta", &s.eta, "must be in (0.5, 3]");
-        }
-        for (k, v) in [
-            ("sph.alpha", s.alpha),
-            ("sph.beta", s.beta),
-            ("sph.epsilon", s.epsilon),
-            ("sph.guard", s.guard),
-        ] {
-            if !(v >= 0.0 && v.is_finite()) {
-                return bad(k, &v, "must be ≥ 0");
-            }
-        }
-        if !(self.neighbour.skin >= 0.0 && self.neighbour.skin <= 2.0) {
-            return bad(
-                "neighbour.skin",
-                &self.neighbour.skin,
-                "must be in [0, 2] (a fraction of h)",
-            );
-        }
-        if self.materials.is_empty() {
-            return Err(Error::Case {
-                file: file.into(),
-                message: "no [[material]] is given".into(),
-            });
-        }
-        for (m, mat) in self.materials.iter().enumerate() {
-            crate::case::generate::validate_material(file, m, mat)?;
-        }
-        if self.regions.is_empty() {
-            return Err(Error::Case {
-                file: file.into(),
-                message: "no [[region]] is given".into(),
-            });
-        }
-        for (r, reg) in self.regions.iter().enumerate() {
-            self.validate_region(file, r, reg)?;
-        }
-        Ok(())
-    }
-
-    fn validate_region(&self, file: &str, r: usize, reg: &RegionSpec) -> Result<()> {
-        let key = |k: &str| format!("region[{r}].{k}");
-        let bad =
-            |k: &str, v: &dyn std::fmt::Display, e: &str| Err(Error::invalid(file, key(k), v, e));
-        let d = self.dimension;
-        let is_mesh = reg.shape == "mesh";
-        let names: Vec<_> = self.materials.iter().map(|m| m.name.as_str()).collect();
-        let material_ok = |k: &str, name: &str| -> Result<()> {
-            if names.contains(&name) {
-                Ok(())
+    };
+    let (mut what, mut key) = split(&e.to_string());
+    for table in ["material", "region"] {
+        let Some(toml::Value::Array(entries)) = tree.get(table) else {
+            continue;
+        };
+        let failing = entries.iter().enumerate().find_map(|(i, v)| {
+            let e = if table == "material" {
+                MaterialSpec::deserialize(v.clone()).err()
             } else {
-                Err(Error::invalid(
-                    file,
-                    key(k),
-                    format!("{name:?}"),
-                    format!("is not a material of this case (one of {names:?})"),
-                ))
-            }
-        };
-        if let (true, Some(tags)) = (is_mesh, &reg.tags) {
-            if !reg.material.is_empty() {
-                return bad(
-                    "material",
-                    &format!("{:?}", reg.material),
-                    "cannot be given together with tags (tags name the materials)",
-                );
-            }
-            if tags.is_empty() {
-                return bad("tags", &"{}", "must map at least one tag to a material");
-            }
-            for (t, m) in tags {
-                material_ok(&format!("tags.{t}"), m)?;
-            }
-        } else if reg.material.is_empty() {
-            return bad(
-                "material",
-                &"(missing)",
-                if is_mesh {
-                    "is required (or tags, for shape = \"mesh\")"
-                } else {
-                    "is required"
-                },
-            );
-        } else {
-            material_ok("material", &reg.material)?;
-        }
-        let mode = reg.mode.as_deref().unwrap_or("fill");
-        if mode != "fill" && mode != "modify" {
-            return bad(
-                "mode",
-                &format!("{mode:?}"),
-                "must be \"fill\" or \"modify\"",
-            );
-        }
-        let vec_ok = |k: &str, v: &Option<Vec<f64>>| -> Result<()> {
-            if let Some(v) = v {
-                if v.len() != d {
-                    return Err(Error::invalid(
-                        file,
-                        key(k),
-                        format!("{v:?}"),
-                        format!("must have {d} components (dimension = {d})"),
-                    ));
-                }
-                if v.iter().any(|x| !x.is_finite()) {
-                    return Err(Error::invalid(
-                        file,
-                        key(k),
-                        format!("{v:?}"),
-                        "must be finite",
-                    ));
-                }
-            }
-            Ok(())
-        };
-        vec_ok("min", &reg.min)?;
-        vec_ok("max", &reg.max)?;
-        vec_ok("center", &reg.center)?;
-        vec_ok("velocity", &reg.velocity)?;
-        vec_ok("offset", &reg.offset)?;
-        if let Some(w) = reg.angular_velocity {
-            if !w.is_finite() {
-                return bad("angular_velocity", &w, "must be finite");
-            }
-            if d < 2 {
-                return bad(
-                    "angular_velocity",
-                    &w,
-                    "needs dimension 2 or 3 (a rotation about z)",
-                );
-            }
-        }
-        if is_mesh {
-            self.validate_mesh_region(file, r, reg)?;
-        } else {
-            for (k, given) in [
-                ("file", reg.file.is_some()),
-                ("tag", reg.tag.is_some()),
-                ("tags", reg.tags.is_some()),
-                ("tag_array", reg.tag_array.is_some()),
-                ("shared_nodes", reg.shared_nodes.is_some()),
-                ("scale", reg.scale.is_some()),
-                ("offset", reg.offset.is_some()),
-            ] {
-                if given {
-                    return bad(
-                        k,
-                        &"(given)",
-                        &format!(
-                            "applies to shape = \"mesh\" only (this region is {:?})",
-                            reg.shape
-                        ),
-                    );
-                }
-            }
-        }
-        let shape = if is_mesh {
-            None
-        } else {
-            Some(self.region_shape(file, r)?)
-        };
-        if let Some(g) = &reg.grading {
-            let Some(Shape::Box { min, max }) = &shape else {
-                return bad("grading", &"(given)", "applies to shape = \"box\" only");
+                RegionSpec::deserialize(v.clone()).err()
             };
-            if mode != "fill" {
-                return bad("grading", &"(given)", "applies to mode = \"fill\" only");
-            }
-            for (k, given) in [
-                ("spacing", reg.spacing.is_some()),
-                ("lattice", reg.lattice.is_some()),
-                ("count", reg.count.is_some()),
-                ("particles", reg.particles.is_some()),
-            ] {
-                if given {
-                    return bad(k, &"(given)", "cannot be given together with grading");
-                }
-            }
-            let outer = g.validate(min, max).map_err(|(k, v, e)| {
-                Error::invalid(file, format!("region[{r}].grading.{k}"), v, e)
-            })?;
-            let est: f64 = g
-                .axes(min, max, outer)
-                .iter()
-                .map(|a| a.len() as f64)
-                .product();
-            if est > 2e8 {
-                return bad(
-                    "grading",
-                    &"(given)",
-                    &format!("would generate {est:.3e} particles; the limit is 2·10⁸"),
-                );
-            }
-        } else if let (Some(shape), "fill") = (shape, mode) {
-            let Some(dx) = reg.spacing else {
-                return bad("spacing", &"(missing)", "is required for mode = \"fill\"");
-            };
-            if !(dx > 0.0 && dx.is_finite()) {
-                return bad("spacing", &dx, "must be > 0");
-            }
-            let est = shape.lattice_estimate(d, dx);
-            if est > 2e8 {
-                return bad(
-                    "spacing",
-                    &dx,
-                    &format!(
-                        "would generate about {est:.3e} particles (≈ {:.1} GB); the limit is 2·10⁸",
-                        est * 600.0 / 1e9
-                    ),
-                );
-            }
-            let lat = reg.lattice.unwrap_or(Lattice::Nodes);
-            // the exact emptiness check only where the bounding-box estimate is small (a
-            // large estimate cannot be empty, and generating it here would be wasted work)
-            let n = if est > 1e6 {
-                est as usize
-            } else {
-                match d {
-                    1 => shape.lattice::<f64, 1>(dx, lat).len(),
-                    2 => shape.lattice::<f64, 2>(dx, lat).len(),
-                    _ => shape.lattice::<f64, 3>(dx, lat).len(),
-                }
-            };
-            if n == 0 {
-                return bad(
-                    "spacing",
-                    &dx,
-                    "leaves the region empty (no lattice point inside the shape)",
-                );
-            }
+            e.map(|e| (i, e))
+        });
+        if let Some((i, e)) = failing {
+            let (w, k) = split(&e.to_string());
+            let inner = k.or_else(|| {
+                key.as_deref()
+                    .and_then(|k| k.strip_prefix(&format!("{table}.")))
+                    .map(str::to_string)
+            });
+            what = w;
+            key = Some(match inner {
+                Some(k) => format!("{table}[{i}].{k}"),
+                None => format!("{table}[{i}]"),
+            });
+            break;
         }
-        for (k, v) in [
-            ("energy", reg.energy),
-            ("pressure", reg.pressure),
-            ("total_energy", reg.total_energy),
-            ("density", reg.density),
-        ] {
-            if let Some(v) = v {
-                if !(v >= 0.0 && v.is_finite()) {
-                    return bad(k, &v, "must be ≥ 0");
-                }
-            }
-        }
-        if reg.density == Some(0.0) {
-            return bad("density", &0.0, "must be > 0");
-        }
-        Ok(())
     }
-
-    /// The keys of a `shape = "mesh"` region (the mesh itself is read by
-    /// `Simulation::from_case`).
-    fn validate_mesh_region(&self, file: &str, r: usize, reg: &RegionSpec) -> Result<()> {
-        let key = |k: &str| format!("region[{r}].{k}");
-        let bad =
-            |k: &str, v: &dyn std::fmt::Display, e: &str| Err(Error::invalid(file, key(k), v, e));
-        if self.dimension < 2 {
-            return bad(
-                "shape",
-                &"\"mesh\"",
-                "needs dimension 2 (triangles, quadrilaterals) or 3 (tetrahedra, hexahedra)",
-            );
-        }
-        match reg.file.as_deref() {
-            None => return bad("file", &"(missing)", "is required for shape = \"mesh\""),
-            Some("") => return bad("file", &"\"\"", "must name a mesh file"),
-            Some(_) => {}
-        }
-        if let (Some(tag), Some(_)) = (&reg.tag, &reg.tags) {
-            return bad("tag", tag, "cannot be given together with tags");
-        }
-        if reg.mode.as_deref().unwrap_or("fill") != "fill" {
-            return bad(
-                "mode",
-                &format!("{:?}", reg.mode.as_deref().unwrap_or("")),
-                "must be \"fill\" for shape = \"mesh\" (a mesh region adds its nodes)",
-            );
-        }
-        for (k, given) in [
-            ("min", reg.min.is_some()),
-            ("max", reg.max.is_some()),
-            ("count", reg.count.is_some()),
-            ("particles", reg.particles.is_some()),
-            ("radius", reg.radius.is_some()),
-            ("length", reg.length.is_some()),
-            ("axis", reg.axis.is_some()),
-            ("spacing", reg.spacing.is_some()),
-            ("lattice", reg.lattice.is_some()),
-            ("grading", reg.grading.is_some()),
-            ("total_energy", reg.total_energy.is_some()),
-        ] {
-            if given {
-                return bad(
-                    k,
-                    &"(given)",
-                    "does not apply to shape = \"mesh\" (positions, volumes and spacings come from the mesh)",
-                );
-            }
-        }
-        if let Some(s) = &reg.shared_nodes {
-            if crate::case::mesh::SharedNodes::parse(s).is_none() {
-                return bad(
-                    "shared_nodes",
-                    &format!("{s:?}"),
-                    "must be \"majority\", \"lowest\" or \"highest\"",
-                );
-            }
-        }
-        if let Some(s) = reg.scale {
-            if !(s > 0.0 && s.is_finite()) {
-                return bad("scale", &s, "must be > 0");
-            }
-        }
-        Ok(())
-    }
-
-    /// The shape of region `r` (validated).
-    pub fn region_shape(&self, file: &str, r: usize) -> Result<Shape> {
-        let reg = &self.regions[r];
-        let key = |k: &str| format!("region[{r}].{k}");
-        let need_v = |k: &str, v: &Option<Vec<f64>>| -> Result<Vec<f64>> {
-            v.clone().ok_or_else(|| {
-                Error::invalid(
-                    file,
-                    key(k),
-                    "(missing)",
-                    format!("is required for shape = {:?}", reg.shape),
-                )
-            })
-        };
-        let need_f = |k: &str, v: Option<f64>| -> Result<f64> {
-            let x = v.ok_or_else(|| {
-                Error::invalid(
-                    file,
-                    key(k),
-                    "(missing)",
-                    format!("is required for shape = {:?}", reg.shape),
-                )
-            })?;
-            if !(x > 0.0 && x.is_finite()) {
-                return Err(Error::invalid(file, key(k), x, "must be > 0"));
-            }
-            Ok(x)
-        };
-        match reg.shape.as_str() {
-            "box" if reg.count.is_some() || reg.particles.is_some() => {
-                if let (Some(_), Some(total)) = (reg.count, reg.particles) {
-                    return Err(Error::invalid(
-                        file,
-                        key("particles"),
-                        total,
-                        "cannot be given together with count",
-                    ));
-                }
-                let n = match reg.particles {
-                    None => reg.count.unwrap_or(0),
-                    Some(total) => {
-                        let d = self.dimension as u32;
-                        let n = (total as f64).powf(1.0 / d as f64).round() as usize;
-                        if total == 0 || n.checked_pow(d) != Some(total) {
-                            return Err(Error::invalid(
-                                file,
-                                key("particles"),
-                                total,
-                                format!(
-                                    "must be a perfect {} (n^{d}: e.g. {}, {}, {})",
-                                    if d == 2 { "square" } else { "cube" },
-                                    7usize.pow(d),
-                                    11usize.pow(d),
-                                    15usize.pow(d)
-                                ),
-                            ));
-                        }
-                        n
-                    }
-                };
-                if n == 0 || n > 100_000 {
-                    return Err(Error::invalid(
-                        file,
-                        key("count"),
-                        n,
-                        "must be in [1, 100000]",
-                    ));
-                }
-                if reg.min.is_some() || reg.max.is_some() {
-                    return Err(Error::invalid(
-                        file,
-                        key("count"),
-                        n,
-                        "cannot be given together with min/max",
-                    ));
-                }
-                let dx = reg.spacing.ok_or_else(|| {
-                    Error::invalid(file, key("spacing"), "(missing)", "is required with count")
-                })?;
-                let c = reg
-                    .center
-                    .clone()
-                    .unwrap_or_else(|| vec![0.0; self.dimension]);
-                let half = 0.5 * (n as f64 - 1.0) * dx;
-                Ok(Shape::Box {
-                    min: c.iter().map(|x| x - half).collect(),
-                    max: c.iter().map(|x| x + half).collect(),
-                })
-            }
-            "box" => {
-                let min = need_v("min", &reg.min)?;
-                let max = need_v("max", &reg.max)?;
-                for k in 0..min.len().min(max.len()) {
-                    if !(max[k] >= min[k]) {
-                        return Err(Error::invalid(
-                            file,
-                            key("max"),
-                            format!("{max:?}"),
-                            format!("must be ≥ min = {min:?} in every component"),
-                        ));
-                    }
-                }
-                Ok(Shape::Box { min, max })
-            }
-            "sphere" => Ok(Shape::Sphere {
-                center: need_v("center", &reg.center)?,
-                radius: need_f("radius", reg.radius)?,
-            }),
-            "cylinder" => {
-                let axis = reg.axis.unwrap_or(self.dimension - 1);
-                if axis >= self.dimension {
-                    return Err(Error::invalid(
-                        file,
-                        key("axis"),
-                        axis,
-                        format!("must be < dimension = {}", self.dimension),
-                    ));
-                }
-                Ok(Shape::Cylinder {
-                    center: need_v("center", &reg.center)?,
-                    radius: need_f("radius", reg.radius)?,
-                    length: need_f("length", reg.length)?,
-                    axis,
-                })
-            }
-            other => Err(Error::invalid(
+    if let (Some(key), Some(rest)) = (&key, what.strip_prefix("unknown variant `")) {
+        if let Some((value, expected)) = rest.split_once("`, expected ") {
+            let names: Vec<&str> = expected
+                .trim_start_matches("one of ")
+                .split(['`', ',', ' '])
+                .filter(|w| !w.is_empty() && *w != "or")
+                .collect();
+            return Error::invalid(
                 file,
-                key("shape"),
-                format!("{other:?}"),
-                "must be \"box\", \"sphere\", \"cylinder\" or \"mesh\"",
-            )),
+                key.as_str(),
+                format!("{value:?}"),
+                format!("must be {}", one_of(&names)),
+            );
         }
+    }
+    Error::Case {
+        file: file.into(),
+        message: match key {
+            Some(key) => format!("{what} in `{key}`"),
+            None => what,
+        },
     }
 }
 
-/// Applies one `key=value` override to a parsed case. Keys are dotted paths; a number
-/// indexes an array of tables (`region.0.spacing=0.002`, `time.end=1e-5`). The value is read
-/// as a TOML value (`1e-5`, `true`, `[0.0, 1.0]`, `"rtree"`), or as a bare string.
-pub fn apply_override(tree: &mut toml::Value, set: &str) -> std::result::Result<(), String> {
-    let (key, value) = set
-        .split_once('=')
-        .ok_or_else(|| format!("--set {set:?}: expected key=value"))?;
-    let key = key.trim();
-    let value = value.trim();
-    let parsed: toml::Value = match format!("v = {value}").parse::<toml::Table>() {
-        Ok(mut t) => t.remove("v").unwrap(),
-        Err(_) => toml::Value::String(value.to_string()),
-    };
-    // a short name declared in the case's [aliases] table stands for its full key, or for
-    // the keys of one of its choices
-    let aliased = match tree.get("aliases").and_then(|a| a.get(key)) {
-        Some(toml::Value::String(full)) if tree.get(key).is_none() => Some(full.clone()),
-        Some(toml::Value::Table(choices)) if tree.get(key).is_none() => {
-            let choice = match &parsed {
-                toml::Value::String(s) => s.clone(),
-                other => other.to_string(),
-            };
-            let Some(toml::Value::Table(sets)) = choices.get(&choice) else {
-                let names: Vec<&str> = choices.keys().map(|s| s.as_str()).collect();
-                return Err(format!(
-                    "--set {key}={value}: {value:?} is not one of this case's choices for {key}: {}",
-                    names.join(", ")
-                ));
-            };
-            let sets: Vec<String> = sets.iter().map(|(k, v)| format!("{k}={v}")).collect();
-            for s in sets {
-                apply_override(tree, &s).map_err(|e| format!("--set {key}={value}: {e}"))?;
-            }
-            return Ok(());
-        }
-        _ => None,
-    };
-    let key = aliased.as_deref().unwrap_or(key);
-    let parts: Vec<&str> = key.split('.').collect();
-    if parts.iter().any(|p| p.is_empty()) {
-        return Err(format!("--set {set:?}: empty key segment"));
+/// `"a"`, `"a" or "b"`, `"a", "b" or "c"`.
+pub(crate) fn one_of(names: &[&str]) -> String {
+    let quoted: Vec<String> = names.iter().map(|n| format!("{n:?}")).collect();
+    match quoted.split_last() {
+        None => String::new(),
+        Some((last, [])) => last.clone(),
+        Some((last, rest)) => format!("{} or {last}", rest.join(", ")),
     }
-    let mut cur: &mut toml::Value = tree;
-    for (n, part) in parts.iter().enumerate() {
-        let last = n + 1 == parts.len();
-        match cur {
-            toml::Value::Table(t) => {
-                if last {
-                    t.insert(part.to_string(), parsed);
-                    return Ok(());
-                }
-                cur = t
-                    .entry(part.to_string())
-                    .or_insert_with(|| toml::Value::Table(toml::Table::new()));
-            }
-            toml::Value::Array(a) => {
-                let i: usize = part.parse().map_err(|_| {
-                    format!("--set {key}: {part:?} must be an index into the array")
-                })?;
-                let len = a.len();
-                let slot = a.get_mut(i).ok_or_else(|| {
-                    format!("--set {key}: index {i} is out of range (the array has {len} entries)")
-                })?;
-                if last {
-                    *slot = parsed;
-                    return Ok(());
-                }
-                cur = slot;
-            }
-            _ => return Err(format!("--set {key}: {part:?} is not inside a table")),
-        }
-    }
-    Ok(())
 }
 
-fn one_line(s: &str) -> String {
+pub(crate) fn one_line(s: &str) -> String {
     s.split_whitespace().collect::<Vec<_>>().join(" ")
 }
+
+#[cfg(test)]
+mod tests;

@@ -36,14 +36,9 @@ pub fn run_distributed(
     }
     // the ranks block on each other: keep them off the pool's workers (LocalComm)
     crate::exec::with_threads_here(opts.threads, || {
-        match (case.dimension, case.precision.as_str()) {
-            (1, "f32") => run_generic::<f32, 1>(case, file, opts, comm, progress),
-            (1, _) => run_generic::<f64, 1>(case, file, opts, comm, progress),
-            (2, "f32") => run_generic::<f32, 2>(case, file, opts, comm, progress),
-            (2, _) => run_generic::<f64, 2>(case, file, opts, comm, progress),
-            (3, "f32") => run_generic::<f32, 3>(case, file, opts, comm, progress),
-            _ => run_generic::<f64, 3>(case, file, opts, comm, progress),
-        }
+        crate::dispatch_case!(case, |T, D| run_generic::<T, D>(
+            case, file, opts, comm, progress
+        ))
     })
 }
 
@@ -287,8 +282,7 @@ fn run_generic<T: Real, const D: usize>(
         thin: case
             .parallel
             .layers
-            .as_deref()
-            .map_or(def.thin, |l| l == "thin"),
+            .map_or(def.thin, |l| l == crate::case::Layers::Thin),
     };
     let mut d = match &opts.restart {
         None => DistSim::new(comm, p, materials, settings, dopts)?,

@@ -15,6 +15,15 @@ pub enum Influence {
 }
 
 impl Influence {
+    /// The spelling in a case file: `"constant"`, `"linear"` or `"inverse"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Influence::Constant => "constant",
+            Influence::Linear => "linear",
+            Influence::Inverse => "inverse",
+        }
+    }
+
     /// ω(r) for a bond of reference length `r` and pair horizon `delta`.
     #[inline]
     pub fn eval(self, r: f64, delta: f64) -> f64 {

@@ -2,21 +2,19 @@
 //! acceleration"): bond failure, kinematics, objective stress update, artificial viscosity,
 //! Cauchy → PK1, and the force gather, plus the energy bookkeeping (docs/method.md §3, §7).
 
-use crate::bonds::{build_families_with, Families, FamilySearch, Influence};
+use crate::bonds::{build_families_with, Families, FamilySearch};
 use crate::exec;
 use crate::linalg::{det, embed3, project, Matrix, Vector};
-use crate::material::{
-    update_stress, Compaction, DruckerPragerInput, DruckerPragerParams, ElasticParams, SoilModel,
-    SoilState,
-};
+use crate::material::soil::{BondFailure, SoilMaterial};
+use crate::material::{update_stress, ElasticParams, SoilModel, SoilState};
 use crate::particles::{Kind, Particles};
 use crate::pd::bondloop::{force_row, kin_row, Geo, GeoEntry, Rec, Rows};
+use crate::pd::influence::Influence;
 use crate::pd::{
     critical_stretch_from_energy_release, kinematics_from_sums, pd_accelerations_stabilised,
     shape_of, stabilisation_coefficient, ShapeState, Stabilisation,
 };
 use crate::real::Real;
-use crate::material::soil::SoilMaterial;
 use nalgebra::Matrix3;
 use std::sync::atomic::Ordering;
 
@@ -84,34 +82,6 @@ pub struct PdState<T: Real, const D: usize> {
     any_stab: bool,
 }
 
-/// The constitutive model of a soil material.
-pub fn soil_model<T: Real>(s: &SoilMaterial) -> SoilModel<T> {
-    let el = ElasticParams::<T>::from_young_poisson(s.youngs_modulus, s.poisson_ratio)
-        .expect("validated");
-    let comp = if s.compaction_exponent > 0.0 {
-        Compaction::<T>::new(s.compaction_exponent, s.compaction_j_min).expect("validated")
-    } else {
-        Compaction::<T>::off()
-    };
-    if s.model == "drucker_prager" {
-        let input = DruckerPragerInput {
-            cohesion: s.cohesion,
-            friction_angle: s.friction_angle,
-            dilation_angle: s.dilation_angle,
-            beta: s.beta,
-            hardening_cohesion: s.hardening[0],
-            hardening_friction: s.hardening[1],
-            hardening_dilation: s.hardening[2],
-        };
-        SoilModel::DruckerPrager(DruckerPragerParams::new(el, &input, comp).expect("validated"))
-    } else {
-        SoilModel::Elastic {
-            elastic: el,
-            compaction: comp,
-        }
-    }
-}
-
 impl<T: Real, const D: usize> PdState<T, D> {
     /// Builds the families (the paper's "Linklist") and the initial shape tensors.
     /// With `paper_coupling` the gas particles join the families (the paper's literal
@@ -119,7 +89,7 @@ impl<T: Real, const D: usize> PdState<T, D> {
     /// the candidate search of the family build (the families do not depend on it).
     pub fn new(
         p: &Particles<T, D>,
-        soils: &[Option<&SoilMaterial>],
+        soils: &[Option<&SoilMaterial<T>>],
         paper_coupling: bool,
         search: FamilySearch,
     ) -> Self {
@@ -148,11 +118,7 @@ impl<T: Real, const D: usize> PdState<T, D> {
             .iter()
             .flatten()
             .next()
-            .map(|s| match s.influence.as_str() {
-                "linear" => Influence::Linear,
-                "inverse" => Influence::Inverse,
-                _ => Influence::Constant,
-            })
+            .map(|s| s.influence)
             .unwrap_or(Influence::Constant);
         let families = build_families_with(
             &p.x0,
@@ -163,8 +129,7 @@ impl<T: Real, const D: usize> PdState<T, D> {
             search,
         );
         let shape = ShapeState::new(&families, &family_member);
-        let models: Vec<Option<SoilModel<T>>> =
-            soils.iter().map(|s| s.map(soil_model::<T>)).collect();
+        let models: Vec<Option<SoilModel<T>>> = soils.iter().map(|s| s.map(|s| s.model)).collect();
         let viscosity = soils
             .iter()
             .map(|s| match s {
@@ -197,15 +162,15 @@ impl<T: Real, const D: usize> PdState<T, D> {
             .collect();
         let critical_stretch = (0..n)
             .map(|i| match mat(i) {
-                Some(s) => match s.energy_release_rate {
-                    Some(g) => critical_stretch_from_energy_release(
+                Some(s) => match s.failure {
+                    BondFailure::EnergyReleaseRate(g) => critical_stretch_from_energy_release(
                         T::lit(g),
                         T::lit(s.bulk()),
                         T::lit(s.shear()),
                         horizon[i],
                         D,
                     ),
-                    None => T::lit(s.critical_stretch.min(1e30)),
+                    BondFailure::CriticalStretch(sc) => T::lit(sc.min(1e30)),
                 },
                 None => T::lit(1e30),
             })

@@ -1,4 +1,5 @@
-//! Equation of state of the explosive gas (docs/method.md §4.8).
+//! Equations of state of the explosive gas (docs/method.md §4.8): [`GasEos`], one variant per
+//! model.
 
 use crate::real::Real;
 
@@ -29,5 +30,31 @@ impl<T: Real> IdealGas<T> {
     /// Specific internal energy for a given pressure and density, e = p / ((γ − 1) ρ).
     pub fn energy_from_pressure(&self, rho: T, p: T) -> T {
         p / ((self.gamma - T::one()) * rho)
+    }
+}
+
+/// The equation of state of a gas material, one variant per model (a new EOS is a variant
+/// here and its own type beside [`IdealGas`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum GasEos<T> {
+    /// The γ-law gas (22).
+    IdealGas(IdealGas<T>),
+}
+
+impl<T: Real> GasEos<T> {
+    /// Pressure at density `rho` and specific internal energy `e`.
+    #[inline]
+    pub fn pressure(&self, rho: T, e: T) -> T {
+        match self {
+            GasEos::IdealGas(g) => g.pressure(rho, e),
+        }
+    }
+
+    /// Sound speed at density `rho` and pressure `p`.
+    #[inline]
+    pub fn sound_speed(&self, rho: T, p: T) -> T {
+        match self {
+            GasEos::IdealGas(g) => g.sound_speed(rho, p),
+        }
     }
 }

@@ -370,4 +370,3 @@ impl Mesh {
 fn clip(s: &str) -> String {
     s.chars().take(40).collect()
 }
-

@@ -77,8 +77,9 @@ pub struct Mesh {
     pub physical_names: Vec<(i64, String)>,
 }
 
-/// The tag of a node shared by elements of different tags.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+/// The tag of a node shared by elements of different tags (`shared_nodes` of a mesh region).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
 pub enum SharedNodes {
     /// The tag holding the largest part of the node's volume; a tie (to 1e-9 relative) goes
     /// to the lowest tag.
@@ -89,18 +90,6 @@ pub enum SharedNodes {
     /// The highest tag among the adjacent elements (e.g. a charge tagged higher than the soil
     /// owns its boundary nodes, as the lattice `fill` of a charge box does).
     Highest,
-}
-
-impl SharedNodes {
-    /// From a case value: `"majority"`, `"lowest"` or `"highest"`.
-    pub fn parse(s: &str) -> Option<Self> {
-        match s {
-            "majority" => Some(SharedNodes::Majority),
-            "lowest" => Some(SharedNodes::Lowest),
-            "highest" => Some(SharedNodes::Highest),
-            _ => None,
-        }
-    }
 }
 
 /// One particle made from a mesh node.
@@ -367,7 +356,6 @@ pub fn tag_counts(particles: &[NodeParticle]) -> BTreeMap<i64, usize> {
     }
     m
 }
-
 
 mod gmsh;
 mod vtk;

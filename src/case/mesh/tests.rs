@@ -157,7 +157,6 @@ pub(crate) mod testmesh {
     }
 }
 
-
 fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs()
 }

@@ -231,7 +231,6 @@ fn cell_tags(
         .collect()
 }
 
-
 fn one_line(s: &str) -> String {
     s.split_whitespace().collect::<Vec<_>>().join(" ")
 }
