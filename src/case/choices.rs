@@ -156,4 +156,3 @@ choice! {
         Deep = "deep",
     } default Thin
 }
-
