@@ -1,7 +1,7 @@
 //! A soil material as the solver takes it: the constitutive model ([`SoilModel`]) with the
 //! peridynamic parameters of its particles (horizon, influence function, bond failure,
-//! artificial viscosity, stabilisation, initial stress). Built, range-checked, from a case by
-//! `crate::case::model`; nothing here knows the case format.
+//! artificial viscosity, stabilisation, initial stress). Built and range-checked by the case
+//! stage (`case/model.rs`); nothing here knows the case format.
 
 use crate::material::SoilModel;
 use crate::pd::influence::Influence;
