@@ -606,7 +606,7 @@ fn de_error(file: &str, tree: &toml::Value, e: toml::de::Error) -> Error {
     let split = |m: &str| -> (String, Option<String>) {
         let m = one_line(m);
         match m.rfind(" in `") {
-            Some(at) if m.ends_with('`') => (
+            Some(at) if m.ends_with('`') && at + 5 < m.len() => (
                 m[..at].to_string(),
                 Some(m[at + 5..m.len() - 1].to_string()),
             ),
