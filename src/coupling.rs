@@ -35,6 +35,9 @@ pub enum Coupling {
 }
 
 impl Coupling {
+    /// Every spelling a case may use, in order.
+    pub const NAMES: &'static [&'static str] = &["pair", "paper"];
+
     /// The case-file spelling.
     pub fn name(self) -> &'static str {
         match self {
@@ -62,6 +65,12 @@ impl Coupling {
             Coupling::Pair => T::one(),
             Coupling::Paper => T::lit(0.5),
         }
+    }
+}
+
+impl std::fmt::Display for Coupling {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
     }
 }
 

@@ -102,14 +102,7 @@ pub fn run_case(
     progress: &mut (dyn FnMut(Progress) + Send),
 ) -> Result<RunReport> {
     opts.exec_settings(case)
-        .run(|| match (case.dimension, case.precision.as_str()) {
-            (1, "f32") => run_generic::<f32, 1>(case, file, opts, progress),
-            (1, _) => run_generic::<f64, 1>(case, file, opts, progress),
-            (2, "f32") => run_generic::<f32, 2>(case, file, opts, progress),
-            (2, _) => run_generic::<f64, 2>(case, file, opts, progress),
-            (3, "f32") => run_generic::<f32, 3>(case, file, opts, progress),
-            _ => run_generic::<f64, 3>(case, file, opts, progress),
-        })
+        .run(|| crate::dispatch_case!(case, |T, D| run_generic::<T, D>(case, file, opts, progress)))
 }
 
 fn run_generic<T: Real, const D: usize>(

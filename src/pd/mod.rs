@@ -17,6 +17,7 @@ pub mod family_build;
 #[cfg(test)]
 mod family_tests;
 pub mod force;
+pub mod influence;
 pub mod kinematics;
 pub mod solver;
 #[cfg(test)]
