@@ -32,7 +32,15 @@ fn mpi_bin() -> Option<PathBuf> {
             .expect("target dir")
             .join("mpi");
         let out = Command::new(env!("CARGO"))
-            .args(["build", "--release", "--features", "mpi", "--bin", "pdsph"])
+            .args([
+                "build",
+                "--profile",
+                "mpi-test",
+                "--features",
+                "mpi",
+                "--bin",
+                "pdsph",
+            ])
             .arg("--target-dir")
             .arg(&target)
             .current_dir(env!("CARGO_MANIFEST_DIR"))
@@ -46,7 +54,7 @@ fn mpi_bin() -> Option<PathBuf> {
             );
             return None;
         }
-        Some(target.join("release/pdsph"))
+        Some(target.join("mpi-test/pdsph"))
     })
     .clone()
 }

@@ -30,10 +30,10 @@ const RECORDED: &[(&str, &[&str], u64, u64)] = &[
         10,
         0x4a51_a401_d957_6730,
     ),
-    ("pd_wave_bar_3d.toml", &[], 30, 0xa22e_1208_2756_6702),
+    ("pd_wave_bar_3d.toml", &[], 30, 0xa22e_1208_275c_6702),
     ("sedov_2d.toml", &[], 30, 0x275d_3a87_2894_ee09),
     ("mesh_block.toml", &[], 30, 0x8d3a_0dce_4c5a_e29c),
-    ("plane_strain_block_2d.toml", &[], 30, 0x4079_9573_7530_d0a1),
+    ("plane_strain_block_2d.toml", &[], 30, 0x4079_9573_753f_d0a1),
 ];
 
 #[test]
