@@ -130,14 +130,7 @@ impl GradingSpec {
             }
         };
         for k in 0..d {
-            let ax = axis_nodes(
-                min[k],
-                max[k],
-                self.core_min[k],
-                self.core_max[k],
-                self.core_nodes,
-                outer,
-            );
+            let ax = self.axis(k, min, max, outer);
             if ax.len() > 1_000_000 {
                 return bad(
                     "outer_spacing",
@@ -149,19 +142,22 @@ impl GradingSpec {
         Ok(outer)
     }
 
+    /// The node positions along axis `k` of the box `[min, max]`.
+    fn axis(&self, k: usize, min: &[f64], max: &[f64], outer: Outer) -> Vec<f64> {
+        axis_nodes(
+            min[k],
+            max[k],
+            self.core_min[k],
+            self.core_max[k],
+            self.core_nodes,
+            outer,
+        )
+    }
+
     /// The node positions along each axis of the box `[min, max]` (validated).
     pub fn axes(&self, min: &[f64], max: &[f64], outer: Outer) -> Vec<Vec<f64>> {
         (0..min.len())
-            .map(|k| {
-                axis_nodes(
-                    min[k],
-                    max[k],
-                    self.core_min[k],
-                    self.core_max[k],
-                    self.core_nodes,
-                    outer,
-                )
-            })
+            .map(|k| self.axis(k, min, max, outer))
             .collect()
     }
 }

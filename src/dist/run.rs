@@ -69,14 +69,12 @@ struct Output {
 impl Output {
     /// The frame bookkeeping a checkpoint carries.
     fn state(&self, next_frame: f64, last_frame_step: u64) -> crate::checkpoint::OutputState {
-        crate::checkpoint::OutputState {
-            frames: self.series.entries().to_vec(),
-            summary: self.summary.clone(),
-            next_frame,
-            last_frame_step,
-            case: self.case.clone(),
-            format_version: 0,
-        }
+        crate::checkpoint::OutputState::written(
+            self.series.entries(),
+            &self.summary,
+            (next_frame, last_frame_step),
+            self.case.as_ref(),
+        )
     }
 
     /// Each rank's piece of the state that failed the checks, `frames/failed_rR.vtu`, and on

@@ -43,6 +43,25 @@ pub struct OutputState {
 }
 
 impl OutputState {
+    /// The state of an output directory that has written `frames` and the `summary` rows,
+    /// with the next frame's time and the last frame's step `(next_frame, last_frame_step)`
+    /// and the run's case record (not read from a file: format version 0).
+    pub fn written(
+        frames: &[(f64, String)],
+        summary: &[String],
+        (next_frame, last_frame_step): (f64, u64),
+        case: Option<&crate::provenance::CaseRecord>,
+    ) -> Self {
+        OutputState {
+            frames: frames.to_vec(),
+            summary: summary.to_vec(),
+            next_frame,
+            last_frame_step,
+            case: case.cloned(),
+            format_version: 0,
+        }
+    }
+
     /// The state of a checkpoint written outside a run's output directory (no frames, no
     /// summary rows) that records `case`, so that a restart from it is checked against the
     /// case ([`check_restart`]).

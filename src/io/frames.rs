@@ -160,14 +160,12 @@ impl OutputDir {
 
     /// The bookkeeping a checkpoint carries (frames and summary rows so far).
     pub fn state(&self, next_frame: f64, last_frame_step: u64) -> crate::checkpoint::OutputState {
-        crate::checkpoint::OutputState {
-            frames: self.series.entries().to_vec(),
-            summary: self.summary.clone(),
-            next_frame,
-            last_frame_step,
-            case: self.case.clone(),
-            format_version: 0,
-        }
+        crate::checkpoint::OutputState::written(
+            self.series.entries(),
+            &self.summary,
+            (next_frame, last_frame_step),
+            self.case.as_ref(),
+        )
     }
 
     /// Continues the series and summary of a checkpointed run.
