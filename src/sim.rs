@@ -325,6 +325,13 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         self.particles.len()
     }
 
+    /// Number of the model's own particles: the first `n_real` of [`Simulation::particles`].
+    /// Whole-model sums, outputs, gauges and boundary bookkeeping count these only; any
+    /// particles after them are images that the step refreshes from their sources.
+    pub fn n_real(&self) -> usize {
+        self.particles.len()
+    }
+
     /// `true` with no particles.
     pub fn is_empty(&self) -> bool {
         self.particles.is_empty()
