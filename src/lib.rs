@@ -56,6 +56,7 @@ mod driver;
 pub mod error;
 pub mod exact;
 pub mod exec;
+pub mod gauge;
 pub mod geometry;
 pub mod io;
 pub mod linalg;

@@ -92,6 +92,8 @@ pub struct RunReport {
     pub interrupted: bool,
     /// SPH neighbour statistics of the run.
     pub neighbours: crate::sim::NeighbourStats,
+    /// Each gauge's peak of every field it records (empty without gauges).
+    pub gauges: Vec<crate::gauge::GaugePeak>,
 }
 
 /// Runs a case (`file` names it in messages).
@@ -145,9 +147,16 @@ fn run_generic<T: Real, const D: usize>(
     let interval = case.output.interval;
     let mut sw = Stopwatch::start();
     let mut sched = FrameSchedule::new(interval);
+    let mut gauges = crate::gauge::Gauges::of_case(case);
+    if let Some(g) = gauges.as_mut() {
+        g.start_single(&sim, file)?;
+    }
     if let Some(ck) = &opts.restart {
         let st = sim.restore_checkpoint(ck)?;
         restart_changes(&st, &record, opts, ck, sim.step, sim.time)?;
+        if let Some(g) = gauges.as_mut() {
+            crate::gauge::resume_or_warn(g, &st, ck)?;
+        }
         if let Some(o) = out.as_mut() {
             o.resume(&st);
         }
@@ -158,8 +167,16 @@ fn run_generic<T: Real, const D: usize>(
             sim.step,
             sim.time
         );
-    } else if let Some(o) = out.as_mut() {
-        o.write_frame(&sim)?;
+    } else {
+        if let Some(g) = gauges.as_mut() {
+            g.sample_single(&sim)?;
+        }
+        if let Some(o) = out.as_mut() {
+            o.write_frame(&sim)?;
+            if let Some(g) = gauges.as_ref() {
+                g.write_csv(o.path())?;
+            }
+        }
     }
     if let Some(d) = &opts.out {
         crate::output::write_case_toml(d, case, file)?;
@@ -174,6 +191,7 @@ fn run_generic<T: Real, const D: usize>(
         sim,
         out,
         last_good: None,
+        gauges,
     };
     let result = drive(
         &mut run,
@@ -184,7 +202,21 @@ fn run_generic<T: Real, const D: usize>(
         progress,
     );
     let interrupted = run.finish(result)?;
-    let Single { mut sim, out, .. } = run;
+    let Single {
+        mut sim,
+        out,
+        gauges,
+        ..
+    } = run;
+    let mut gauges = gauges;
+    if let Some(g) = gauges.as_mut() {
+        if !interrupted && !g.sampled(sim.step) {
+            g.sample_single(&sim)?;
+        }
+        if let Some(o) = out.as_ref() {
+            g.write_csv(o.path())?;
+        }
+    }
     let mut sw = Stopwatch::start();
     if let Some(path) = &opts.final_csv {
         write_final_csv(&sim, path)?;
@@ -209,6 +241,7 @@ fn run_generic<T: Real, const D: usize>(
         threads: crate::exec::num_threads(),
         interrupted,
         neighbours: sim.neighbour_stats,
+        gauges: gauges.map(|g| g.peaks()).unwrap_or_default(),
     })
 }
 
@@ -218,6 +251,8 @@ struct Single<T: Real, const D: usize> {
     out: Option<OutputDir>,
     /// The checkpoint of the last good frame.
     last_good: Option<Vec<u8>>,
+    /// The run's gauges (`None` without any).
+    gauges: Option<crate::gauge::Gauges>,
 }
 
 impl<T: Real, const D: usize> Single<T, D> {
@@ -258,19 +293,33 @@ impl<T: Real, const D: usize> Stepper for Single<T, D> {
         true
     }
     fn step(&mut self) -> Result<()> {
-        self.sim.step()
+        self.sim.step()?;
+        match self.gauges.as_mut() {
+            Some(g) if g.due(self.sim.step) => g.sample_single(&self.sim),
+            _ => Ok(()),
+        }
     }
     fn write_frame(&mut self) -> Result<()> {
         match self.out.as_mut() {
-            Some(o) => o.write_frame(&self.sim),
+            Some(o) => {
+                o.write_frame(&self.sim)?;
+                match self.gauges.as_ref() {
+                    Some(g) => g.write_csv(o.path()),
+                    None => Ok(()),
+                }
+            }
             None => Ok(()),
         }
     }
     fn output_state(&self, sched: &FrameSchedule) -> OutputState {
-        match self.out.as_ref() {
+        let mut st = match self.out.as_ref() {
             Some(o) => o.state(sched.next, sched.last_step),
             None => OutputState::default(),
+        };
+        if let Some(g) = self.gauges.as_ref() {
+            st.gauges = g.state_bytes();
         }
+        st
     }
     fn keep_good(&mut self, st: OutputState) {
         self.last_good = Some(self.sim.checkpoint_bytes(&st));

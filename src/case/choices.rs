@@ -37,6 +37,8 @@ macro_rules! choice {
     };
 }
 
+pub(crate) use choice;
+
 /// Evaluates `$body` with the type `$T` and the constant `$D` set to a validated case's
 /// precision and dimension: the one place where a case picks its `Simulation::<T, D>`.
 ///

@@ -23,6 +23,7 @@ use crate::neighbour::SearchMethod;
 use serde::{Deserialize, Serialize};
 
 pub mod choices;
+pub mod gauge;
 pub mod generate;
 pub mod grading;
 pub mod mesh;
@@ -74,6 +75,9 @@ pub struct Case {
     /// Regions filled with particles, in order.
     #[serde(rename = "region", default)]
     pub regions: Vec<RegionSpec>,
+    /// Gauges: points whose values are recorded in `gauges.csv` (none by default).
+    #[serde(rename = "gauge", default, skip_serializing_if = "Vec::is_empty")]
+    pub gauges: Vec<gauge::GaugeSpec>,
     /// Short names for keys a case is meant to be swept over: `charge = "region.1.particles"`
     /// lets `--set charge=1331` stand for `--set region.1.particles=1331`.
     #[serde(default)]
@@ -139,6 +143,9 @@ pub struct OutputControl {
     /// Write VTK frames and the `.pvd` series.
     #[serde(default = "yes")]
     pub vtk: bool,
+    /// Steps between gauge samples (default [`gauge::DEFAULT_GAUGE_EVERY`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gauge_every: Option<u64>,
 }
 
 impl Default for OutputControl {
@@ -146,6 +153,7 @@ impl Default for OutputControl {
         Self {
             interval: 0.0,
             vtk: true,
+            gauge_every: None,
         }
     }
 }
@@ -551,6 +559,7 @@ impl Case {
             parallel: ParallelControl::default(),
             materials: Vec::new(),
             regions: Vec::new(),
+            gauges: Vec::new(),
             aliases: Default::default(),
             base_dir: None,
         }

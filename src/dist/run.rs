@@ -230,6 +230,33 @@ struct Ranked<'c, T: Real, const D: usize> {
     /// This rank's share of the state of the last good frame, and its bookkeeping.
     last_good: super::runner::Snapshot,
     last_good_state: Option<OutputState>,
+    /// The run's gauges, the same on every rank (`None` without any).
+    gauges: Option<crate::gauge::Gauges>,
+}
+
+/// Samples the gauges of the distributed state `d` (collective: every rank's candidates are
+/// gathered on every rank and combined as a single process combines its own).
+fn sample_gauges<T: Real, const D: usize>(
+    g: &mut crate::gauge::Gauges,
+    d: &DistSim<'_, T, D>,
+) -> Result<()> {
+    let parts = d.comm().allgather(g.local(&d.sim, Some(&d.owned), false));
+    g.sample(&parts, d.sim.step, d.sim.time)
+}
+
+/// Writes `gauges.csv` on rank 0 (collective: every rank gets rank 0's error).
+fn write_gauges(g: Option<&crate::gauge::Gauges>, dir: &Path, comm: &dyn Comm) -> Result<()> {
+    match g {
+        Some(g) => collective(
+            comm,
+            if comm.rank() == 0 {
+                g.write_csv(dir)
+            } else {
+                Ok(())
+            },
+        ),
+        None => Ok(()),
+    }
 }
 
 impl<T: Real, const D: usize> Ranked<'_, T, D> {
@@ -274,19 +301,30 @@ impl<T: Real, const D: usize> Stepper for Ranked<'_, T, D> {
         self.d.comm().rank() == 0
     }
     fn step(&mut self) -> Result<()> {
-        self.d.step()
+        self.d.step()?;
+        match self.gauges.as_mut() {
+            Some(g) if g.due(self.d.sim.step) => sample_gauges(g, &self.d),
+            _ => Ok(()),
+        }
     }
     fn write_frame(&mut self) -> Result<()> {
         match self.out.as_mut() {
-            Some(o) => o.write_frame(&self.d),
+            Some(o) => {
+                o.write_frame(&self.d)?;
+                write_gauges(self.gauges.as_ref(), &o.dir, self.d.comm())
+            }
             None => Ok(()),
         }
     }
     fn output_state(&self, sched: &FrameSchedule) -> OutputState {
-        match self.out.as_ref() {
+        let mut st = match self.out.as_ref() {
             Some(o) => o.state(sched.next, sched.last_step),
             None => OutputState::default(),
+        };
+        if let Some(g) = self.gauges.as_ref() {
+            st.gauges = g.state_bytes();
         }
+        st
     }
     fn keep_good(&mut self, st: OutputState) {
         self.d.snapshot(&mut self.last_good);
@@ -365,6 +403,8 @@ fn run_generic<T: Real, const D: usize>(
             .layers
             .map_or(def.thin, |l| l == crate::case::Layers::Thin),
     };
+    let mut gauges = crate::gauge::Gauges::of_case(case);
+    let mut resumed = None;
     let mut d = match &opts.restart {
         None => DistSim::new(comm, p, materials, settings, dopts)?,
         Some(ck) => {
@@ -376,6 +416,7 @@ fn run_generic<T: Real, const D: usize>(
                 quiet.out = None;
             }
             crate::run::restart_changes(&st, &record, &quiet, ck, full.step, full.time)?;
+            resumed = Some(st.clone());
             if let Some(o) = out.as_mut() {
                 for (t, f) in &st.frames {
                     o.series.push(*t, f.clone());
@@ -397,6 +438,14 @@ fn run_generic<T: Real, const D: usize>(
         }
     };
     d.sim.timings.preprocess_others += pre;
+    if let Some(g) = gauges.as_mut() {
+        let parts = comm.allgather(g.local(&d.sim, Some(&d.owned), true));
+        g.start(&parts, file)?;
+        match (&resumed, &opts.restart) {
+            (Some(st), Some(ck)) => crate::gauge::resume_or_warn(g, st, ck)?,
+            _ => sample_gauges(g, &d)?,
+        }
+    }
     if let Some(dir) = &opts.out {
         let r = if root {
             crate::output::write_case_toml(dir, case, file)
@@ -425,6 +474,7 @@ fn run_generic<T: Real, const D: usize>(
     let mut sched = FrameSchedule::new(case.output.interval);
     if let (Some(o), None) = (out.as_mut(), &opts.restart) {
         o.write_frame(&d)?;
+        write_gauges(gauges.as_ref(), &o.dir, comm)?;
     } else if opts.restart.is_some() {
         // continue the frame schedule of the checkpointed run
         sched.pass(d.sim.time, d.sim.dt.to_f64());
@@ -435,6 +485,7 @@ fn run_generic<T: Real, const D: usize>(
         out,
         last_good: super::runner::Snapshot::default(),
         last_good_state: None,
+        gauges,
     };
     let result = drive(
         &mut run,
@@ -445,7 +496,18 @@ fn run_generic<T: Real, const D: usize>(
         progress,
     );
     let interrupted = run.finish(result)?;
-    let Ranked { d, out, .. } = run;
+    let Ranked {
+        d, out, gauges, ..
+    } = run;
+    let mut gauges = gauges;
+    if let Some(g) = gauges.as_mut() {
+        if !interrupted && !g.sampled(d.sim.step) {
+            sample_gauges(g, &d)?;
+        }
+        if let Some(o) = out.as_ref() {
+            write_gauges(Some(g), &o.dir, comm)?;
+        }
+    }
     if let Some(path) = &opts.final_csv {
         let csv = d.final_csv();
         let r = match csv {
@@ -492,5 +554,6 @@ fn run_generic<T: Real, const D: usize>(
             members: nb[2] as u64,
             max_row: d.sim.neighbour_stats.max_row,
         },
+        gauges: gauges.map(|g| g.peaks()).unwrap_or_default(),
     })
 }

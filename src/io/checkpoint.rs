@@ -5,7 +5,8 @@
 //! precision name length + bytes, particle count (u64), then the sections below, then the
 //! FNV-1a 64 checksum (u64) of everything before it. Format version 2 adds, after the output
 //! bookkeeping, the resolved case (a flag, the case as TOML, its physics fingerprint; see
-//! [`crate::provenance`]); version 1 files (without it) are still read. Every real number is stored as f64
+//! [`crate::provenance`]); version 3 adds, after it, the gauges' state ([`crate::gauge`]);
+//! versions 1 and 2 (without them) are still read. Every real number is stored as f64
 //! (exact for both precisions). What is not stored is recomputed identically on restart: the
 //! neighbour list (rebuilt from positions; its extra entries never change a sum), K⁻¹ and
 //! the free flags (from the broken-bond flags), and all per-step work arrays.
@@ -17,8 +18,8 @@ use crate::real::Real;
 use crate::sim::Simulation;
 use std::path::Path;
 
-/// The checkpoint format version this build writes (it reads this one and version 1).
-pub const FORMAT_VERSION: u32 = 2;
+/// The checkpoint format version this build writes (it reads this one down to version 1).
+pub const FORMAT_VERSION: u32 = 3;
 /// The oldest checkpoint format version this build reads (without a case record).
 pub const OLDEST_FORMAT_VERSION: u32 = 1;
 const MAGIC: &[u8; 8] = b"PDSPHCK\0";
@@ -40,6 +41,9 @@ pub struct OutputState {
     pub case: Option<crate::provenance::CaseRecord>,
     /// The format version of the checkpoint this state was read from (0 when not read).
     pub format_version: u32,
+    /// The gauges' state ([`crate::gauge::Gauges::state_bytes`]; empty without gauges, or
+    /// in a checkpoint older than format 3).
+    pub gauges: Vec<u8>,
 }
 
 impl OutputState {
@@ -59,6 +63,7 @@ impl OutputState {
             last_frame_step,
             case: case.cloned(),
             format_version: 0,
+            gauges: Vec::new(),
         }
     }
 
@@ -137,6 +142,8 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                 w.u64(c.fingerprint);
             }
         }
+        w.u64(out.gauges.len() as u64);
+        w.raw(&out.gauges);
         let sum = fnv1a(&w.bytes);
         w.u64(sum);
         w.into_bytes()
@@ -278,6 +285,15 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                 _ => return Err(Fail::Case("invalid case-record flag".into())),
             }
         }
+        if version >= 3 {
+            let n = r.u64()? as usize;
+            if n > r.remaining() {
+                return Err(Fail::Case("the gauge state is cut short".into()));
+            }
+            for _ in 0..n {
+                out.gauges.push(r.u8()?);
+            }
+        }
         if !r.is_done() {
             return Err(Fail::Case(
                 "trailing bytes after the checkpoint data".into(),
@@ -409,6 +425,7 @@ mod tests {
             last_frame_step: 2,
             case: Some(crate::provenance::CaseRecord::of(&case).unwrap()),
             format_version: 0,
+            gauges: vec![7, 0, 255],
         };
         let bytes = sim.checkpoint_bytes(&st);
         let dir = std::env::temp_dir().join(format!("pdsph-ckpt-rt-{}", std::process::id()));
@@ -420,6 +437,7 @@ mod tests {
         assert_eq!(back.format_version, FORMAT_VERSION);
         assert_eq!(back.frames, st.frames);
         assert_eq!(back.case, st.case);
+        assert_eq!(back.gauges, st.gauges);
         for i in 0..sim.len() {
             assert_eq!(again.particles.record(i), sim.particles.record(i));
         }

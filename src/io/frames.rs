@@ -301,6 +301,7 @@ pub const OWN_ENTRIES: &[&str] = &[
     "render",
     "series.pvd",
     "summary.csv",
+    "gauges.csv",
     "timings.csv",
     "timings_ranks.csv",
     "case.toml",

@@ -9,6 +9,7 @@ pub mod atomic;
 pub mod checkpoint;
 pub mod codec;
 pub mod frames;
+pub mod gauges;
 pub mod vtk;
 
 pub use atomic::{check_writable_dir, write_atomic};

@@ -465,6 +465,18 @@ fn print_report(rep: &pdsph::run::RunReport, name: &str, ranks: usize, out: &std
             nb.evaluations
         );
     }
+    if !rep.gauges.is_empty() {
+        println!(
+            "gauge peaks (largest magnitude; samples in {}):",
+            out.join("gauges.csv").display()
+        );
+        for pk in &rep.gauges {
+            println!(
+                "  {}.{}: {:.6e} at t = {:.6e} s (step {})",
+                pk.gauge, pk.field, pk.value, pk.time, pk.step
+            );
+        }
+    }
     println!(
         "timing (the paper's Table 1 categories):\n{}",
         rep.timings.table()
