@@ -7,6 +7,7 @@ mod common;
 mod coupled;
 mod determinism;
 mod distributed;
+mod gauges;
 mod graded;
 mod mesh_import;
 mod mpi;
