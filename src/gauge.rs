@@ -72,6 +72,10 @@ struct Part {
     gas: Vec<(u32, f64, [f64; BASE])>,
 }
 
+/// One gauge's combined candidates: the base quantities at its point, the id of the nearest
+/// particle and the smallest distance/spacing ratio.
+type Combined = ([f64; BASE], Option<u32>, f64);
+
 /// The values of particle `i`: the soil's stress, −tr σ/3 and damage; the gas's p, −p δ, 0.
 fn values_of<T: Real, const D: usize>(sim: &Simulation<T, D>, i: usize) -> [f64; BASE] {
     let p = &sim.particles;
@@ -311,7 +315,7 @@ impl Gauges {
 
     /// The base quantities of every gauge from the candidates of all processes, and the
     /// nearest particle's id and the smallest distance/spacing ratio.
-    fn combine(&self, parts: &[Vec<u8>]) -> Result<Vec<([f64; BASE], Option<u32>, f64)>> {
+    fn combine(&self, parts: &[Vec<u8>]) -> Result<Vec<Combined>> {
         let per = self
             .decode(parts)
             .map_err(|e| Error::Output(format!("gauge message: {e}")))?;
@@ -331,8 +335,9 @@ impl Gauges {
                 out.push(([f64::NAN; BASE], None, ratio));
                 continue;
             };
-            let interpolate =
-                self.attached[g].is_none() && kind == Kind::Gas as u8 && self.specs[g].follow == Follow::Space;
+            let interpolate = self.attached[g].is_none()
+                && kind == Kind::Gas as u8
+                && self.specs[g].follow == Follow::Space;
             let mut value = own;
             if interpolate {
                 let mut terms: Vec<&(u32, f64, [f64; BASE])> =

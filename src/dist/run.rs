@@ -496,9 +496,7 @@ fn run_generic<T: Real, const D: usize>(
         progress,
     );
     let interrupted = run.finish(result)?;
-    let Ranked {
-        d, out, gauges, ..
-    } = run;
+    let Ranked { d, out, gauges, .. } = run;
     let mut gauges = gauges;
     if let Some(g) = gauges.as_mut() {
         if !interrupted && !g.sampled(d.sim.step) {

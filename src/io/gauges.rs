@@ -44,7 +44,9 @@ pub fn read_gauges_csv(path: &Path) -> Result<GaugesCsv> {
     let bad = |m: String| Error::Output(format!("cannot read {}: {m}", path.display()));
     let text = std::fs::read_to_string(path).map_err(|e| bad(e.to_string()))?;
     let mut lines = text.lines();
-    let header = lines.next().ok_or_else(|| bad("the file is empty".into()))?;
+    let header = lines
+        .next()
+        .ok_or_else(|| bad("the file is empty".into()))?;
     let mut cols = header.split(',');
     if cols.next() != Some("step") || cols.next() != Some("time") {
         return Err(bad("the header does not start with step,time".into()));
@@ -68,7 +70,12 @@ pub fn read_gauges_csv(path: &Path) -> Result<GaugesCsv> {
                 out.times.push(t);
                 out.values.push(v);
             }
-            _ => return Err(bad(format!("line {row} is not a row of {} values", out.columns.len() + 2))),
+            _ => {
+                return Err(bad(format!(
+                    "line {row} is not a row of {} values",
+                    out.columns.len() + 2
+                )))
+            }
         }
     }
     Ok(out)

@@ -12,7 +12,9 @@ use std::path::Path;
 
 /// The shipped case `name` with `extra` TOML appended (gauges) and the `--set` overrides.
 fn case_with(name: &str, extra: &str, sets: &[&str]) -> Case {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("cases").join(name);
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("cases")
+        .join(name);
     let text = std::fs::read_to_string(path).unwrap() + extra;
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
     Case::from_str_with(name, &text, &sets).expect("case loads")
@@ -28,9 +30,9 @@ fn run_to(case: &Case, dir: &Path, opts: RunOptions) -> (pdsph::run::RunReport, 
 }
 
 /// A pressure gauge at x = 0.2 in the Sod tube (shipped resolution, sampled every step):
-/// the shock arrives within 2 post-shock smoothing lengths (measured 0.9 h) of the exact
-/// arrival x/S, and the pressure behind it is the exact p* = 0.30313 within 1 % (measured
-/// 0.3 %). The report's peak is the largest sample of the file.
+/// the shock arrives within 2 post-shock smoothing lengths of the exact arrival x/S
+/// (measured: 0.37 h, 0.7 % late), and the pressure behind it is the exact p* = 0.30313
+/// within 1 % (measured 0.16 %). The report's peak is the largest sample of the file.
 #[test]
 fn a_sod_gauge_records_the_shock_arrival_and_the_post_shock_pressure() {
     let x_g = 0.2;
@@ -75,7 +77,11 @@ fn a_sod_gauge_records_the_shock_arrival_and_the_post_shock_pressure() {
     // before the shock the gauge reads the right state
     assert!((p[0] - 0.1).abs() < 1e-9, "{}", p[0]);
     // the peak reported is the file's largest pressure, with its time
-    let pk = rep.gauges.iter().find(|p| p.field.name() == "pressure").unwrap();
+    let pk = rep
+        .gauges
+        .iter()
+        .find(|p| p.field.name() == "pressure")
+        .unwrap();
     let (imax, vmax) = p
         .iter()
         .enumerate()
@@ -142,7 +148,11 @@ fields = ["ux", "vx"]
     let row: Vec<f64> = fin
         .lines()
         .skip(1)
-        .map(|l| l.split(',').map(|x| x.parse::<f64>().unwrap()).collect::<Vec<f64>>())
+        .map(|l| {
+            l.split(',')
+                .map(|x| x.parse::<f64>().unwrap())
+                .collect::<Vec<f64>>()
+        })
         .find(|r| {
             // X = x − u
             ((r[2] - r[12]) - 0.0105).abs() < 1e-12 && ((r[3] - r[13]) - 0.0095).abs() < 1e-12
@@ -155,10 +165,17 @@ fields = ["ux", "vx"]
     assert_eq!(last[col("m.vx")], row[5]);
     assert_eq!(last[col("m.vy")], row[6]);
     let t = *g.times.last().unwrap();
-    assert!((last[col("m.ux")] - 3.0 * t).abs() < 1e-12, "{}", last[col("m.ux")]);
+    assert!(
+        (last[col("m.ux")] - 3.0 * t).abs() < 1e-12,
+        "{}",
+        last[col("m.ux")]
+    );
     assert!((last[col("m.uy")] + 2.0 * t).abs() < 1e-12);
     assert!((last[col("m.speed")] - 13f64.sqrt()).abs() < 1e-12);
-    assert!(last[col("m.pressure")].abs() < 1e-3, "no stress in a rigid motion");
+    assert!(
+        last[col("m.pressure")].abs() < 1e-3,
+        "no stress in a rigid motion"
+    );
     for r in &g.values {
         assert_eq!(r[col("m.vx")], 3.0);
     }
@@ -250,7 +267,10 @@ fn gauges_are_bitwise_the_same_for_threads_serial_restart_and_two_ranks() {
             ..base.clone()
         },
     );
-    assert!(file("re") == one, "the restart's gauges.csv is the uninterrupted one");
+    assert!(
+        file("re") == one,
+        "the restart's gauges.csv is the uninterrupted one"
+    );
     assert_eq!(rep_re.gauges, rep.gauges, "peaks carried by the checkpoint");
     let out = dir.join("ranks");
     let reps = pdsph::dist::LocalComm::run(2, |comm| {
@@ -262,7 +282,10 @@ fn gauges_are_bitwise_the_same_for_threads_serial_restart_and_two_ranks() {
             .unwrap()
             .gauges
     });
-    assert!(file("ranks") == one, "two ranks write the single-process file");
+    assert!(
+        file("ranks") == one,
+        "two ranks write the single-process file"
+    );
     assert_eq!(reps[0], rep.gauges);
     assert_eq!(reps[1], rep.gauges);
     // samples at 0, 3, …, 39 and 40; the blast pushes the soil above the charge up
@@ -312,8 +335,7 @@ spacing = 0.01
         ),
         (
             "gauge-duplicate",
-            gauge("a", "[0.05, 0.05]", "[\"pressure\"]")
-                + &gauge("a", "[0.02, 0.05]", "[\"vx\"]"),
+            gauge("a", "[0.05, 0.05]", "[\"pressure\"]") + &gauge("a", "[0.02, 0.05]", "[\"vx\"]"),
             vec!["gauge[1].name", "already the name of gauge[0]"],
         ),
         (
