@@ -7,12 +7,13 @@ use crate::case::Case;
 use crate::error::{Error, Result};
 
 /// The keys (dotted prefixes) of a case that do not change the state a run computes: its
-/// name, the output schedule, the end time (a restart may run further), the parallel and
+/// name, the output schedule and the gauges, the end time (a restart may run further), the parallel and
 /// neighbour-search settings documented as not changing the results, and the aliases.
 pub const NON_PHYSICS_KEYS: &[&str] = &[
     "version",
     "name",
     "output",
+    "gauge",
     "time.end",
     "parallel",
     "neighbour.skin",

@@ -119,6 +119,17 @@ fn report_dict<'py>(py: Python<'py>, r: &RunReport) -> PyResult<Bound<'py, PyDic
     n.set_item("members", r.neighbours.members)?;
     n.set_item("max_row", r.neighbours.max_row)?;
     d.set_item("neighbours", n)?;
+    let gauges = PyList::empty(py);
+    for pk in &r.gauges {
+        let g = PyDict::new(py);
+        g.set_item("gauge", &pk.gauge)?;
+        g.set_item("field", pk.field.name())?;
+        g.set_item("value", pk.value)?;
+        g.set_item("time", pk.time)?;
+        g.set_item("step", pk.step)?;
+        gauges.append(g)?;
+    }
+    d.set_item("gauges", gauges)?;
     Ok(d)
 }
 

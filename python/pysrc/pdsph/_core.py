@@ -178,6 +178,9 @@ class RunReport:
     interrupted: bool
     """Stopped (Ctrl-C) before the end time, with a checkpoint written."""
     neighbours: NeighbourStats = field(repr=False)
+    gauges: List[Dict[str, Any]] = field(default_factory=list, repr=False)
+    """Each gauge's peak of every field it records: dicts of ``gauge``, ``field``,
+    ``value`` (the sample of largest magnitude), ``time`` and ``step``."""
 
     @classmethod
     def _from(cls, d: Mapping[str, Any]) -> "RunReport":
@@ -194,6 +197,7 @@ class RunReport:
             threads=d["threads"],
             interrupted=d["interrupted"],
             neighbours=NeighbourStats(**d["neighbours"]),
+            gauges=list(d.get("gauges", [])),
         )
 
 

@@ -87,7 +87,9 @@ def read_final_csv(path: PathLike, as_frame: bool = False) -> Any:
 
 
 def read_gauges(path: PathLike, as_frame: bool = False) -> Any:
-    """Reads a gauge time series (``gauges.csv``): any CSV with a header row."""
+    """Reads ``gauges.csv`` (``[[gauge]]`` of a case): ``step``, ``time`` and one
+    ``<gauge>.<field>`` column per recorded field, as NumPy arrays (any CSV with a header
+    row is read the same way)."""
     return read_csv(path, as_frame)
 
 
