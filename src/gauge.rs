@@ -503,19 +503,21 @@ impl Gauges {
     }
 }
 
-/// Continues `g` from the gauge state of the checkpoint `ck` (read as `st`); a checkpoint
-/// without one (format 1 or 2, or written by a run without these gauges) leaves `g` fresh,
-/// with a warning: its rows start at the restart.
+/// Continues `g` from the gauge state of the checkpoint `ck` (read as `st`) and returns
+/// `true`; a checkpoint without one (format 1 or 2, or written by a run with other gauges)
+/// leaves `g` fresh, with a warning, and returns `false`: the caller samples the restart's
+/// state, the first row of the new file.
 pub(crate) fn resume_or_warn(
     g: &mut Gauges,
     st: &crate::checkpoint::OutputState,
     ck: &Path,
-) -> Result<()> {
+) -> Result<bool> {
     if st.gauges.is_empty() || !g.resume(&st.gauges)? {
         log::warn!(
             "{}: the checkpoint holds no state of these gauges; gauges.csv starts at the restart",
             ck.display()
         );
+        return Ok(false);
     }
-    Ok(())
+    Ok(true)
 }

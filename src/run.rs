@@ -155,7 +155,9 @@ fn run_generic<T: Real, const D: usize>(
         let st = sim.restore_checkpoint(ck)?;
         restart_changes(&st, &record, opts, ck, sim.step, sim.time)?;
         if let Some(g) = gauges.as_mut() {
-            crate::gauge::resume_or_warn(g, &st, ck)?;
+            if !crate::gauge::resume_or_warn(g, &st, ck)? {
+                g.sample_single(&sim)?;
+            }
         }
         if let Some(o) = out.as_mut() {
             o.resume(&st);

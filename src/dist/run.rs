@@ -442,7 +442,7 @@ fn run_generic<T: Real, const D: usize>(
         let parts = comm.allgather(g.local(&d.sim, Some(&d.owned), true));
         g.start(&parts, file)?;
         match (&resumed, &opts.restart) {
-            (Some(st), Some(ck)) => crate::gauge::resume_or_warn(g, st, ck)?,
+            (Some(st), Some(ck)) if crate::gauge::resume_or_warn(g, st, ck)? => {}
             _ => sample_gauges(g, &d)?,
         }
     }

@@ -298,6 +298,48 @@ fn gauges_are_bitwise_the_same_for_threads_serial_restart_and_two_ranks() {
     assert_eq!(g1.column("gas.sxx").unwrap()[5], -p[5]);
 }
 
+/// A restart whose case records other gauges (accepted: gauges do not change the state)
+/// starts a fresh gauges.csv at the restart step, and its values there are those the
+/// uninterrupted run with these gauges records.
+#[test]
+fn a_restart_with_other_gauges_starts_a_fresh_file_at_the_restart() {
+    let c = coupled();
+    let dir = scratch("gauge-other");
+    let base = RunOptions {
+        max_steps: Some(30),
+        threads: Some(1),
+        ..Default::default()
+    };
+    let (_, whole) = run_to(&c, &dir.join("whole"), base.clone());
+    let mut first = c.clone();
+    first.gauges.truncate(1);
+    run_to(
+        &first,
+        &dir.join("re"),
+        RunOptions {
+            max_steps: Some(10),
+            checkpoint_every: Some(10),
+            ..base.clone()
+        },
+    );
+    let (_, g) = run_to(
+        &c,
+        &dir.join("re"),
+        RunOptions {
+            restart: Some(dir.join("re/checkpoint.ckpt")),
+            ..base.clone()
+        },
+    );
+    assert_eq!(g.columns, whole.columns);
+    assert_eq!(g.steps, vec![10, 12, 15, 18, 21, 24, 27, 30]);
+    // the restart is bitwise the uninterrupted run: the rows both have agree
+    for (k, s) in g.steps.iter().enumerate() {
+        if let Some(w) = whole.steps.iter().position(|x| x == s) {
+            assert_eq!(g.values[k], whole.values[w], "step {s}");
+        }
+    }
+}
+
 /// Bad gauges are refused through the CLI with the file, the key and the reason.
 #[test]
 fn bad_gauges_are_refused_naming_the_key() {

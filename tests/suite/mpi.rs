@@ -501,3 +501,49 @@ fn mpi_ctrl_c_checkpoints_and_the_restart_continues_bitwise() {
         "the continued run differs from the uninterrupted one"
     );
 }
+
+/// Gauges under `mpirun -np 2` and `-np 3`: rank 0 writes the single-process `gauges.csv`
+/// bit for bit (a gas, a soil and a material gauge of the coarse 2D charge).
+#[test]
+fn mpi_gauges_are_the_single_process_file() {
+    if mpi_bin().is_none() {
+        return;
+    }
+    let dir = scratch("mpi_gauges_case");
+    let case = dir.join("charge_gauges.toml");
+    let base = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/buried_charge_2d.toml"),
+    )
+    .unwrap();
+    let gauges = r#"
+[[gauge]]
+name = "gas"
+position = [0.0, -0.015]
+fields = ["pressure", "density", "vy"]
+[[gauge]]
+name = "soil"
+position = [0.008, -0.024]
+fields = ["pressure", "syy", "damage"]
+[[gauge]]
+name = "top"
+position = [0.0, -0.006]
+fields = ["uy", "vy"]
+follow = "material"
+"#;
+    std::fs::write(&case, base + gauges).unwrap();
+    let sets = [
+        "region.0.spacing=0.004",
+        "output.gauge_every=3",
+        "output.vtk=false",
+    ];
+    let outs = bitwise(case.to_str().unwrap(), &sets, "40", "mpi_gauges");
+    let want = std::fs::read(outs[0].parent().unwrap().join("serial/gauges.csv")).unwrap();
+    assert_eq!(String::from_utf8_lossy(&want).lines().count(), 1 + 15);
+    for out in &outs {
+        assert!(
+            std::fs::read(out.join("gauges.csv")).unwrap() == want,
+            "{}: gauges.csv differs from the single-process file",
+            out.display()
+        );
+    }
+}
