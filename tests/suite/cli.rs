@@ -106,9 +106,9 @@ fn a_restart_with_changed_physics_is_refused_naming_the_key_unless_asked_for() {
     assert!(toml.contains("youngs_modulus = 1000000000.0"), "{toml}");
 }
 
-/// A checkpoint of format version 1 (written before checkpoints recorded their case) is
-/// refused with a message naming the version, and with `--restart-with-changes` read and
-/// continued bitwise.
+/// A checkpoint of format version 2 (before the gauge state) restarts bitwise; one of
+/// version 1 (written before checkpoints recorded their case) is refused with a message
+/// naming the version, and with `--restart-with-changes` read and continued bitwise.
 #[test]
 fn a_version_1_checkpoint_is_refused_naming_its_version_and_read_when_asked() {
     let dir = scratch("cli-ckpt-v1");
@@ -132,10 +132,26 @@ fn a_version_1_checkpoint_is_refused_naming_its_version_and_read_when_asked() {
         ],
         &part,
     ));
-    // rewrite the checkpoint as version 1: without the case record, version field 1, and
-    // a new checksum
-    let v2 = std::fs::read(part.join("checkpoint.ckpt")).unwrap();
-    assert_eq!(u32::from_le_bytes(v2[8..12].try_into().unwrap()), 2);
+    // rewrite the checkpoint as version 2 (without the gauge state, here empty) and as
+    // version 1 (without the case record either): version field, a new checksum
+    let v3 = std::fs::read(part.join("checkpoint.ckpt")).unwrap();
+    assert_eq!(u32::from_le_bytes(v3[8..12].try_into().unwrap()), 3);
+    let mut v2 = v3[..v3.len() - 8 - 8].to_vec();
+    v2[8..12].copy_from_slice(&2u32.to_le_bytes());
+    let sum = pdsph::provenance::fnv1a(&v2);
+    v2.extend_from_slice(&sum.to_le_bytes());
+    let older = dir.join("v2.ckpt");
+    std::fs::write(&older, &v2).unwrap();
+    let again2 = dir.join("again2.csv");
+    assert_ok(&run_cli(
+        &[
+            &base[..],
+            &["--restart", s(&older), "--final-csv", s(&again2)],
+        ]
+        .concat(),
+        &dir.join("again2"),
+    ));
+    assert!(std::fs::read(&whole).unwrap() == std::fs::read(&again2).unwrap());
     let record = pdsph::provenance::case_toml(&crate::common::case("gas_ball_3d.toml", &[]))
         .unwrap()
         .len();
