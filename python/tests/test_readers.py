@@ -138,3 +138,23 @@ def test_csv_reader_types_and_errors(tmp_path):
     sim = pdsph.Simulation(SOD)
     sim.step(3)
     assert_bitwise(pdsph.read_final_csv(sim.write_final_csv(tmp_path / "f.csv")), sim.fields())
+
+
+def test_read_gauges_reads_a_run_s_gauges_and_the_report_holds_their_peaks(tmp_path):
+    text = SOD.read_text() + (
+        '\n[[gauge]]\nname = "g"\nposition = [0.1]\nfields = ["pressure", "vx"]\n'
+    )
+    over = {"time.end": 2.5e-3, "output.vtk": False, "output.gauge_every": 4}
+    rep = pdsph.run(text, overrides=over, out=tmp_path / "o", threads=1)
+    g = pdsph.read_gauges(tmp_path / "o" / "gauges.csv")
+    assert list(g) == ["step", "time", "g.pressure", "g.vx"]
+    assert list(g["step"]) == [0, 4, 8, 12, 16, 20]
+    # the right state at rest, before any wave reaches x = 0.1
+    assert g["g.pressure"][0] == pytest.approx(0.1, rel=1e-9)
+    assert g["g.vx"].dtype == np.float64
+    peaks = {p["field"]: p for p in rep.gauges}
+    assert set(peaks) == {"pressure", "vx"} and peaks["vx"]["gauge"] == "g"
+    k = int(np.argmax(np.abs(g["g.pressure"])))
+    assert peaks["pressure"]["value"] == g["g.pressure"][k]
+    assert peaks["pressure"]["time"] == g["time"][k]
+    assert peaks["pressure"]["step"] == g["step"][k]
