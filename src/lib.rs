@@ -48,6 +48,7 @@
 
 pub mod bench;
 pub mod bonds;
+pub mod boundary;
 pub mod case;
 pub mod check;
 pub mod coupling;

@@ -61,6 +61,8 @@ pub struct Settings<T: Real> {
     pub family_search: crate::bonds::FamilySearch,
     /// The peridynamic–SPH coupling (`coupling`, docs/method.md §5).
     pub coupling: Coupling,
+    /// Gravity, geostatic stress and boundaries ([`crate::boundary`]; none by default).
+    pub boundaries: crate::boundary::Boundaries,
 }
 
 /// Global sums of one state (all in f64, summed in a fixed order).
@@ -90,6 +92,35 @@ pub struct Summary {
     pub free_particles: u64,
     /// Largest distance of a soil particle from the soil's initial centroid.
     pub soil_extent: f64,
+    /// Gravitational potential energy relative to t = 0, −Σ m g·u.
+    pub potential: f64,
+    /// Work done on the model by the prescribed motion of its boundaries.
+    pub boundary_work: f64,
+    /// Energy taken out by the absorbing layer.
+    pub absorbed: f64,
+}
+
+impl Summary {
+    /// The energy whose constancy is the balance: kinetic + internal + stored + dissipated
+    /// + potential + absorbed − the boundaries' work.
+    pub fn total_energy(&self) -> f64 {
+        self.kinetic
+            + self.internal
+            + self.stored
+            + self.dissipated
+            + self.potential
+            + self.absorbed
+            - self.boundary_work
+    }
+}
+
+#[derive(Clone, Copy)]
+struct Sums2([f64; 2]);
+impl std::ops::Add for Sums2 {
+    type Output = Sums2;
+    fn add(self, o: Sums2) -> Sums2 {
+        Sums2([self.0[0] + o.0[0], self.0[1] + o.0[1]])
+    }
 }
 
 #[derive(Clone, Copy)]
@@ -147,6 +178,8 @@ pub struct Simulation<T: Real, const D: usize> {
     /// The execution settings put in force for each step: those in force where the
     /// simulation was built ([`ExecSettings::current`]) unless changed here.
     pub exec: ExecSettings,
+    /// The boundaries' energy terms ([`crate::boundary`]).
+    pub boundary: crate::boundary::BoundaryState,
 }
 
 /// Points inside a step where a distributed run with thin ghost layers replaces the ghosts'
@@ -240,7 +273,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
     /// [`Simulation::new`] of a part of a run's particles: `globals` (when given) are the
     /// whole run's figures, so that the part builds what the whole run would have built.
     pub fn new_with(
-        particles: Particles<T, D>,
+        mut particles: Particles<T, D>,
         materials: Vec<Material<T>>,
         settings: Settings<T>,
         globals: Option<PartGlobals>,
@@ -264,6 +297,8 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             .collect();
         let mut sw = Stopwatch::start();
         let mut linklist = 0.0;
+        let inc = vec![[0.0; 2]; n];
+        crate::boundary::constrain_initial(&settings.boundaries, &mut particles);
         let pd = if particles.kind.contains(&Kind::Soil) {
             let soils: Vec<Option<&SoilMaterial<T>>> = materials
                 .iter()
@@ -272,12 +307,13 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                     _ => None,
                 })
                 .collect();
-            let pd = crate::pd::solver::PdState::new(
+            let mut pd = crate::pd::solver::PdState::new(
                 &particles,
                 &soils,
                 settings.coupling,
                 settings.family_search,
             );
+            crate::boundary::set_geostatic(&settings.boundaries, &particles, &mut pd);
             sw.lap(&mut linklist);
             Some(pd)
         } else {
@@ -310,6 +346,10 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             pd,
             neighbour_stats: NeighbourStats::default(),
             distributed: false,
+            boundary: crate::boundary::BoundaryState {
+                inc,
+                ..Default::default()
+            },
         };
         sim.update_state_fields(false);
         sim.compute_rates();
@@ -444,6 +484,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             |i| rate[i].acc,
             &mut self.acc,
         );
+        self.settings.boundaries.add_gravity(&mut self.acc);
         exec::for_each_mut2(&mut self.drho, &mut self.de, |i, dr, de| {
             *dr = rate[i].drho;
             *de = rate[i].de;
@@ -471,6 +512,15 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         if let Some(pd) = self.pd.as_mut() {
             pd.begin_step(&self.particles.u);
         }
+        let acts = self.settings.boundaries.acts();
+        if acts {
+            self.boundary.inc.clear();
+            self.boundary.inc.resize(self.particles.len(), [0.0; 2]);
+            let (b, p) = (&self.settings.boundaries, &mut self.particles);
+            let mut v = std::mem::take(&mut p.v);
+            b.damp(p, &mut v, half.to_f64(), &mut self.boundary.inc);
+            p.v = v;
+        }
         {
             let p = &mut self.particles;
             let acc = &self.acc;
@@ -478,6 +528,12 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                 *v += acc[i] * half;
                 *vp = *v + acc[i] * half;
             });
+            if acts {
+                let mut v = std::mem::take(&mut p.v);
+                let b = &self.settings.boundaries;
+                b.constrain(p, &mut v, Some(&mut self.v_pred), &mut self.boundary.inc);
+                p.v = v;
+            }
             let v = &p.v;
             exec::for_each_mut(&mut p.u, |i, u| *u += v[i] * dt);
             let (drho, de) = (&self.drho, &self.de);
@@ -509,6 +565,17 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             let p = &mut self.particles;
             let acc = &self.acc;
             exec::for_each_mut(&mut p.v, |i, v| *v += acc[i] * half);
+            if acts {
+                let mut v = std::mem::take(&mut p.v);
+                let b = &self.settings.boundaries;
+                b.constrain(p, &mut v, None, &mut self.boundary.inc);
+                b.damp(p, &mut v, half.to_f64(), &mut self.boundary.inc);
+                p.v = v;
+                let inc = &self.boundary.inc;
+                let s = exec::sum_ordered(p.len(), Sums2([0.0; 2]), |i| Sums2(inc[i]));
+                self.boundary.work += s.0[0];
+                self.boundary.absorbed += s.0[1];
+            }
             let drho = &self.drho;
             exec::for_each_mut(&mut p.rho, |i, r| *r += drho[i] * half);
             let de = &self.de;
@@ -661,7 +728,8 @@ impl<T: Real, const D: usize> Simulation<T, D> {
     /// Global sums of the current state.
     pub fn summary(&self) -> Summary {
         let p = &self.particles;
-        let s = exec::sum_ordered(p.len(), Sums([0.0; 7]), |i| {
+        let b = &self.settings.boundaries;
+        let s = exec::sum_ordered(self.n_real(), Sums([0.0; 7]), |i| {
             let m = p.mass[i].to_f64();
             let v = crate::linalg::pad3(&p.v[i]);
             let v2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
@@ -677,10 +745,10 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                 m * v[1],
                 m * v[2],
                 m * v2.sqrt(),
-                0.0,
+                b.potential(p, i),
             ])
         });
-        let vmax = exec::max_ordered(p.len(), |i| p.v[i].norm().to_f64());
+        let vmax = exec::max_ordered(self.n_real(), |i| p.v[i].norm().to_f64());
         Summary {
             step: self.step,
             time: self.time,
@@ -689,6 +757,9 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             momentum: [s.0[2], s.0[3], s.0[4]],
             momentum_scale: s.0[5],
             max_speed: vmax.max(0.0),
+            potential: s.0[6],
+            boundary_work: self.boundary.work,
+            absorbed: self.boundary.absorbed,
             ..self.pd_summary()
         }
     }

@@ -71,16 +71,16 @@ fn summary_dict<'py>(py: Python<'py>, s: &Summary) -> PyResult<Bound<'py, PyDict
     d.set_item("internal", s.internal)?;
     d.set_item("stored", s.stored)?;
     d.set_item("dissipated", s.dissipated)?;
-    d.set_item(
-        "total_energy",
-        s.kinetic + s.internal + s.stored + s.dissipated,
-    )?;
+    d.set_item("total_energy", s.total_energy())?;
     d.set_item("momentum", s.momentum.to_vec())?;
     d.set_item("momentum_scale", s.momentum_scale)?;
     d.set_item("max_speed", s.max_speed)?;
     d.set_item("broken_bonds", s.broken_bonds)?;
     d.set_item("free_particles", s.free_particles)?;
     d.set_item("soil_extent", s.soil_extent)?;
+    d.set_item("potential", s.potential)?;
+    d.set_item("boundary_work", s.boundary_work)?;
+    d.set_item("absorbed", s.absorbed)?;
     Ok(d)
 }
 

@@ -370,6 +370,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             search: case.neighbour.method,
             family_search: case.neighbour.families,
             coupling: case.coupling,
+            boundaries: case.resolve_boundaries(file, &p, &materials)?,
         };
         Ok((p, materials, settings))
     }

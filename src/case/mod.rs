@@ -22,6 +22,7 @@ use crate::geometry::Lattice;
 use crate::neighbour::SearchMethod;
 use serde::{Deserialize, Serialize};
 
+pub mod boundary;
 pub mod choices;
 pub mod generate;
 pub mod grading;
@@ -74,6 +75,12 @@ pub struct Case {
     /// Regions filled with particles, in order.
     #[serde(rename = "region", default)]
     pub regions: Vec<RegionSpec>,
+    /// `[gravity]`: a body force on every particle.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gravity: Option<boundary::GravitySpec>,
+    /// `[[boundary]]`: fixed, prescribed-velocity and absorbing boundaries.
+    #[serde(rename = "boundary", default, skip_serializing_if = "Vec::is_empty")]
+    pub boundaries: Vec<boundary::BoundarySpec>,
     /// Short names for keys a case is meant to be swept over: `charge = "region.1.particles"`
     /// lets `--set charge=1331` stand for `--set region.1.particles=1331`.
     #[serde(default)]
@@ -449,6 +456,9 @@ pub struct RegionSpec {
     /// Gas: initial density overriding the material's (kg/m³).
     #[serde(default)]
     pub density: Option<f64>,
+    /// Soil: a geostatic initial stress `{ surface, k0 }` (needs `[gravity]`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub geostatic: Option<boundary::GeostaticSpec>,
 }
 
 /// An element tag in a case: an integer, or a Gmsh physical name.
@@ -551,6 +561,8 @@ impl Case {
             parallel: ParallelControl::default(),
             materials: Vec::new(),
             regions: Vec::new(),
+            gravity: None,
+            boundaries: Vec::new(),
             aliases: Default::default(),
             base_dir: None,
         }

@@ -19,7 +19,9 @@ impl Case {
         if !(1..=3).contains(&self.dimension) {
             return bad("dimension", &self.dimension, "must be 1, 2 or 3");
         }
-        const TOP: [&str; 12] = [
+        const TOP: [&str; 14] = [
+            "gravity",
+            "boundary",
             "version",
             "name",
             "dimension",
@@ -111,6 +113,7 @@ impl Case {
         for (r, reg) in self.regions.iter().enumerate() {
             self.validate_region(file, r, reg)?;
         }
+        self.validate_boundaries(file)?;
         Ok(())
     }
 

@@ -115,6 +115,8 @@ pub struct DistSim<'c, T: Real, const D: usize> {
     work: f64,
     viscous: f64,
     broken: u64,
+    /// The boundaries' (work, absorbed energy) of the whole run so far.
+    boundary: [f64; 2],
     /// Counters.
     pub stats: DistStats,
 }
@@ -127,6 +129,7 @@ pub struct Snapshot {
     records: Vec<u8>,
     clock: (u64, f64, f64),
     accumulators: (f64, f64, u64),
+    boundary: [f64; 2],
 }
 
 /// What every rank knows of every particle when it cuts the layers.
@@ -320,6 +323,7 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
             work: sums.0,
             viscous: sums.1,
             broken: sums.2,
+            boundary: [0.0; 2],
             stats: DistStats::default(),
         };
         d.set_lists(pl);
@@ -376,6 +380,19 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
 
     /// Adds this step's PD work, viscous dissipation and newly broken bonds of all ranks.
     fn accumulate(&mut self) {
+        if self.settings.boundaries.acts() {
+            let inc = &self.sim.boundary.inc;
+            let mut s = [0.0; 2];
+            for i in 0..self.owned.len() {
+                if self.owned[i] {
+                    s[0] += inc[i][0];
+                    s[1] += inc[i][1];
+                }
+            }
+            self.comm.allreduce_sum(&mut s);
+            self.boundary[0] += s[0];
+            self.boundary[1] += s[1];
+        }
         let Some(pd) = self.sim.pd.as_ref() else {
             return;
         };
@@ -486,8 +503,9 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
     /// The global sums of the whole run (every rank gets the same).
     pub fn summary(&self) -> Summary {
         let p = &self.sim.particles;
-        let mut s = [0.0; 8];
+        let mut s = [0.0; 9];
         let mut mx = [0.0f64, 0.0];
+        let b = &self.settings.boundaries;
         let pd = self.sim.pd.as_ref();
         for i in 0..p.len() {
             if !self.owned[i] {
@@ -504,6 +522,7 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
                 s[2 + k] += m * v[k];
             }
             s[5] += m * v2.sqrt();
+            s[8] += b.potential(p, i);
             mx[0] = mx[0].max(p.v[i].norm().to_f64());
             if let Some(pd) = pd {
                 if pd.member[i] {
@@ -546,6 +565,9 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
             broken_bonds: self.broken,
             free_particles: s[7] as u64,
             soil_extent: if pd.is_some() { mx[1] } else { 0.0 },
+            potential: s[8],
+            boundary_work: self.boundary[0],
+            absorbed: self.boundary[1],
         }
     }
 

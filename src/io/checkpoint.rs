@@ -5,7 +5,9 @@
 //! precision name length + bytes, particle count (u64), then the sections below, then the
 //! FNV-1a 64 checksum (u64) of everything before it. Format version 2 adds, after the output
 //! bookkeeping, the resolved case (a flag, the case as TOML, its physics fingerprint; see
-//! [`crate::provenance`]); version 1 files (without it) are still read. Every real number is stored as f64
+//! [`crate::provenance`]); version 1 files (without it) are still read. Format version 3 adds,
+//! right after the PD block, the boundaries' accumulated work and absorbed energy (two f64;
+//! zero in earlier versions). Every real number is stored as f64
 //! (exact for both precisions). What is not stored is recomputed identically on restart: the
 //! neighbour list (rebuilt from positions; its extra entries never change a sum), K⁻¹ and
 //! the free flags (from the broken-bond flags), and all per-step work arrays.
@@ -17,8 +19,8 @@ use crate::real::Real;
 use crate::sim::Simulation;
 use std::path::Path;
 
-/// The checkpoint format version this build writes (it reads this one and version 1).
-pub const FORMAT_VERSION: u32 = 2;
+/// The checkpoint format version this build writes (it reads this one, 2 and 1).
+pub const FORMAT_VERSION: u32 = 3;
 /// The oldest checkpoint format version this build reads (without a case record).
 pub const OLDEST_FORMAT_VERSION: u32 = 1;
 const MAGIC: &[u8; 8] = b"PDSPHCK\0";
@@ -118,6 +120,8 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                 w.u64(pd.broken as u64);
             }
         }
+        w.f64(self.boundary.work);
+        w.f64(self.boundary.absorbed);
         w.u64(out.frames.len() as u64);
         for (t, f) in &out.frames {
             w.f64(*t);
@@ -253,6 +257,10 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                     "checkpoint and case disagree on whether there is soil".into(),
                 ))
             }
+        }
+        if version >= 3 {
+            self.boundary.work = r.f64()?;
+            self.boundary.absorbed = r.f64()?;
         }
         let nf = r.u64()? as usize;
         let mut out = OutputState::default();

@@ -94,26 +94,29 @@ pub fn soil_fields<T: Real, const D: usize>(sim: &Simulation<T, D>) -> Vec<Field
 }
 
 /// The header of `summary.csv`.
-pub const SUMMARY_HEADER: &str = "step,time,kinetic,internal,stored,dissipated,total_energy,px,py,pz,max_speed,broken_bonds,free_particles,soil_extent";
+pub const SUMMARY_HEADER: &str = "step,time,kinetic,internal,stored,dissipated,total_energy,px,py,pz,max_speed,broken_bonds,free_particles,soil_extent,potential,boundary_work,absorbed";
 
 /// One `summary.csv` row.
 pub fn summary_row(s: &Summary) -> String {
     format!(
-        "{},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{},{},{:e}",
+        "{},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{},{},{:e},{:e},{:e},{:e}",
         s.step,
         s.time,
         s.kinetic,
         s.internal,
         s.stored,
         s.dissipated,
-        s.kinetic + s.internal + s.stored + s.dissipated,
+        s.total_energy(),
         s.momentum[0],
         s.momentum[1],
         s.momentum[2],
         s.max_speed,
         s.broken_bonds,
         s.free_particles,
-        s.soil_extent
+        s.soil_extent,
+        s.potential,
+        s.boundary_work,
+        s.absorbed
     )
 }
 

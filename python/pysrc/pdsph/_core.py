@@ -114,7 +114,8 @@ class Summary:
     dissipated: float
     """Energy dissipated by plasticity and artificial viscosity (J)."""
     total_energy: float
-    """kinetic + internal + stored + dissipated (J)."""
+    """kinetic + internal + stored + dissipated + potential + absorbed − boundary_work (J),
+    the balance's total."""
     momentum: Tuple[float, float, float]
     """Total linear momentum Σ m v (unused components 0)."""
     momentum_scale: float
@@ -127,6 +128,12 @@ class Summary:
     """PD particles set free (singular shape tensor)."""
     soil_extent: float
     """Largest distance of a soil particle from the soil's initial centroid (m)."""
+    potential: float = 0.0
+    """Gravitational potential energy relative to t = 0, −Σ m g·u (J)."""
+    boundary_work: float = 0.0
+    """Work done on the model by the prescribed motion of its boundaries (J)."""
+    absorbed: float = 0.0
+    """Energy taken out by the absorbing layer (J)."""
 
     @classmethod
     def _from(cls, d: Mapping[str, Any]) -> "Summary":

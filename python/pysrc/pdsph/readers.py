@@ -76,7 +76,8 @@ def read_csv(path: PathLike, as_frame: bool = False) -> Any:
 
 def read_summary(path: PathLike, as_frame: bool = False) -> Any:
     """Reads ``summary.csv``: one row per frame (``step``, ``time``, the energies,
-    momentum, ``max_speed``, ``broken_bonds``, ``free_particles``, ``soil_extent``)."""
+    momentum, ``max_speed``, ``broken_bonds``, ``free_particles``, ``soil_extent``,
+    ``potential``, ``boundary_work``, ``absorbed``)."""
     return read_csv(path, as_frame)
 
 

@@ -438,17 +438,46 @@ fn print_report(rep: &pdsph::run::RunReport, name: &str, ranks: usize, out: &std
             name, rep.particles.0, rep.particles.1, rep.particles.2, rep.steps, rep.threads
         );
     }
-    let e0 = rep.first.kinetic + rep.first.internal + rep.first.stored + rep.first.dissipated;
-    let e1 = rep.last.kinetic + rep.last.internal + rep.last.stored + rep.last.dissipated;
+    let (e0, e1) = (rep.first.total_energy(), rep.last.total_energy());
+    let l = &rep.last;
+    let ground = if l.potential != 0.0 || l.boundary_work != 0.0 || l.absorbed != 0.0 {
+        format!(
+            ", potential {:.4e}, absorbed {:.4e}, boundary work {:.4e}",
+            l.potential, l.absorbed, l.boundary_work
+        )
+    } else {
+        String::new()
+    };
+    // with boundaries the reference is the largest energy term seen, not the initial one
+    // (a model at rest under gravity starts with none)
+    let scale = [
+        e0,
+        l.kinetic,
+        l.internal,
+        l.stored,
+        l.dissipated,
+        l.potential,
+        l.absorbed,
+        l.boundary_work,
+    ]
+    .iter()
+    .fold(0.0f64, |m, x| m.max(x.abs()));
+
     println!(
-        "energy: initial {:.6e} J, final {:.6e} J (kinetic {:.4e}, internal {:.4e}, stored {:.4e}, dissipated {:.4e}), balance {:+.3e}",
+        "energy: initial {:.6e} J, final {:.6e} J (kinetic {:.4e}, internal {:.4e}, stored {:.4e}, dissipated {:.4e}{ground}), balance {:+.3e}",
         e0,
         e1,
-        rep.last.kinetic,
-        rep.last.internal,
-        rep.last.stored,
-        rep.last.dissipated,
-        if e0 != 0.0 { e1 / e0 - 1.0 } else { 0.0 }
+        l.kinetic,
+        l.internal,
+        l.stored,
+        l.dissipated,
+        if !ground.is_empty() && scale != 0.0 {
+            (e1 - e0) / scale
+        } else if e0 != 0.0 {
+            e1 / e0 - 1.0
+        } else {
+            0.0
+        }
     );
     println!(
         "momentum: [{:.3e}, {:.3e}, {:.3e}] kg m/s (Σ m|v| = {:.3e})",

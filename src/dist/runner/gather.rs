@@ -53,7 +53,7 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
             .pd
             .as_ref()
             .map_or((0.0, 0.0, 0), |pd| (pd.work, pd.viscous, pd.broken as u64));
-        Ok(DistSim::assemble(
+        let mut d = DistSim::assemble(
             comm,
             sim,
             &pl,
@@ -61,7 +61,9 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
                 n, opts, materials, settings, globals, centroid0, delta, rcb, width,
             ),
             sums,
-        ))
+        );
+        d.boundary = [full.boundary.work, full.boundary.absorbed];
+        Ok(d)
     }
 
     /// Writes a checkpoint of the whole run in the single-process format (collective: rank 0
@@ -89,6 +91,7 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
         }
         into.clock = (self.sim.step, self.sim.time, self.sim.dt.to_f64());
         into.accumulators = (self.work, self.viscous, self.broken);
+        into.boundary = self.boundary;
     }
 
     /// Writes the checkpoint of the state kept by [`DistSim::snapshot`] (collective; every
@@ -127,6 +130,7 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
             (pd.work, pd.viscous) = (snap.accumulators.0, snap.accumulators.1);
             pd.broken = snap.accumulators.2 as usize;
         }
+        (full.boundary.work, full.boundary.absorbed) = (snap.boundary[0], snap.boundary[1]);
         full.write_checkpoint(path, st)
     }
 
