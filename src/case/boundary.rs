@@ -48,7 +48,7 @@ pub enum BoundaryKind {
 }
 
 /// The default dimensionless strength η_max L / c_p of the absorbing layer (docs/method.md).
-pub const DEFAULT_STRENGTH: f64 = 12.0;
+pub const DEFAULT_STRENGTH: f64 = 4.0;
 /// The default grading exponent of the absorbing layer.
 pub const DEFAULT_POWER: f64 = 2.0;
 

@@ -627,15 +627,15 @@ fn de_error(file: &str, tree: &toml::Value, e: toml::de::Error) -> Error {
         }
     };
     let (mut what, mut key) = split(&e.to_string());
-    for table in ["material", "region"] {
+    for table in ["material", "region", "boundary"] {
         let Some(toml::Value::Array(entries)) = tree.get(table) else {
             continue;
         };
         let failing = entries.iter().enumerate().find_map(|(i, v)| {
-            let e = if table == "material" {
-                MaterialSpec::deserialize(v.clone()).err()
-            } else {
-                RegionSpec::deserialize(v.clone()).err()
+            let e = match table {
+                "material" => MaterialSpec::deserialize(v.clone()).err(),
+                "region" => RegionSpec::deserialize(v.clone()).err(),
+                _ => boundary::BoundarySpec::deserialize(v.clone()).err(),
             };
             e.map(|e| (i, e))
         });

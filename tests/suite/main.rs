@@ -2,6 +2,7 @@
 //! optimised test profile (`[profile.test] opt-level = 3`).
 
 mod bad_input;
+mod boundaries;
 mod cli;
 mod common;
 mod coupled;
