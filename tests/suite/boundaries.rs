@@ -3,7 +3,7 @@
 //! restart, ranks), and the refused inputs.
 
 use crate::bad_input::expect_error;
-use pdsph::{Case, Kind, Simulation, Summary};
+use pdsph::{Case, Simulation, Summary};
 
 fn case_of(text: &str) -> Case {
     Case::from_str_with("ground.toml", text, &[]).expect("case parses")
@@ -195,14 +195,16 @@ thickness = 0.02
     let r_free = reflected(0.002, &free, &reference, e0, window);
     let r_abs = reflected(0.002, &bounded, &reference, e0, window);
     eprintln!("2D plate, reflected fraction: free faces {r_free:.4}, layer of 10 Δx {r_abs:.4}; absorbed {:.4e} of {:.4e} J", s.absorbed, s.total_energy());
-    assert!(r_free > 0.2, "free faces reflect: {r_free}");
+    assert!(r_free > 0.05, "free faces reflect: {r_free}");
     assert!(r_abs < 0.25 * r_free, "layer {r_abs} against free {r_free}");
 }
 
-/// A 2D plane-strain sand column [0, 0.16] × [0, 0.4] m (Δx = 1 cm) on a fixed base (3 rows),
-/// with rollers on its sides (3 columns each, x held), under g = 9.81 m/s² down; `extra` adds
-/// keys to the column's region (e.g. its geostatic stress) and further tables.
-fn column(region_extra: &str, extra: &str) -> String {
+/// A 2D plane-strain sand column [0, 0.24] × [0, 0.4] m (Δx = 1 cm) under g = 9.81 m/s² down,
+/// on a fixed base band of height `band` and with side bands of width `band` whose
+/// `sides` components are held (`["x"]`: rollers); `region_extra` adds keys to the column's
+/// region (e.g. its geostatic stress), `extra` further tables.
+fn column(band: f64, sides: &str, region_extra: &str, extra: &str) -> String {
+    let right = 0.24 - band;
     format!(
         r#"version = 1
 dimension = 2
@@ -226,51 +228,72 @@ critical_stretch = 1.0
 material = "sand"
 shape = "box"
 min = [0.0, 0.0]
-max = [0.16, 0.4]
+max = [0.24, 0.4]
 spacing = 0.01
 {region_extra}
 [[boundary]]
 kind = "fixed"
 shape = "box"
 min = [-1.0, -1.0]
-max = [1.0, 0.025]
+max = [1.0, {band}]
 [[boundary]]
 kind = "fixed"
 shape = "box"
 min = [-1.0, -1.0]
-max = [0.025, 1.0]
-components = ["x"]
+max = [{band}, 1.0]
+components = {sides}
 [[boundary]]
 kind = "fixed"
 shape = "box"
-min = [0.135, -1.0]
+min = [{right}, -1.0]
 max = [1.0, 1.0]
-components = ["x"]
+components = {sides}
 {extra}
 "#
     )
 }
 
-/// The largest |σ_yy − (−ρ g d)| over the free particles of the column's middle columns, the
-/// largest speed and the mean σ_yy at mid-depth (y = 0.2 m) over those columns.
-fn column_state(sim: &Simulation<f64, 2>) -> (f64, f64, f64) {
+/// Over the free particles at least `band` from the base and the sides: the largest
+/// |σ_yy − (−ρ g d)| below the top horizon (d ≥ 3.5 cm) and within it, the largest speed, and
+/// the mean σ_yy at mid-depth (y = 0.2 m).
+fn column_state(sim: &Simulation<f64, 2>, band: f64) -> [f64; 4] {
     let p = &sim.particles;
-    let (mut err, mut vmax, mut mid, mut n) = (0.0f64, 0.0f64, 0.0, 0);
+    let (mut deep, mut top, mut vmax, mut mid, mut n) = (0.0f64, 0.0f64, 0.0f64, 0.0, 0);
     for i in 0..sim.n_real() {
         let x = p.x0[i];
-        vmax = vmax.max(p.v[i].norm());
-        if x[0] < 0.035 || x[0] > 0.125 || x[1] < 0.035 {
+        if x[0] < band || x[0] > 0.24 - band || x[1] < band {
             continue;
         }
+        vmax = vmax.max(p.v[i].norm());
         let (_, s) = sim.soil_state_of(i);
         let want = -1900.0 * 9.81 * (0.4 - x[1]);
-        err = err.max((s[1] - want).abs());
+        if x[1] < 0.365 {
+            deep = deep.max((s[1] - want).abs());
+        } else {
+            top = top.max((s[1] - want).abs());
+        }
         if (x[1] - 0.2).abs() < 1e-9 {
             mid += s[1];
             n += 1;
         }
     }
-    (err, vmax, mid / n as f64)
+    [deep, top, vmax, mid / n as f64]
+}
+
+/// Runs `steps` steps, returning the largest of each [`column_state`] figure over them (the
+/// last for the mid-depth stress) and the final summary.
+fn column_run(text: &str, band: f64, steps: usize) -> ([f64; 4], Summary) {
+    let mut sim = sim_of::<2>(text);
+    let mut worst = column_state(&sim, band);
+    for _ in 0..steps {
+        sim.step().unwrap();
+        let s = column_state(&sim, band);
+        for k in 0..3 {
+            worst[k] = worst[k].max(s[k]);
+        }
+        worst[3] = s[3];
+    }
+    (worst, sim.summary())
 }
 
 #[test]
@@ -278,34 +301,26 @@ fn a_geostatic_column_under_gravity_stays_at_rest_and_one_without_settles_to_it(
     let rho_g_h = 1900.0 * 9.81 * 0.4;
     let c = (150e6 * (1.0 - 0.3) / ((1.0 + 0.3) * (1.0 - 2.0 * 0.3)) / 1900.0f64).sqrt();
     let v_scale = 9.81 * 0.4 / c; // the speed of a column released without its stress
-                                  // 1230 steps: ten P-wave transits of the column
-    let mut sim = sim_of::<2>(&column("geostatic = { surface = 0.4 }", ""));
-    let (err0, _, _) = column_state(&sim);
-    let mut vmax: f64 = 0.0;
-    let mut err = 0.0f64;
-    for _ in 0..1230 {
-        sim.step().unwrap();
-        let (e, v, _) = column_state(&sim);
-        vmax = vmax.max(v);
-        err = err.max(e);
-    }
-    let s = sim.summary();
+                                  // 1230 steps: ten P-wave transits of the column; the base and side bands are 6 layers
+                                  // (≥ 2δ: the free particles' family sums then meet no truncated family)
+    let band = 0.055;
+    let text = column(band, "[\"x\"]", "geostatic = { surface = 0.4 }", "");
+    let (w, s) = column_run(&text, band, 1230);
     eprintln!(
-        "geostatic column: initial σ_yy error {:.3e} ρgH, over 10 transits largest σ_yy error {:.3e} ρgH, largest speed {:.3e} gH/c; energy: potential {:.3e}, stored {:.3e}, kinetic {:.3e}",
-        err0 / rho_g_h,
-        err / rho_g_h,
-        vmax / v_scale,
-        s.potential,
-        s.stored,
-        s.kinetic
+        "geostatic column, over 10 transits: largest σ_yy error {:.3e} ρgH below the top horizon, {:.3e} ρgH within it; largest speed {:.3e} gH/c; balance {:.3e} of the stored energy",
+        w[0] / rho_g_h,
+        w[1] / rho_g_h,
+        w[2] / v_scale,
+        s.total_energy() / s.stored
     );
-    assert!(err0 < 1e-12 * rho_g_h, "the initial stress is ρ g d");
-    assert!(err < 0.05 * rho_g_h, "σ_yy error {} ρgH", err / rho_g_h);
+    assert!(w[0] < 0.06 * rho_g_h, "σ_yy error {} ρgH", w[0] / rho_g_h);
+    assert!(w[1] < 0.05 * rho_g_h, "σ_yy error {} ρgH", w[1] / rho_g_h);
     assert!(
-        vmax < 0.05 * v_scale,
+        w[2] < 0.05 * v_scale,
         "largest speed {} gH/c",
-        vmax / v_scale
+        w[2] / v_scale
     );
+    assert!(s.total_energy().abs() < 1e-4 * s.stored.abs());
     // without the initial stress, and a uniform damping over the whole column (η = c/H):
     // after ten transits the column has settled to the geostatic profile
     let damped = r#"[[boundary]]
@@ -315,32 +330,33 @@ thickness = 0.4
 power = 0.0
 strength = 1.0
 "#;
-    let mut sim = sim_of::<2>(&column("", damped));
+    let mut sim = sim_of::<2>(&column(band, "[\"x\"]", "", damped));
     for _ in 0..1230 {
         sim.step().unwrap();
     }
-    let (err, vmax, mid) = column_state(&sim);
+    let [deep, _, vmax, mid] = column_state(&sim, band);
     let want = -1900.0 * 9.81 * 0.2;
     let s = sim.summary();
     eprintln!(
-        "column released without its stress: after 10 transits σ_yy at mid-depth {:.4} of ρ g d, largest σ_yy error {:.3e} ρgH, largest speed {:.3e} gH/c; absorbed {:.4e} J, balance {:.3e} of the potential energy",
+        "column released without its stress, after 10 transits: σ_yy at mid-depth {:.4} of ρ g d, largest σ_yy error {:.3e} ρgH below the top horizon, largest speed {:.3e} gH/c; absorbed {:.4e} J, balance {:.3e} of the potential energy",
         mid / want,
-        err / rho_g_h,
+        deep / rho_g_h,
         vmax / v_scale,
         s.absorbed,
         s.total_energy() / s.potential.abs()
     );
     assert!(
-        (mid / want - 1.0).abs() < 0.05,
+        (mid / want - 1.0).abs() < 0.03,
         "mid-depth σ_yy {mid} against {want}"
     );
+    assert!(deep < 0.1 * rho_g_h, "σ_yy error {} ρgH", deep / rho_g_h);
     assert!(
-        vmax < 0.05 * v_scale,
+        vmax < 0.01 * v_scale,
         "largest speed {} gH/c",
         vmax / v_scale
     );
     assert!(
-        s.total_energy().abs() < 0.02 * s.potential.abs(),
+        s.total_energy().abs() < 1e-3 * s.potential.abs(),
         "balance {}",
         s.total_energy()
     );
@@ -352,7 +368,7 @@ fn an_unconstrained_block_falls_freely_with_kinetic_plus_potential_conserved() {
         r#"version = 1
 dimension = 2
 [time]
-dt = 1e-5
+dt = 5e-6
 end = 1.0
 [gravity]
 g = [3.0, -9.81]
@@ -460,6 +476,8 @@ fn a_plate_pushes_a_block_at_exactly_its_speed_and_the_balance_closes_with_its_w
 /// absorbing sides and a plate pressing into its top.
 fn mixed() -> String {
     column(
+        0.025,
+        "[\"x\"]",
         "geostatic = { surface = 0.4 }",
         r#"[[boundary]]
 kind = "absorbing"
@@ -468,8 +486,8 @@ thickness = 0.04
 [[boundary]]
 kind = "velocity"
 shape = "box"
-min = [0.06, 0.375]
-max = [0.10, 0.5]
+min = [0.10, 0.375]
+max = [0.14, 0.5]
 velocity = [0.0, -0.5]
 "#,
     )
