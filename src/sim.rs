@@ -513,6 +513,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             pd.begin_step(&self.particles.u);
         }
         let acts = self.settings.boundaries.acts();
+        let n_real = self.n_real();
         if acts {
             self.boundary.inc.clear();
             self.boundary.inc.resize(self.particles.len(), [0.0; 2]);
@@ -572,7 +573,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                 b.damp(p, &mut v, half.to_f64(), &mut self.boundary.inc);
                 p.v = v;
                 let inc = &self.boundary.inc;
-                let s = exec::sum_ordered(p.len(), Sums2([0.0; 2]), |i| Sums2(inc[i]));
+                let s = exec::sum_ordered(n_real, Sums2([0.0; 2]), |i| Sums2(inc[i]));
                 self.boundary.work += s.0[0];
                 self.boundary.absorbed += s.0[1];
             }
