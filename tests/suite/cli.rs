@@ -132,15 +132,25 @@ fn a_version_1_checkpoint_is_refused_naming_its_version_and_read_when_asked() {
         ],
         &part,
     ));
-    // rewrite the checkpoint as version 1: without the case record, version field 1, and
-    // a new checksum
+    // rewrite the checkpoint as version 1: without the boundaries' sums (16 bytes before the
+    // output bookkeeping) and the case record, version field 1, and a new checksum
     let v2 = std::fs::read(part.join("checkpoint.ckpt")).unwrap();
-    assert_eq!(u32::from_le_bytes(v2[8..12].try_into().unwrap()), 2);
+    assert_eq!(u32::from_le_bytes(v2[8..12].try_into().unwrap()), 3);
     let record = pdsph::provenance::case_toml(&crate::common::case("gas_ball_3d.toml", &[]))
         .unwrap()
         .len();
     let body_end = v2.len() - 8 - (8 + 8 + record + 8);
-    let mut v1 = v2[..body_end].to_vec();
+    let st = crate::common::sim::<3>("gas_ball_3d.toml", &[])
+        .restore_checkpoint(&part.join("checkpoint.ckpt"))
+        .unwrap();
+    let book = 8
+        + st.frames.iter().map(|f| 16 + f.1.len()).sum::<usize>()
+        + 8
+        + st.summary.iter().map(|r| 8 + r.len()).sum::<usize>()
+        + 16;
+    let sums = body_end - book - 16;
+    assert!(v2[sums..sums + 16].iter().all(|&b| b == 0));
+    let mut v1 = [&v2[..sums], &v2[sums + 16..body_end]].concat();
     v1[8..12].copy_from_slice(&1u32.to_le_bytes());
     let sum = pdsph::provenance::fnv1a(&v1);
     v1.extend_from_slice(&sum.to_le_bytes());

@@ -209,7 +209,7 @@ fn a_killed_run_leaves_only_complete_files() {
     assert!(pvd.matches("<DataSet").count() <= n);
     let summary = std::fs::read_to_string(dir.join("summary.csv")).unwrap();
     assert!(
-        summary.lines().all(|l| l.split(',').count() == 14),
+        summary.lines().all(|l| l.split(',').count() == 17),
         "a summary row is incomplete"
     );
 }
