@@ -650,3 +650,73 @@ fn bad_gravity_geostatic_and_boundary_keys_are_refused_naming_the_key() {
         expect_error(name, text, &[], want);
     }
 }
+
+/// A 3D gas cube (ρ = 1 kg/m³, p = 10⁵ Pa, 6³ particles) under g, with `extra` tables.
+fn gas_cube(extra: &str) -> String {
+    format!(
+        r#"version = 1
+dimension = 3
+[time]
+dt = 2e-6
+end = 1.0
+[gravity]
+g = [0.0, 2.0, -9.81]
+[[material]]
+name = "gas"
+model = "ideal_gas"
+density = 1.0
+gamma = 1.4
+pressure = 1e5
+[[region]]
+material = "gas"
+shape = "box"
+min = [0.0, 0.0, 0.0]
+max = [0.05, 0.05, 0.05]
+spacing = 0.01
+{extra}
+"#
+    )
+}
+
+#[test]
+fn gravity_moves_the_centre_of_a_3d_gas_cube_and_a_held_gas_layer_stays() {
+    // free: the SPH forces sum to zero, so the centre of mass falls as ½ g t²
+    let mut sim = sim_of::<3>(&gas_cube(""));
+    let com = |sim: &Simulation<f64, 3>| {
+        let p = &sim.particles;
+        let m: f64 = p.mass.iter().sum();
+        (0..p.len()).fold(nalgebra::Vector3::zeros(), |c, i| {
+            c + p.u[i] * (p.mass[i] / m)
+        })
+    };
+    for _ in 0..50 {
+        sim.step().unwrap();
+    }
+    let t = sim.time;
+    let c = com(&sim);
+    let want = nalgebra::Vector3::new(0.0, 2.0, -9.81) * (0.5 * t * t);
+    assert!(
+        (c - want).norm() < 1e-7 * want.norm(),
+        "centre of mass {c:?} against {want:?}"
+    );
+    // held: the bottom layer of gas does not move, and the layer's work is zero
+    let held = r#"[[boundary]]
+kind = "fixed"
+shape = "box"
+min = [-1.0, -1.0, -1.0]
+max = [1.0, 1.0, 0.005]
+material = "gas"
+"#;
+    let mut sim = sim_of::<3>(&gas_cube(held));
+    for _ in 0..50 {
+        sim.step().unwrap();
+    }
+    let p = &sim.particles;
+    let bottom: Vec<usize> = (0..p.len()).filter(|&i| p.x0[i][2] < 0.005).collect();
+    assert_eq!(bottom.len(), 36);
+    for &i in &bottom {
+        assert_eq!(p.u[i], nalgebra::Vector3::zeros());
+    }
+    assert!((0..p.len()).any(|i| p.u[i].norm() > 0.0));
+    assert_eq!(sim.summary().boundary_work, 0.0);
+}
