@@ -467,7 +467,7 @@ mod tests {
             ),
             (
                 version,
-                "format version 9 is not supported (this build reads versions 1 to 2)",
+                "format version 9 is not supported (this build reads versions 1 to 3)",
             ),
         ] {
             std::fs::write(&path, &b).unwrap();
