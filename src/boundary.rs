@@ -120,6 +120,73 @@ pub struct BoundaryState {
     pub inc: Vec<[f64; 2]>,
 }
 
+impl BoundaryState {
+    /// The start of a step of `n` particles: clears the increments, then half a step of the
+    /// layer's damping (before the first half kick).
+    pub fn begin_step<T: Real, const D: usize>(
+        &mut self,
+        b: &Boundaries,
+        p: &mut Particles<T, D>,
+        half: f64,
+    ) {
+        if !b.acts() {
+            return;
+        }
+        self.inc.clear();
+        self.inc.resize(p.len(), [0.0; 2]);
+        let mut v = std::mem::take(&mut p.v);
+        b.damp(p, &mut v, half, &mut self.inc);
+        p.v = v;
+    }
+
+    /// After the first half kick: the held components of v and of the predicted `v_pred`.
+    pub fn after_first_kick<T: Real, const D: usize>(
+        &mut self,
+        b: &Boundaries,
+        p: &mut Particles<T, D>,
+        v_pred: &mut [Vector<T, D>],
+    ) {
+        if !b.acts() {
+            return;
+        }
+        let mut v = std::mem::take(&mut p.v);
+        b.constrain(p, &mut v, Some(v_pred), &mut self.inc);
+        p.v = v;
+    }
+
+    /// After the second half kick: the held components of v, half a step of damping, and
+    /// the step's increments of the first `n_real` particles added (in a fixed order).
+    pub fn end_step<T: Real, const D: usize>(
+        &mut self,
+        b: &Boundaries,
+        p: &mut Particles<T, D>,
+        half: f64,
+        n_real: usize,
+    ) {
+        if !b.acts() {
+            return;
+        }
+        let mut v = std::mem::take(&mut p.v);
+        b.constrain(p, &mut v, None, &mut self.inc);
+        b.damp(p, &mut v, half, &mut self.inc);
+        p.v = v;
+        let inc = &self.inc;
+        let s = crate::exec::sum_ordered(n_real, Pair([0.0; 2]), |i| Pair(inc[i]));
+        self.work += s.0[0];
+        self.absorbed += s.0[1];
+    }
+}
+
+/// Two sums reduced together.
+#[derive(Clone, Copy)]
+struct Pair([f64; 2]);
+impl std::ops::Add for Pair {
+    type Output = Pair;
+    fn add(self, o: Pair) -> Pair {
+        Pair([self.0[0] + o.0[0], self.0[1] + o.0[1]])
+    }
+}
+
 impl Boundaries {
     /// Whether any boundary, gravity or geostatic stress is set.
     pub fn any(&self) -> bool {

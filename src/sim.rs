@@ -115,15 +115,6 @@ impl Summary {
 }
 
 #[derive(Clone, Copy)]
-struct Sums2([f64; 2]);
-impl std::ops::Add for Sums2 {
-    type Output = Sums2;
-    fn add(self, o: Sums2) -> Sums2 {
-        Sums2([self.0[0] + o.0[0], self.0[1] + o.0[1]])
-    }
-}
-
-#[derive(Clone, Copy)]
 struct Sums([f64; 7]);
 impl std::ops::Add for Sums {
     type Output = Sums;
@@ -512,16 +503,9 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         if let Some(pd) = self.pd.as_mut() {
             pd.begin_step(&self.particles.u);
         }
-        let acts = self.settings.boundaries.acts();
-        let n_real = self.n_real();
-        if acts {
-            self.boundary.inc.clear();
-            self.boundary.inc.resize(self.particles.len(), [0.0; 2]);
-            let (b, p) = (&self.settings.boundaries, &mut self.particles);
-            let mut v = std::mem::take(&mut p.v);
-            b.damp(p, &mut v, half.to_f64(), &mut self.boundary.inc);
-            p.v = v;
-        }
+        let (bounds, n_real) = (&self.settings.boundaries, self.n_real());
+        self.boundary
+            .begin_step(bounds, &mut self.particles, half.to_f64());
         {
             let p = &mut self.particles;
             let acc = &self.acc;
@@ -529,12 +513,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                 *v += acc[i] * half;
                 *vp = *v + acc[i] * half;
             });
-            if acts {
-                let mut v = std::mem::take(&mut p.v);
-                let b = &self.settings.boundaries;
-                b.constrain(p, &mut v, Some(&mut self.v_pred), &mut self.boundary.inc);
-                p.v = v;
-            }
+            self.boundary.after_first_kick(bounds, p, &mut self.v_pred);
             let v = &p.v;
             exec::for_each_mut(&mut p.u, |i, u| *u += v[i] * dt);
             let (drho, de) = (&self.drho, &self.de);
@@ -566,17 +545,8 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             let p = &mut self.particles;
             let acc = &self.acc;
             exec::for_each_mut(&mut p.v, |i, v| *v += acc[i] * half);
-            if acts {
-                let mut v = std::mem::take(&mut p.v);
-                let b = &self.settings.boundaries;
-                b.constrain(p, &mut v, None, &mut self.boundary.inc);
-                b.damp(p, &mut v, half.to_f64(), &mut self.boundary.inc);
-                p.v = v;
-                let inc = &self.boundary.inc;
-                let s = exec::sum_ordered(n_real, Sums2([0.0; 2]), |i| Sums2(inc[i]));
-                self.boundary.work += s.0[0];
-                self.boundary.absorbed += s.0[1];
-            }
+            let bounds = &self.settings.boundaries;
+            self.boundary.end_step(bounds, p, half.to_f64(), n_real);
             let drho = &self.drho;
             exec::for_each_mut(&mut p.rho, |i, r| *r += drho[i] * half);
             let de = &self.de;

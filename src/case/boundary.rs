@@ -29,8 +29,8 @@ pub struct GravitySpec {
 pub struct GeostaticSpec {
     /// The free surface's coordinate along −ĝ (the up axis).
     pub surface: f64,
-    /// K₀ = σ_h/σ_v (default 1 − sin φ′ of the region's material; 1 − 2ν/(1 − ν)… is not
-    /// used: an elastic material needs k0 given).
+    /// K₀ = σ_h/σ_v, in (0, 10] (default 1 − sin φ′ of the region's material; an elastic
+    /// material, which has no φ′, needs it given).
     #[serde(default)]
     pub k0: Option<f64>,
 }
