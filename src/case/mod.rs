@@ -22,6 +22,7 @@ use crate::geometry::Lattice;
 use crate::neighbour::SearchMethod;
 use serde::{Deserialize, Serialize};
 
+pub mod boundary;
 pub mod choices;
 pub mod gauge;
 pub mod generate;
@@ -78,6 +79,12 @@ pub struct Case {
     /// Gauges: points whose values are recorded in `gauges.csv` (none by default).
     #[serde(rename = "gauge", default, skip_serializing_if = "Vec::is_empty")]
     pub gauges: Vec<gauge::GaugeSpec>,
+    /// `[gravity]`: a body force on every particle.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gravity: Option<boundary::GravitySpec>,
+    /// `[[boundary]]`: fixed, prescribed-velocity and absorbing boundaries.
+    #[serde(rename = "boundary", default, skip_serializing_if = "Vec::is_empty")]
+    pub boundaries: Vec<boundary::BoundarySpec>,
     /// Short names for keys a case is meant to be swept over: `charge = "region.1.particles"`
     /// lets `--set charge=1331` stand for `--set region.1.particles=1331`.
     #[serde(default)]
@@ -457,6 +464,9 @@ pub struct RegionSpec {
     /// Gas: initial density overriding the material's (kg/m³).
     #[serde(default)]
     pub density: Option<f64>,
+    /// Soil: a geostatic initial stress `{ surface, k0 }` (needs `[gravity]`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub geostatic: Option<boundary::GeostaticSpec>,
 }
 
 /// An element tag in a case: an integer, or a Gmsh physical name.
@@ -560,6 +570,8 @@ impl Case {
             materials: Vec::new(),
             regions: Vec::new(),
             gauges: Vec::new(),
+            gravity: None,
+            boundaries: Vec::new(),
             aliases: Default::default(),
             base_dir: None,
         }
@@ -624,15 +636,15 @@ fn de_error(file: &str, tree: &toml::Value, e: toml::de::Error) -> Error {
         }
     };
     let (mut what, mut key) = split(&e.to_string());
-    for table in ["material", "region"] {
+    for table in ["material", "region", "boundary"] {
         let Some(toml::Value::Array(entries)) = tree.get(table) else {
             continue;
         };
         let failing = entries.iter().enumerate().find_map(|(i, v)| {
-            let e = if table == "material" {
-                MaterialSpec::deserialize(v.clone()).err()
-            } else {
-                RegionSpec::deserialize(v.clone()).err()
+            let e = match table {
+                "material" => MaterialSpec::deserialize(v.clone()).err(),
+                "region" => RegionSpec::deserialize(v.clone()).err(),
+                _ => boundary::BoundarySpec::deserialize(v.clone()).err(),
             };
             e.map(|e| (i, e))
         });

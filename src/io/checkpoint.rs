@@ -5,8 +5,10 @@
 //! precision name length + bytes, particle count (u64), then the sections below, then the
 //! FNV-1a 64 checksum (u64) of everything before it. Format version 2 adds, after the output
 //! bookkeeping, the resolved case (a flag, the case as TOML, its physics fingerprint; see
-//! [`crate::provenance`]); version 3 adds, after it, the gauges' state ([`crate::gauge`]);
-//! versions 1 and 2 (without them) are still read. Every real number is stored as f64
+//! [`crate::provenance`]); version 3 adds, right after the PD block, the boundaries'
+//! accumulated work and absorbed energy (two f64; zero in earlier versions) and, after the
+//! case record, the gauges' state ([`crate::gauge`]); versions 1 and 2 (without them) are
+//! still read. Every real number is stored as f64
 //! (exact for both precisions). What is not stored is recomputed identically on restart: the
 //! neighbour list (rebuilt from positions; its extra entries never change a sum), K⁻¹ and
 //! the free flags (from the broken-bond flags), and all per-step work arrays.
@@ -123,6 +125,8 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                 w.u64(pd.broken as u64);
             }
         }
+        w.f64(self.boundary.work);
+        w.f64(self.boundary.absorbed);
         w.u64(out.frames.len() as u64);
         for (t, f) in &out.frames {
             w.f64(*t);
@@ -260,6 +264,10 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                     "checkpoint and case disagree on whether there is soil".into(),
                 ))
             }
+        }
+        if version >= 3 {
+            self.boundary.work = r.f64()?;
+            self.boundary.absorbed = r.f64()?;
         }
         let nf = r.u64()? as usize;
         let mut out = OutputState::default();

@@ -106,7 +106,8 @@ fn a_restart_with_changed_physics_is_refused_naming_the_key_unless_asked_for() {
     assert!(toml.contains("youngs_modulus = 1000000000.0"), "{toml}");
 }
 
-/// A checkpoint of format version 2 (before the gauge state) restarts bitwise; one of
+/// A checkpoint of format version 2 (before the boundaries' sums and the gauge state)
+/// restarts bitwise; one of
 /// version 1 (written before checkpoints recorded their case) is refused with a message
 /// naming the version, and with `--restart-with-changes` read and continued bitwise.
 #[test]
@@ -132,11 +133,27 @@ fn a_version_1_checkpoint_is_refused_naming_its_version_and_read_when_asked() {
         ],
         &part,
     ));
-    // rewrite the checkpoint as version 2 (without the gauge state, here empty) and as
-    // version 1 (without the case record either): version field, a new checksum
+    // rewrite the checkpoint as version 2 (without the boundaries' sums, 16 bytes before the
+    // output bookkeeping, and the gauge state, here empty) and as version 1 (without the case
+    // record either): version field, a new checksum
     let v3 = std::fs::read(part.join("checkpoint.ckpt")).unwrap();
     assert_eq!(u32::from_le_bytes(v3[8..12].try_into().unwrap()), 3);
-    let mut v2 = v3[..v3.len() - 8 - 8].to_vec();
+    let record = pdsph::provenance::case_toml(&crate::common::case("gas_ball_3d.toml", &[]))
+        .unwrap()
+        .len();
+    let case_end = v3.len() - 8 - 8;
+    let body_end = case_end - (8 + 8 + record + 8);
+    let st = crate::common::sim::<3>("gas_ball_3d.toml", &[])
+        .restore_checkpoint(&part.join("checkpoint.ckpt"))
+        .unwrap();
+    let book = 8
+        + st.frames.iter().map(|f| 16 + f.1.len()).sum::<usize>()
+        + 8
+        + st.summary.iter().map(|r| 8 + r.len()).sum::<usize>()
+        + 16;
+    let sums = body_end - book - 16;
+    assert!(v3[sums..sums + 16].iter().all(|&b| b == 0));
+    let mut v2 = [&v3[..sums], &v3[sums + 16..case_end]].concat();
     v2[8..12].copy_from_slice(&2u32.to_le_bytes());
     let sum = pdsph::provenance::fnv1a(&v2);
     v2.extend_from_slice(&sum.to_le_bytes());
@@ -152,11 +169,7 @@ fn a_version_1_checkpoint_is_refused_naming_its_version_and_read_when_asked() {
         &dir.join("again2"),
     ));
     assert!(std::fs::read(&whole).unwrap() == std::fs::read(&again2).unwrap());
-    let record = pdsph::provenance::case_toml(&crate::common::case("gas_ball_3d.toml", &[]))
-        .unwrap()
-        .len();
-    let body_end = v2.len() - 8 - (8 + 8 + record + 8);
-    let mut v1 = v2[..body_end].to_vec();
+    let mut v1 = [&v3[..sums], &v3[sums + 16..body_end]].concat();
     v1[8..12].copy_from_slice(&1u32.to_le_bytes());
     let sum = pdsph::provenance::fnv1a(&v1);
     v1.extend_from_slice(&sum.to_le_bytes());
