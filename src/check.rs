@@ -58,12 +58,13 @@ pub fn frame_count(end: f64, dt: f64, interval: f64) -> u64 {
 }
 
 fn check_generic<T: Real, const D: usize>(case: &Case, file: &str) -> Result<CheckReport> {
-    let (p, materials, settings) = Simulation::<T, D>::case_parts(case, file)?;
-    let mut sim = Simulation::new(p, materials, settings)?;
+    let parts = Simulation::<T, D>::case_parts(case, file)?;
+    let mut sim = Simulation::from_parts(case, file, parts)?;
     let p = &sim.particles;
-    let n = p.len();
-    let gas = p.count(crate::Kind::Gas);
-    let soil = p.count(crate::Kind::Soil);
+    let n = sim.n_real();
+    let own = |k: crate::Kind| p.kind[..n].iter().filter(|&&x| x == k).count();
+    let gas = own(crate::Kind::Gas);
+    let soil = own(crate::Kind::Soil);
     let (cfl_dt, _) = sim.cfl_limit();
     let dt = case.time.dt;
     let mut problem = None;

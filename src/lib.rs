@@ -71,6 +71,7 @@ pub mod session;
 pub mod sim;
 pub mod simd;
 pub mod sph;
+pub mod symmetry;
 pub mod timing;
 
 /// Checkpoints ([`io::checkpoint`], kept at this path for callers of the library).

@@ -194,12 +194,9 @@ fn run_generic<T: Real, const D: usize>(
         o.write_timings(&sim.timings)?;
     }
     let p = &sim.particles;
+    let own = |k: crate::Kind| p.kind[..sim.n_real()].iter().filter(|&&x| x == k).count();
     Ok(RunReport {
-        particles: (
-            p.len(),
-            p.count(crate::Kind::Gas),
-            p.count(crate::Kind::Soil),
-        ),
+        particles: (sim.n_real(), own(crate::Kind::Gas), own(crate::Kind::Soil)),
         steps: sim.step,
         first,
         last: sim.summary(),

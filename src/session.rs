@@ -72,7 +72,7 @@ pub enum Column {
 
 fn columns_of<T: Real, const D: usize>(sim: &Simulation<T, D>) -> Vec<(&'static str, Column)> {
     let p = &sim.particles;
-    let mut rows: Vec<usize> = (0..p.len()).collect();
+    let mut rows: Vec<usize> = (0..sim.n_real()).collect();
     rows.sort_unstable_by_key(|&i| p.id[i]);
     let names: Vec<&'static str> = crate::output::FINAL_CSV_HEADER.split(',').collect();
     let mut real: Vec<Vec<f64>> = (0..crate::output::REAL_COLUMNS)

@@ -147,6 +147,8 @@ pub struct Simulation<T: Real, const D: usize> {
     /// The execution settings put in force for each step: those in force where the
     /// simulation was built ([`ExecSettings::current`]) unless changed here.
     pub exec: ExecSettings,
+    /// Symmetry planes: the mirror images after the own particles ([`crate::symmetry`]).
+    pub(crate) mirror: Option<crate::symmetry::Mirror>,
 }
 
 /// Points inside a step where a distributed run with thin ghost layers replaces the ghosts'
@@ -168,6 +170,9 @@ pub trait StepHook<T: Real, const D: usize> {
     );
     /// After the SPH correction matrices: M⁻ᵀ.
     fn after_prepare(&mut self, minv_t: &mut [crate::linalg::Matrix<T, D>]);
+    /// After the accelerations at the new level (symmetry planes hold the normal components
+    /// of their particles at zero); nothing by default.
+    fn after_rates(&mut self, _acc: &mut [Vector<T, D>]) {}
 }
 
 /// The hook of a single-process step: nothing to replace.
@@ -245,6 +250,27 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         settings: Settings<T>,
         globals: Option<PartGlobals>,
     ) -> Result<Self> {
+        Self::new_inner(particles, materials, settings, globals, None)
+    }
+
+    /// [`Simulation::new`] of particles whose last ones are the mirror images of `mirror`
+    /// (built by [`crate::symmetry::Mirror::build`]).
+    pub fn new_mirrored(
+        particles: Particles<T, D>,
+        materials: Vec<Material<T>>,
+        settings: Settings<T>,
+        mirror: crate::symmetry::Mirror,
+    ) -> Result<Self> {
+        Self::new_inner(particles, materials, settings, None, Some(mirror))
+    }
+
+    fn new_inner(
+        particles: Particles<T, D>,
+        materials: Vec<Material<T>>,
+        settings: Settings<T>,
+        globals: Option<PartGlobals>,
+        mirror: Option<crate::symmetry::Mirror>,
+    ) -> Result<Self> {
         let n = particles.len();
         let gas_eos = materials
             .iter()
@@ -310,7 +336,12 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             pd,
             neighbour_stats: NeighbourStats::default(),
             distributed: false,
+            mirror,
         };
+        if let (Some(m), Some(pd)) = (sim.mirror.as_ref(), sim.pd.as_mut()) {
+            pd.sum_weights = Some(m.weight.clone());
+            pd.centroid0 = m.centroid(&sim.particles);
+        }
         sim.update_state_fields(false);
         sim.compute_rates();
         sim.timings = Timings::default();
@@ -329,7 +360,27 @@ impl<T: Real, const D: usize> Simulation<T, D> {
     /// Whole-model sums, outputs, gauges and boundary bookkeeping count these only; any
     /// particles after them are images that the step refreshes from their sources.
     pub fn n_real(&self) -> usize {
-        self.particles.len()
+        self.mirror
+            .as_ref()
+            .map_or(self.particles.len(), |m| m.n_real)
+    }
+
+    /// The symmetry planes' mirror images, when the run has symmetry planes.
+    pub fn mirror(&self) -> Option<&crate::symmetry::Mirror> {
+        self.mirror.as_ref()
+    }
+
+    /// Runs `f` with the step hook of this simulation: the mirror images' refresh with
+    /// symmetry planes, else [`NoHook`].
+    fn with_own_hook<R>(&mut self, f: impl FnOnce(&mut Self, &mut dyn StepHook<T, D>) -> R) -> R {
+        match self.mirror.take() {
+            Some(mut m) => {
+                let r = f(self, &mut m);
+                self.mirror = Some(m);
+                r
+            }
+            None => f(self, &mut NoHook),
+        }
     }
 
     /// `true` with no particles.
@@ -377,7 +428,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
 
     /// The rates at the new time level (Fig. 3): SPH link list, SPH rates, PD acceleration.
     fn compute_rates(&mut self) {
-        self.compute_rates_with(&mut NoHook)
+        self.with_own_hook(|s, h| s.compute_rates_with(h))
     }
 
     /// [`Simulation::compute_rates`] with the ghost hooks of a distributed run.
@@ -448,13 +499,14 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             *dr = rate[i].drho;
             *de = rate[i].de;
         });
+        hook.after_rates(&mut self.acc);
         sw.lap(&mut self.timings.sph_rates);
     }
 
     /// One velocity–Verlet step (Fig. 3): half kick, drift, new rates at the predicted
     /// state, half kick. ρ and e of the gas are kicked like v.
     pub fn step(&mut self) -> Result<()> {
-        self.step_with(&mut NoHook)
+        self.with_own_hook(|s, h| s.step_with(h))
     }
 
     /// [`Simulation::step`] with the ghost hooks of a distributed run.
@@ -573,7 +625,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
     /// [`Simulation::check_fields`] over the particles with `of[i]` (all with `None`).
     pub(crate) fn check_fields_of(&self, step: u64, time: f64, of: Option<&[bool]>) -> Result<()> {
         let p = &self.particles;
-        let n = p.len();
+        let n = self.n_real();
         let is_bad = |i: usize| {
             of.is_none_or(|o| o[i])
                 && !(p.u[i].iter().all(|x| x.finite())
@@ -634,8 +686,9 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             };
             s / h.to_f64()
         };
-        let worst = exec::max_ordered(p.len(), rate);
-        let i = (0..p.len()).find(|&i| rate(i) == worst).unwrap_or(0);
+        let n = self.n_real();
+        let worst = exec::max_ordered(n, rate);
+        let i = (0..n).find(|&i| rate(i) == worst).unwrap_or(0);
         (worst, i)
     }
 
@@ -661,8 +714,9 @@ impl<T: Real, const D: usize> Simulation<T, D> {
     /// Global sums of the current state.
     pub fn summary(&self) -> Summary {
         let p = &self.particles;
-        let s = exec::sum_ordered(p.len(), Sums([0.0; 7]), |i| {
-            let m = p.mass[i].to_f64();
+        let w = |i: usize| self.mirror.as_ref().map_or(1.0, |m| m.weight(i));
+        let s = exec::sum_ordered(self.n_real(), Sums([0.0; 7]), |i| {
+            let m = p.mass[i].to_f64() * w(i);
             let v = crate::linalg::pad3(&p.v[i]);
             let v2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
             let e = if p.kind[i] == Kind::Gas {
@@ -680,13 +734,22 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                 0.0,
             ])
         });
-        let vmax = exec::max_ordered(p.len(), |i| p.v[i].norm().to_f64());
+        let vmax = exec::max_ordered(self.n_real(), |i| p.v[i].norm().to_f64());
+        let mut momentum = [s.0[2], s.0[3], s.0[4]];
+        if let Some(m) = self.mirror.as_ref() {
+            // the whole model's momentum over 2^k: its components normal to a plane vanish
+            for (k, c) in momentum.iter_mut().enumerate() {
+                if m.normal_axes >> k & 1 == 1 {
+                    *c = 0.0;
+                }
+            }
+        }
         Summary {
             step: self.step,
             time: self.time,
             kinetic: s.0[0],
             internal: s.0[1],
-            momentum: [s.0[2], s.0[3], s.0[4]],
+            momentum,
             momentum_scale: s.0[5],
             max_speed: vmax.max(0.0),
             ..self.pd_summary()
@@ -712,7 +775,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         let p = &self.particles;
         let plastic = pd.plastic(p);
         let c = pd.centroid0;
-        let extent = exec::max_ordered(p.len(), |i| {
+        let extent = exec::max_ordered(self.n_real(), |i| {
             if p.kind[i] != Kind::Soil {
                 return 0.0;
             }
@@ -722,8 +785,14 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         Summary {
             stored: pd.work - plastic,
             dissipated: plastic + pd.viscous,
-            broken_bonds: pd.broken as u64,
-            free_particles: pd.shape.n_free() as u64,
+            broken_bonds: match self.mirror.as_ref() {
+                Some(m) => m.broken_bonds(pd),
+                None => pd.broken as u64,
+            },
+            free_particles: match self.mirror.as_ref() {
+                Some(m) => m.free_particles(pd),
+                None => pd.shape.n_free() as u64,
+            },
             soil_extent: extent,
             ..Summary::default()
         }

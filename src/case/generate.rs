@@ -201,11 +201,24 @@ pub type CaseParts<T, const D: usize> = (Particles<T, D>, Vec<Material<T>>, Sett
 impl<T: Real, const D: usize> Simulation<T, D> {
     /// Builds the simulation of a validated case (`file` is used in messages).
     pub fn from_case(case: &Case, file: &str) -> Result<Self> {
-        let (p, materials, settings) = Self::case_parts(case, file)?;
-        let mut sim = Simulation::new(p, materials, settings)?;
+        let mut sim = Self::from_parts(case, file, Self::case_parts(case, file)?)?;
         sim.check_initial_cfl()
             .map_err(|msg| Error::invalid(file, "time.dt", case.time.dt, &msg))?;
         Ok(sim)
+    }
+
+    /// The simulation of a case's parts ([`Simulation::case_parts`]): with `[[symmetry]]`
+    /// planes, checked against the particles and their mirror images appended
+    /// ([`crate::symmetry::Mirror::build`]).
+    pub fn from_parts(case: &Case, file: &str, parts: CaseParts<T, D>) -> Result<Self> {
+        let (mut p, materials, settings) = parts;
+        if case.symmetry.is_empty() {
+            return Simulation::new(p, materials, settings);
+        }
+        let planes = super::symmetry::planes_of(case, file, &p)?;
+        let band = crate::symmetry::image_band(&p, &materials, &settings);
+        let mirror = crate::symmetry::Mirror::build(&mut p, &planes, band);
+        Simulation::new_mirrored(p, materials, settings, mirror)
     }
 
     /// The particles (in storage order), material table and settings of a validated case:

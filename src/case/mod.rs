@@ -28,6 +28,7 @@ pub mod grading;
 pub mod mesh;
 pub mod model;
 pub mod overrides;
+pub mod symmetry;
 pub mod validate;
 
 pub use crate::coupling::Coupling;
@@ -74,6 +75,10 @@ pub struct Case {
     /// Regions filled with particles, in order.
     #[serde(rename = "region", default)]
     pub regions: Vec<RegionSpec>,
+    /// Symmetry planes (`[[symmetry]]`, [`symmetry::SymmetrySpec`]): the model is the part on
+    /// one side of each, its mirror images stand for the rest.
+    #[serde(rename = "symmetry", default)]
+    pub symmetry: Vec<symmetry::SymmetrySpec>,
     /// Short names for keys a case is meant to be swept over: `charge = "region.1.particles"`
     /// lets `--set charge=1331` stand for `--set region.1.particles=1331`.
     #[serde(default)]
@@ -551,6 +556,7 @@ impl Case {
             parallel: ParallelControl::default(),
             materials: Vec::new(),
             regions: Vec::new(),
+            symmetry: Vec::new(),
             aliases: Default::default(),
             base_dir: None,
         }

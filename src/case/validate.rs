@@ -19,7 +19,7 @@ impl Case {
         if !(1..=3).contains(&self.dimension) {
             return bad("dimension", &self.dimension, "must be 1, 2 or 3");
         }
-        const TOP: [&str; 12] = [
+        const TOP: [&str; 13] = [
             "version",
             "name",
             "dimension",
@@ -32,6 +32,7 @@ impl Case {
             "parallel",
             "material",
             "region",
+            "symmetry",
         ];
         for (short, full) in &self.aliases {
             let empty = match full {
@@ -111,6 +112,7 @@ impl Case {
         for (r, reg) in self.regions.iter().enumerate() {
             self.validate_region(file, r, reg)?;
         }
+        super::symmetry::validate(self, file)?;
         Ok(())
     }
 

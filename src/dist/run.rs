@@ -33,6 +33,14 @@ pub fn run_distributed(
     comm: &dyn Comm,
     progress: &mut (dyn FnMut(Progress) + Send),
 ) -> Result<RunReport> {
+    if let Some(s) = case.symmetry.first() {
+        return Err(Error::invalid(
+            file,
+            "symmetry[0].axis",
+            format!("\"{}\"", s.axis),
+            "symmetry planes are not supported with ranks yet (run without --ranks/mpi, or model the whole body)",
+        ));
+    }
     // the ranks block on each other: keep them off the pool's workers (LocalComm)
     opts.exec_settings(case).run_here(|| {
         crate::dispatch_case!(case, |T, D| run_generic::<T, D>(

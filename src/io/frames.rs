@@ -23,9 +23,21 @@ const SPEED_POSITION: u32 = 5;
 pub fn frame<T: Real, const D: usize>(sim: &Simulation<T, D>) -> Frame {
     let p = &sim.particles;
     let f32s = T::NAME == "f32";
-    let points = (0..p.len()).map(|i| pad3(&p.x(i))).collect();
+    // the model's own particles only (any mirror images after them are left out)
+    let n = sim.n_real();
+    let points = (0..n).map(|i| pad3(&p.x(i))).collect();
     let mut fields = p.frame_fields(f32s);
-    let speed = reals(p.v.iter().map(|v| v.norm().to_f64()), f32s);
+    if n < p.len() {
+        for (_, f) in fields.iter_mut() {
+            let keep = n * f.components;
+            match &mut f.data {
+                FieldData::F32(v) => v.truncate(keep),
+                FieldData::F64(v) => v.truncate(keep),
+                FieldData::I32(v) => v.truncate(keep),
+            }
+        }
+    }
+    let speed = reals(p.v[..n].iter().map(|v| v.norm().to_f64()), f32s);
     fields.push((SPEED_POSITION, Field::new("speed", 1, speed)));
     // stable: a field keeps its place among those of the same position
     fields.sort_by_key(|f| f.0);
@@ -53,7 +65,7 @@ pub fn soil_fields<T: Real, const D: usize>(sim: &Simulation<T, D>) -> Vec<Field
     let Some(pd) = sim.pd.as_ref() else {
         return Vec::new();
     };
-    let n = sim.particles.len();
+    let n = sim.n_real();
     let f32s = T::NAME == "f32";
     let stress = (0..n).flat_map(|i| {
         let s = pd.state[i].stress.transpose();
@@ -232,7 +244,7 @@ pub const FINAL_CSV_HEADER: &str =
 /// Rows are sorted by id (generation order), whatever the storage order of the run.
 pub fn write_final_csv<T: Real, const D: usize>(sim: &Simulation<T, D>, path: &Path) -> Result<()> {
     let p = &sim.particles;
-    let mut rows: Vec<usize> = (0..p.len()).collect();
+    let mut rows: Vec<usize> = (0..sim.n_real()).collect();
     rows.sort_unstable_by_key(|&i| p.id[i]);
     io::write_atomic(path, |w| {
         writeln!(w, "{FINAL_CSV_HEADER}")?;

@@ -74,6 +74,10 @@ pub struct PdState<T: Real, const D: usize> {
     pub acc: Vec<Vector<T, D>>,
     /// Soil centroid at set-up.
     pub centroid0: [f64; 3],
+    /// With symmetry planes, the weights of the own particles in the sums of work, viscous
+    /// dissipation, plastic dissipation and broken bonds (the images after them count 0);
+    /// `None`: every particle with weight 1.
+    pub sum_weights: Option<Vec<f64>>,
     fs: Vec<Matrix<T, D>>,
     fcur: Vec<Matrix<T, D>>,
     /// Per-particle records of the bond loops (kinematics, then force; see `bondloop`).
@@ -226,6 +230,7 @@ impl<T: Real, const D: usize> PdState<T, D> {
             broken: 0,
             acc: vec![Vector::<T, D>::zeros(); n],
             centroid0: c,
+            sum_weights: None,
             fs: Vec::new(),
             fcur: Vec::new(),
             rec: vec![Rec::default(); n],
@@ -388,10 +393,14 @@ impl<T: Real, const D: usize> PdState<T, D> {
             pt.f = k.f;
             pt.j = j;
         });
-        let newly = exec::sum_ordered(p.len(), 0usize, |i| self.point[i].newly as usize);
+        let (n, w) = summed(self.sum_weights.as_deref(), p.len());
+        let point = &self.point;
+        let newly = exec::sum_ordered(n, 0usize, |i| point[i].newly as usize);
+        let work = exec::sum_ordered(n, 0.0, |i| w(i) * point[i].work);
+        let viscous = exec::sum_ordered(n, 0.0, |i| w(i) * point[i].viscous);
         self.broken += newly;
-        self.work += exec::sum_ordered(p.len(), 0.0, |i| self.point[i].work);
-        self.viscous += exec::sum_ordered(p.len(), 0.0, |i| self.point[i].viscous);
+        self.work += work;
+        self.viscous += viscous;
     }
 
     /// The second part of [`PdState::update`]: the PD accelerations (25) from the P K⁻¹ and
@@ -462,12 +471,22 @@ impl<T: Real, const D: usize> PdState<T, D> {
 
     /// Σ V⁰ J wᵖ: plastic dissipation (J).
     pub fn plastic(&self, p: &Particles<T, D>) -> f64 {
-        exec::sum_ordered(p.len(), 0.0, |i| {
+        let (n, w) = summed(self.sum_weights.as_deref(), p.len());
+        exec::sum_ordered(n, 0.0, |i| {
             if self.member[i] {
-                (p.volume0[i] * self.point[i].j).to_f64() * self.state[i].plastic_work.to_f64()
+                w(i) * (p.volume0[i] * self.point[i].j).to_f64()
+                    * self.state[i].plastic_work.to_f64()
             } else {
                 0.0
             }
         })
     }
+}
+
+/// The particles the whole-model sums run over (the first `n` of `len`) and their weights
+/// ([`PdState::sum_weights`]).
+fn summed(w: Option<&[f64]>, len: usize) -> (usize, impl Fn(usize) -> f64 + Sync + '_) {
+    (w.map_or(len, |w| w.len()), move |i: usize| {
+        w.map_or(1.0, |w| w[i])
+    })
 }

@@ -1,0 +1,312 @@
+//! Symmetry planes by mirror images (docs/method.md, "Symmetry planes").
+//!
+//! A model that is symmetric about up to D planes `x_k = c` is run as the part on one side
+//! of them. At set-up [`Mirror::build`] appends, after the model's own particles, the mirror
+//! images of those within reach of the planes (the PD horizon and the SPH support, with
+//! room for h to grow), images of images included for two or three planes. Each image is
+//! the reflection `R` (a diagonal of ±1) of its source: X' = R X, u' = R u, v' = R v, the
+//! scalars copied, a tensor A' = R A R. The step refreshes the images from their sources
+//! at the three points where a distributed run refreshes its ghosts ([`StepHook`]), so the
+//! PD families and SPH supports of the own particles reach across the planes exactly as in
+//! the whole model, and nothing crosses a plane. Own particles on a plane have no image
+//! across it; the normal components of their acceleration (hence of v and u) are held at
+//! zero, and whole-model sums count them with weight ½ per plane they lie on.
+
+use crate::exec;
+use crate::linalg::{Matrix, Vector};
+use crate::particles::{Kind, Particles};
+use crate::pd::solver::{PdPoint, PdState};
+use crate::real::Real;
+use crate::sim::StepHook;
+
+/// A symmetry plane `x[axis] = at` with the model on its `side` (+1: x ≥ at, −1: x ≤ at).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Plane {
+    /// The axis index (0, 1, 2).
+    pub axis: usize,
+    /// The plane's coordinate (m).
+    pub at: f64,
+    /// +1 when the model lies at x ≥ at, −1 when at x ≤ at.
+    pub side: f64,
+    /// A particle within this distance of the plane lies on it.
+    pub tol: f64,
+}
+
+/// The mirror images of a run and the own particles on the planes.
+#[derive(Clone, Debug)]
+pub struct Mirror {
+    /// The planes.
+    pub planes: Vec<Plane>,
+    /// The number of own particles (the images follow them).
+    pub n_real: usize,
+    /// Per image (index `n_real + k`): its source (an own particle) and the axes it is
+    /// reflected in (bit k: axis k).
+    pub images: Vec<(u32, u8)>,
+    /// Own particles on planes: the index and the axes of the planes it lies on.
+    pub on_plane: Vec<(u32, u8)>,
+    /// Weight of each own particle in whole-model sums: 2^−m on m planes, else 1.
+    pub weight: Vec<f64>,
+    /// Axes normal to a plane (bit k: axis k).
+    pub normal_axes: u8,
+}
+
+/// The sign of component `k` under the reflections `mask`.
+#[inline]
+fn sign(mask: u8, k: usize) -> bool {
+    mask >> k & 1 == 1
+}
+
+/// `R v` for the reflections `mask`.
+#[inline]
+fn reflect<T: Real, const D: usize>(mask: u8, v: &Vector<T, D>) -> Vector<T, D> {
+    Vector::<T, D>::from_fn(|k, _| if sign(mask, k) { -v[k] } else { v[k] })
+}
+
+/// `R A R` for the reflections `mask`.
+#[inline]
+fn reflect_tensor<T: Real, const D: usize>(mask: u8, a: &Matrix<T, D>) -> Matrix<T, D> {
+    Matrix::<T, D>::from_fn(|r, c| {
+        if sign(mask, r) != sign(mask, c) {
+            -a[(r, c)]
+        } else {
+            a[(r, c)]
+        }
+    })
+}
+
+impl Mirror {
+    /// Appends to `p` (the model's own particles) the images of the particles within `band`
+    /// of the planes (measured from X; every gas particle is imaged, whatever its distance,
+    /// since the gas moves far and its support grows), and returns their table. Own particles
+    /// on a plane are moved exactly onto it (X, within the plane's tolerance), and their
+    /// velocity's normal components set to zero.
+    pub fn build<T: Real, const D: usize>(
+        p: &mut Particles<T, D>,
+        planes: &[Plane],
+        band: f64,
+    ) -> Mirror {
+        let n = p.len();
+        let mut on_plane = Vec::new();
+        let mut weight = vec![1.0; n];
+        let mut normal_axes = 0u8;
+        for pl in planes {
+            normal_axes |= 1 << pl.axis;
+        }
+        // on-plane masks and distances
+        let mut on = vec![0u8; n];
+        for i in 0..n {
+            for pl in planes {
+                let d = (p.x0[i][pl.axis].to_f64() - pl.at).abs();
+                if d <= pl.tol {
+                    on[i] |= 1 << pl.axis;
+                    p.x0[i][pl.axis] = T::lit(pl.at);
+                    p.v[i][pl.axis] = T::zero();
+                    p.u[i][pl.axis] = T::zero();
+                    weight[i] *= 0.5;
+                }
+            }
+            if on[i] != 0 {
+                on_plane.push((i as u32, on[i]));
+            }
+        }
+        let mut images = Vec::new();
+        // every non-empty subset of the planes, in increasing mask order
+        let k = planes.len();
+        for subset in 1u32..(1 << k) {
+            let mut mask = 0u8;
+            for (b, pl) in planes.iter().enumerate() {
+                if subset >> b & 1 == 1 {
+                    mask |= 1 << pl.axis;
+                }
+            }
+            for i in 0..n {
+                if on[i] & mask != 0 {
+                    continue;
+                }
+                let near = p.kind[i] == Kind::Gas
+                    || planes.iter().all(|pl| {
+                        mask & (1 << pl.axis) == 0
+                            || (p.x0[i][pl.axis].to_f64() - pl.at).abs() < band
+                    });
+                if near {
+                    images.push((i as u32, mask));
+                }
+            }
+        }
+        for &(s, mask) in &images {
+            let s = s as usize;
+            let mut r = p.record(s);
+            r.id = p.len() as u32;
+            let mut x0 = r.x0;
+            for pl in planes {
+                if mask & (1 << pl.axis) != 0 {
+                    x0[pl.axis] = T::lit(2.0 * pl.at) - x0[pl.axis];
+                }
+            }
+            r.x0 = x0;
+            r.u = reflect(mask, &r.u);
+            r.v = reflect(mask, &r.v);
+            p.push_record(r);
+        }
+        log::info!(
+            "symmetry: {} plane(s), {} own particles ({} on planes), {} mirror images (band {band:.3e} m)",
+            planes.len(),
+            n,
+            on_plane.len(),
+            images.len()
+        );
+        Mirror {
+            planes: planes.to_vec(),
+            n_real: n,
+            images,
+            on_plane,
+            weight,
+            normal_axes,
+        }
+    }
+
+    /// The weight of own particle `i` in whole-model sums.
+    #[inline]
+    pub fn weight(&self, i: usize) -> f64 {
+        self.weight[i]
+    }
+
+    /// Calls `f(image, source, mask)` for every image.
+    fn each(&self, mut f: impl FnMut(usize, usize, u8)) {
+        for (k, &(s, m)) in self.images.iter().enumerate() {
+            f(self.n_real + k, s as usize, m);
+        }
+    }
+
+    /// Broken bonds of the simulated part: Σ over own particles of weight × (broken bonds
+    /// in its family) / 2, rounded to the nearest integer (2^k times it is the whole
+    /// model's count within 2^(k−1)).
+    pub fn broken_bonds<T: Real, const D: usize>(&self, pd: &PdState<T, D>) -> u64 {
+        let f = &pd.families;
+        let half = exec::sum_ordered(self.n_real, 0.0, |i| {
+            let nb = f.broken[f.offsets[i]..f.offsets[i + 1]]
+                .iter()
+                .filter(|&&b| b)
+                .count();
+            self.weight[i] * nb as f64
+        });
+        (0.5 * half).round() as u64
+    }
+
+    /// Free PD particles of the simulated part (weighted as the sums, rounded).
+    pub fn free_particles<T: Real, const D: usize>(&self, pd: &PdState<T, D>) -> u64 {
+        let free = &pd.shape.free;
+        exec::sum_ordered(
+            self.n_real,
+            0.0,
+            |i| {
+                if free[i] {
+                    self.weight[i]
+                } else {
+                    0.0
+                }
+            },
+        )
+        .round() as u64
+    }
+
+    /// The whole model's soil centroid at set-up: the own soil's (weighted), on the planes
+    /// along their normals.
+    pub fn centroid<T: Real, const D: usize>(&self, p: &Particles<T, D>) -> [f64; 3] {
+        let (mut c, mut m) = ([0.0; 3], 0.0);
+        for i in 0..self.n_real {
+            if p.kind[i] == Kind::Soil {
+                let x = crate::linalg::pad3(&p.x0[i]);
+                let w = p.mass[i].to_f64() * self.weight[i];
+                for k in 0..3 {
+                    c[k] += w * x[k];
+                }
+                m += w;
+            }
+        }
+        if m > 0.0 {
+            c = c.map(|x| x / m);
+        }
+        for pl in &self.planes {
+            c[pl.axis] = pl.at;
+        }
+        c
+    }
+
+    /// Sets the components normal to the planes of the on-plane own particles' `a` to zero.
+    pub fn constrain<T: Real, const D: usize>(&self, a: &mut [Vector<T, D>]) {
+        for &(i, m) in &self.on_plane {
+            for k in 0..D {
+                if sign(m, k) {
+                    a[i as usize][k] = T::zero();
+                }
+            }
+        }
+    }
+}
+
+/// The step hook of a run with symmetry planes: the images' fields copied (reflected) from
+/// their sources at the points where a distributed run refreshes its ghosts.
+impl<T: Real, const D: usize> StepHook<T, D> for Mirror {
+    fn after_drift(
+        &mut self,
+        p: &mut Particles<T, D>,
+        v_pred: &mut [Vector<T, D>],
+        rho_pred: &mut [T],
+        e_pred: &mut [T],
+    ) {
+        self.each(|i, s, m| {
+            p.u[i] = reflect(m, &p.u[s]);
+            p.v[i] = reflect(m, &p.v[s]);
+            v_pred[i] = reflect(m, &v_pred[s]);
+            p.rho[i] = p.rho[s];
+            p.e[i] = p.e[s];
+            rho_pred[i] = rho_pred[s];
+            e_pred[i] = e_pred[s];
+        });
+    }
+
+    fn after_kinematics(&mut self, p: &mut Particles<T, D>, point: &mut [PdPoint<T, D>]) {
+        self.each(|i, s, m| {
+            let src = point[s];
+            let pt = &mut point[i];
+            pt.pk_inv = reflect_tensor(m, &src.pk_inv);
+            pt.f = reflect_tensor(m, &src.f);
+            pt.j = src.j;
+            pt.q = src.q;
+            p.rho[i] = p.rho[s];
+            p.h[i] = p.h[s];
+            p.p[i] = p.p[s];
+            p.c[i] = p.c[s];
+        });
+    }
+
+    fn after_prepare(&mut self, minv_t: &mut [Matrix<T, D>]) {
+        self.each(|i, s, m| minv_t[i] = reflect_tensor(m, &minv_t[s]));
+    }
+
+    fn after_rates(&mut self, acc: &mut [Vector<T, D>]) {
+        self.constrain(acc);
+    }
+}
+
+/// How far from a plane (in X) an own soil particle gets an image: the largest PD horizon,
+/// or the SPH support 2h of the largest initial h with room for h to double, whichever is
+/// larger, plus the Verlet skin. (Every gas particle is imaged.)
+pub fn image_band<T: Real, const D: usize>(
+    p: &Particles<T, D>,
+    materials: &[crate::sim::Material<T>],
+    settings: &crate::sim::Settings<T>,
+) -> f64 {
+    let eta = settings.sph.eta.to_f64();
+    let (mut horizon, mut hmax, mut hmin) = (0.0f64, 0.0f64, f64::INFINITY);
+    for i in 0..p.len() {
+        let dx = p.spacing[i].to_f64();
+        if let crate::sim::Material::Soil(s) = &materials[p.material[i] as usize] {
+            horizon = horizon.max(s.horizon_factor * dx);
+        }
+        hmax = hmax.max(eta * dx);
+        hmin = hmin.min(eta * dx);
+    }
+    horizon.max(2.0 * crate::sph::kernel::SUPPORT * hmax) + settings.skin * hmin
+}
