@@ -15,4 +15,5 @@ mod python;
 mod regression;
 mod robustness;
 mod sph_validation;
+mod symmetry;
 mod vtk_output;

@@ -1,0 +1,430 @@
+//! Symmetry planes by mirror images: an eighth (3D) or a quarter (2D) of a symmetric coupled
+//! problem against the whole one, nothing crossing a plane, bitwise determinism and
+//! restarts, and the validation of `[[symmetry]]`.
+
+use pdsph::{Case, Simulation};
+
+const SAND: &str = r#"
+[[material]]
+name = "sand"
+model = "drucker_prager"
+density = 1900.0
+youngs_modulus = 150e6
+poisson_ratio = 0.3
+cohesion = 5e3
+friction_angle = 30.0
+dilation_angle = 5.0
+critical_stretch = CS
+viscosity_quadratic = 1.5
+viscosity_linear = 0.06
+
+[[material]]
+name = "tnt"
+model = "ideal_gas"
+density = 1630.0
+gamma = 1.4
+energy = 4.69e6
+"#;
+
+/// The lattice spacing: a power of two (≈ 1 mm), so that every lattice coordinate of the
+/// whole model and of the part is exact and the two share their reference positions bitwise
+/// (lattice ties, such as a shape tensor exactly at the free threshold, then fall alike).
+const DX: f64 = 1.0 / 1024.0;
+
+/// A sand box `[lo, hi]` per axis (Δx = [`DX`]) with a charge of cells in `[glo, ghi]`, in
+/// `d` dimensions, with the given symmetry planes (`(axis, at)`) and critical stretch.
+fn case_text(
+    d: usize,
+    lo: &[f64],
+    hi: &[f64],
+    glo: &[f64],
+    ghi: &[f64],
+    planes: &[(&str, f64)],
+    cs: f64,
+) -> String {
+    let v = |x: &[f64]| {
+        format!(
+            "[{}]",
+            x.iter()
+                .map(|a| format!("{a:?}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        )
+    };
+    let mut t = format!(
+        "version = 1\ndimension = {d}\n[time]\ndt = 5e-8\nend = 1e-5\ncfl = 0.5\n{}",
+        SAND.replace("CS", &format!("{cs:?}"))
+    );
+    t += &format!(
+        "[[region]]\nmaterial = \"sand\"\nshape = \"box\"\nmin = {}\nmax = {}\nspacing = {DX:?}\n",
+        v(lo),
+        v(hi)
+    );
+    t += &format!(
+        "[[region]]\nmaterial = \"tnt\"\nshape = \"box\"\nmin = {}\nmax = {}\nspacing = {DX:?}\nlattice = \"cells\"\n",
+        v(glo),
+        v(ghi)
+    );
+    for (a, at) in planes {
+        t += &format!("[[symmetry]]\naxis = \"{a}\"\nat = {at:?}\n");
+    }
+    t
+}
+
+fn build<const D: usize>(text: &str) -> Simulation<f64, D> {
+    let c = Case::from_str_with("sym.toml", text, &[]).expect("case parses");
+    Simulation::from_case(&c, "sym.toml").expect("set-up")
+}
+
+/// The 3D cube: a sand cube of half-width `n` Δx with a 5³ charge, whole or as the eighth.
+fn cube(n: usize, eighth: bool, cs: f64) -> String {
+    let l = n as f64 * DX;
+    let (g0, g1) = (-0.5 * DX, 2.5 * DX);
+    if eighth {
+        case_text(
+            3,
+            &[0.0; 3],
+            &[l; 3],
+            &[g0; 3],
+            &[g1; 3],
+            &[("x", 0.0), ("y", 0.0), ("z", 0.0)],
+            cs,
+        )
+    } else {
+        case_text(3, &[-l; 3], &[l; 3], &[-g1; 3], &[g1; 3], &[], cs)
+    }
+}
+
+/// The 2D square: sand of half-width `n` Δx with a 7² charge, whole or as the quarter.
+fn square(n: usize, quarter: bool, cs: f64) -> String {
+    let l = n as f64 * DX;
+    let (g0, g1) = (-0.5 * DX, 3.5 * DX);
+    if quarter {
+        case_text(
+            2,
+            &[0.0; 2],
+            &[l; 2],
+            &[g0; 2],
+            &[g1; 2],
+            &[("x", 0.0), ("y", 0.0)],
+            cs,
+        )
+    } else {
+        case_text(2, &[-l; 2], &[l; 2], &[-g1; 2], &[g1; 2], &[], cs)
+    }
+}
+
+/// For each own particle of the part, the index of the whole model's particle at the same
+/// reference position.
+fn matching<const D: usize>(part: &Simulation<f64, D>, whole: &Simulation<f64, D>) -> Vec<usize> {
+    let key = |x: &nalgebra::SVector<f64, D>| -> [i64; 3] {
+        std::array::from_fn(|k| {
+            if k < D {
+                (x[k] * 1e7).round() as i64
+            } else {
+                0
+            }
+        })
+    };
+    let map: std::collections::HashMap<[i64; 3], usize> = (0..whole.n_real())
+        .map(|i| (key(&whole.particles.x0[i]), i))
+        .collect();
+    (0..part.n_real())
+        .map(|i| map[&key(&part.particles.x0[i])])
+        .collect()
+}
+
+/// The largest differences of displacement, velocity and stress of the part's own
+/// particles from the whole model's, each relative to the whole model's largest value.
+fn differences<const D: usize>(
+    part: &Simulation<f64, D>,
+    whole: &Simulation<f64, D>,
+    m: &[usize],
+) -> [f64; 3] {
+    let (mut du, mut dv, mut ds, mut su, mut sv, mut ss) =
+        (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    for (i, &j) in m.iter().enumerate() {
+        let (a, b) = (&part.particles, &whole.particles);
+        du = du.max((a.u[i] - b.u[j]).norm());
+        dv = dv.max((a.v[i] - b.v[j]).norm());
+        su = su.max(b.u[j].norm());
+        sv = sv.max(b.v[j].norm());
+        let (_, sa) = part.soil_state_of(i);
+        let (_, sb) = whole.soil_state_of(j);
+        for k in 0..6 {
+            ds = ds.max((sa[k] - sb[k]).abs());
+            ss = ss.max(sb[k].abs());
+        }
+    }
+    [du / su, dv / sv, ds / ss.max(1e-300)]
+}
+
+/// Runs the part and the whole in step: to round-off while no bond has broken, then the
+/// summaries' energies (2^k × part against whole) over `steps` steps. Returns the round-off
+/// figures, the steps compared to round-off, and the largest relative energy difference.
+fn compare<const D: usize>(
+    mut part: Simulation<f64, D>,
+    mut whole: Simulation<f64, D>,
+    k: i32,
+    steps: usize,
+) -> Comparison {
+    let m = matching(&part, &whole);
+    let scale = 2f64.powi(k);
+    let mut worst = [0.0f64; 3];
+    let mut worst_all = [0.0f64; 3];
+    let mut intact = 0;
+    let mut energy = 0.0f64;
+    for s in 0..steps {
+        part.step().unwrap();
+        whole.step().unwrap();
+        let (a, b) = (part.summary(), whole.summary());
+        let d = differences(&part, &whole, &m);
+        for q in 0..3 {
+            if b.broken_bonds == 0 && a.broken_bonds == 0 {
+                worst[q] = worst[q].max(d[q]);
+                intact = s + 1;
+            }
+            worst_all[q] = worst_all[q].max(d[q]);
+        }
+        let total = |x: &pdsph::sim::Summary| x.kinetic + x.internal + x.stored + x.dissipated;
+        let ref_e = total(&b);
+        for (x, y) in [
+            (a.kinetic, b.kinetic),
+            (a.internal, b.internal),
+            (a.stored + a.dissipated, b.stored + b.dissipated),
+        ] {
+            energy = energy.max((scale * x - y).abs() / ref_e);
+        }
+        // nothing crosses a plane: every own particle stays on its side, those on a plane
+        // stay on it (their normal velocity exactly zero); the whole model's momentum
+        // normal to the planes is zero
+        for i in 0..part.n_real() {
+            let x = part.particles.x(i);
+            for c in 0..D {
+                assert!(
+                    x[c] >= 0.0,
+                    "own particle {i} crossed the plane of axis {c}: {x:?}"
+                );
+            }
+        }
+        for &(i, mask) in &part.mirror().unwrap().on_plane {
+            for c in 0..D {
+                if mask >> c & 1 == 1 {
+                    assert_eq!(part.particles.v[i as usize][c], 0.0);
+                    assert_eq!(part.particles.x(i as usize)[c], 0.0);
+                }
+            }
+        }
+        assert_eq!(a.momentum, [0.0; 3]);
+        assert!(b
+            .momentum
+            .iter()
+            .all(|&p| p.abs() <= 1e-9 * b.momentum_scale));
+    }
+    let (a, b) = (part.summary(), whole.summary());
+    Comparison {
+        intact: worst,
+        intact_steps: intact,
+        all: worst_all,
+        energy,
+        broken: (scale * a.broken_bonds as f64, b.broken_bonds as f64),
+    }
+}
+
+/// The figures of [`compare`].
+struct Comparison {
+    /// Largest relative differences of u, v, σ while no bond has broken.
+    intact: [f64; 3],
+    /// Steps compared while no bond had broken.
+    intact_steps: usize,
+    /// The same over the whole run.
+    all: [f64; 3],
+    /// Largest difference of the kinetic, internal and PD energies (2^k × part − whole),
+    /// relative to the whole model's total energy.
+    energy: f64,
+    /// Broken bonds at the end: 2^k × part, whole.
+    broken: (f64, f64),
+}
+
+#[test]
+fn eighth_cube_matches_whole_cube() {
+    let part = build::<3>(&cube(6, true, 0.02));
+    let whole = build::<3>(&cube(6, false, 0.02));
+    assert!(part.len() > part.n_real(), "images appended");
+    assert_eq!(part.n_real(), 7 * 7 * 7);
+    let c = compare(part, whole, 3, 300);
+    eprintln!(
+        "3D eighth vs whole: {} steps intact: max rel. diff u {:.2e} v {:.2e} σ {:.2e}; 300 steps: u {:.2e} v {:.2e} σ {:.2e}; energies {:.2e}; broken 8×part {} whole {}",
+        c.intact_steps, c.intact[0], c.intact[1], c.intact[2], c.all[0], c.all[1], c.all[2], c.energy, c.broken.0, c.broken.1
+    );
+    check(&c, 8.0);
+}
+
+#[test]
+fn quarter_square_matches_whole_square() {
+    let part = build::<2>(&square(12, true, 0.02));
+    let whole = build::<2>(&square(12, false, 0.02));
+    assert_eq!(part.n_real(), 13 * 13);
+    let c = compare(part, whole, 2, 600);
+    eprintln!(
+        "2D quarter vs whole: {} steps intact: max rel. diff u {:.2e} v {:.2e} σ {:.2e}; 600 steps: u {:.2e} v {:.2e} σ {:.2e}; energies {:.2e}; broken 4×part {} whole {}",
+        c.intact_steps, c.intact[0], c.intact[1], c.intact[2], c.all[0], c.all[1], c.all[2], c.energy, c.broken.0, c.broken.1
+    );
+    check(&c, 4.0);
+}
+
+/// Round-off while intact, the energies within 10⁻¹² of the total and the broken bonds
+/// within the rounding of the part's count (2^k / 2) over the run.
+fn check(c: &Comparison, scale: f64) {
+    assert!(c.intact_steps >= 5, "compared for {} steps", c.intact_steps);
+    assert!(c.intact.iter().all(|&x| x < 1e-12), "{:?}", c.intact);
+    assert!(c.energy < 1e-12, "{}", c.energy);
+    assert!(c.broken.1 > 1000.0, "the run breaks bonds");
+    assert!(
+        (c.broken.0 - c.broken.1).abs() <= scale / 2.0,
+        "{:?}",
+        c.broken
+    );
+}
+
+/// A small symmetric 2D case file (a quarter) for the CLI tests.
+fn quarter_file(dir: &std::path::Path) -> std::path::PathBuf {
+    let f = dir.join("quarter.toml");
+    std::fs::write(&f, square(8, true, 0.02)).unwrap();
+    f
+}
+
+fn cli_csv(case: &std::path::Path, dir: &std::path::Path, tag: &str, extra: &[&str]) -> Vec<u8> {
+    let csv = dir.join(format!("{tag}.csv"));
+    let mut args = vec![case.to_str().unwrap(), "--final-csv", csv.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    crate::common::assert_ok(&crate::common::run_cli(&args, &dir.join(tag)));
+    std::fs::read(csv).unwrap()
+}
+
+#[test]
+fn symmetric_runs_are_bitwise_identical_on_threads_serial_and_across_a_restart() {
+    let dir = crate::common::scratch("symmetry-bitwise");
+    let case = quarter_file(&dir);
+    let serial = cli_csv(&case, &dir, "serial", &["--serial", "--steps", "40"]);
+    let one = cli_csv(&case, &dir, "t1", &["--threads", "1", "--steps", "40"]);
+    let two = cli_csv(&case, &dir, "t2", &["--threads", "2", "--steps", "40"]);
+    // the final CSV holds the own particles only
+    let rows = String::from_utf8_lossy(&serial).lines().count() - 1;
+    assert_eq!(rows, 9 * 9);
+    assert!(serial == one, "serial and 1 thread differ");
+    assert!(serial == two, "serial and 2 threads differ");
+    let _ = cli_csv(
+        &case,
+        &dir,
+        "first",
+        &[
+            "--threads",
+            "2",
+            "--steps",
+            "20",
+            "--checkpoint-every",
+            "20",
+        ],
+    );
+    let ck = dir.join("first").join("checkpoint.ckpt");
+    let again = cli_csv(
+        &case,
+        &dir,
+        "again",
+        &[
+            "--threads",
+            "2",
+            "--steps",
+            "40",
+            "--restart",
+            ck.to_str().unwrap(),
+        ],
+    );
+    assert!(serial == again, "the restarted run differs");
+}
+
+fn refused(text: &str) -> String {
+    match Case::from_str_with("sym.toml", text, &[]) {
+        Err(e) => e.to_string(),
+        Ok(c) => match Simulation::<f64, 2>::from_case(&c, "sym.toml") {
+            Err(e) => e.to_string(),
+            Ok(_) => panic!("accepted: {text}"),
+        },
+    }
+}
+
+#[test]
+fn bad_symmetry_planes_are_refused_naming_file_key_and_reason() {
+    let base = square(4, true, 0.02);
+    let quarter = |planes: &str| {
+        let head = &base[..base.find("[[symmetry]]").unwrap()];
+        format!("{head}{planes}")
+    };
+    let cases = [
+        (
+            quarter("[[symmetry]]\naxis = \"z\"\nat = 0.0\n"),
+            "symmetry[0].axis",
+            "dimension 2",
+        ),
+        (
+            quarter("[[symmetry]]\naxis = \"q\"\nat = 0.0\n"),
+            "symmetry[0].axis",
+            "must be one of",
+        ),
+        (
+            quarter("[[symmetry]]\naxis = \"x\"\nat = 0.0\n[[symmetry]]\naxis = \"x\"\nat = 0.0\n"),
+            "symmetry[1].axis",
+            "at most one plane per axis",
+        ),
+        (
+            quarter("[[symmetry]]\naxis = \"x\"\nat = -0.01\n"),
+            "symmetry[0].at",
+            "touch the model",
+        ),
+        (
+            quarter("[[symmetry]]\naxis = \"y\"\nat = 0.002\n"),
+            "symmetry[0].at",
+            "cuts the model",
+        ),
+        (
+            quarter("[[symmetry]]\naxis = \"x\"\nat = 0.0\nside = 1\n"),
+            "side",
+            "",
+        ),
+    ];
+    for (text, key, why) in &cases {
+        let e = refused(text);
+        assert!(
+            e.contains("sym.toml") && e.contains(key) && e.contains(why),
+            "{e}"
+        );
+    }
+    // a plane one spacing off the model's face is accepted
+    let ok = quarter(&format!("[[symmetry]]\naxis = \"x\"\nat = {:?}\n", -DX));
+    let c = Case::from_str_with("sym.toml", &ok, &[]).unwrap();
+    assert!(Simulation::<f64, 2>::from_case(&c, "sym.toml").is_ok());
+}
+
+#[test]
+fn symmetry_with_ranks_is_refused_naming_the_key() {
+    let c = Case::from_str_with("sym.toml", &square(4, true, 0.02), &[]).unwrap();
+    let dir = crate::common::scratch("symmetry-ranks");
+    let opts = pdsph::run::RunOptions {
+        out: Some(dir),
+        threads: Some(1),
+        ..Default::default()
+    };
+    let errs = pdsph::dist::LocalComm::run(2, |comm| {
+        pdsph::dist::run_distributed(&c, "sym.toml", &opts, comm, &mut |_| {})
+            .err()
+            .map(|e| e.to_string())
+    });
+    for e in errs {
+        let e = e.expect("refused");
+        assert!(
+            e.contains("sym.toml") && e.contains("symmetry[0]") && e.contains("ranks"),
+            "{e}"
+        );
+    }
+}
