@@ -133,7 +133,7 @@ impl DynSimulation {
 
     /// Number of particles.
     pub fn len(&self) -> usize {
-        each!(self, s => s.len())
+        each!(self, s => s.n_real())
     }
 
     /// `true` with no particles.
