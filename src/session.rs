@@ -131,7 +131,7 @@ impl DynSimulation {
         }
     }
 
-    /// Number of particles.
+    /// Number of the model's own particles (symmetry planes' mirror images excluded).
     pub fn len(&self) -> usize {
         each!(self, s => s.n_real())
     }

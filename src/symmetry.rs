@@ -48,6 +48,10 @@ pub struct Mirror {
     pub weight: Vec<f64>,
     /// Axes normal to a plane (bit k: axis k).
     pub normal_axes: u8,
+    /// The band (m) within which an own soil particle is imaged ([`image_band`]).
+    pub band: f64,
+    /// The band check's warning, when it has warned (once per run).
+    warned: Option<String>,
 }
 
 /// The sign of component `k` under the reflections `mask`.
@@ -162,7 +166,79 @@ impl Mirror {
             on_plane,
             weight,
             normal_axes,
+            band,
+            warned: None,
         }
+    }
+
+    /// Warns (once) when the images miss a pair: an own soil particle with no image across a
+    /// plane (it started a band or more from it) whose image would pair with an own gas
+    /// particle (r < h_gas + h_soil, the pair reach of the SPH search). Every gas particle is imaged, and the PD families
+    /// are exact whatever the motion (they are built over X), so this is the one pair the
+    /// band can miss. Only the gas whose supports cross the plane and the soil nearer the
+    /// plane than they reach across it are paired.
+    fn check_band<T: Real, const D: usize>(&mut self, p: &Particles<T, D>) {
+        if self.warned.is_some() {
+            return;
+        }
+        let n = self.n_real;
+        let h_soil = exec::max_ordered(n, |i| {
+            if p.kind[i] == Kind::Soil {
+                p.h[i].to_f64()
+            } else {
+                0.0
+            }
+        });
+        let x = |i: usize| -> [f64; 3] { crate::linalg::pad3(&(p.x0[i] + p.u[i])) };
+        for pl in &self.planes {
+            let (k, at, band) = (pl.axis, pl.at, self.band);
+            let crossing: Vec<(usize, f64)> = (0..n)
+                .filter(|&i| p.kind[i] == Kind::Gas)
+                .map(|i| (i, p.h[i].to_f64() + h_soil))
+                .filter(|&(i, r)| r > (x(i)[k] - at).abs())
+                .collect();
+            let across = crossing
+                .iter()
+                .map(|&(i, r)| r - (x(i)[k] - at).abs())
+                .fold(0.0, f64::max);
+            if across <= 0.0 {
+                continue;
+            }
+            let missed = (0..n).find_map(|s| {
+                if p.kind[s] != Kind::Soil || (p.x0[s][k].to_f64() - at).abs() < band {
+                    return None;
+                }
+                let mut xs = x(s);
+                if (xs[k] - at).abs() >= across {
+                    return None;
+                }
+                xs[k] = 2.0 * at - xs[k];
+                let hs = p.h[s].to_f64();
+                crossing.iter().find_map(|&(g, _)| {
+                    let xg = x(g);
+                    let d2: f64 = (0..3).map(|c| (xg[c] - xs[c]).powi(2)).sum();
+                    let r = p.h[g].to_f64() + hs;
+                    (d2 < r * r).then_some((s, g))
+                })
+            });
+            if let Some((s, g)) = missed {
+                let w = format!(
+                    "soil particle {} has no image across the plane {} = {at}, and its image would pair with gas particle {}",
+                    p.id[s],
+                    ["x", "y", "z"][k],
+                    p.id[g]
+                );
+                log::warn!("symmetry: {w}; from here on the run may differ from the whole model's (a wider model of the soil near the plane, or a smaller charge, avoids it)");
+                self.warned = Some(w);
+                return;
+            }
+        }
+    }
+
+    /// The band check's finding, when it found a support the images may not cover (it is
+    /// logged as a warning once).
+    pub fn band_warning(&self) -> Option<&str> {
+        self.warned.as_deref()
     }
 
     /// The weight of own particle `i` in whole-model sums.
@@ -267,6 +343,7 @@ impl<T: Real, const D: usize> StepHook<T, D> for Mirror {
     }
 
     fn after_kinematics(&mut self, p: &mut Particles<T, D>, point: &mut [PdPoint<T, D>]) {
+        self.check_band(p);
         self.each(|i, s, m| {
             let src = point[s];
             let pt = &mut point[i];

@@ -221,6 +221,7 @@ fn compare<const D: usize>(
             .iter()
             .all(|&p| p.abs() <= 1e-9 * b.momentum_scale));
     }
+    assert_eq!(part.mirror().unwrap().band_warning(), None);
     let (a, b) = (part.summary(), whole.summary());
     Comparison {
         intact: worst,
