@@ -429,3 +429,31 @@ fn symmetry_with_ranks_is_refused_naming_the_key() {
         );
     }
 }
+
+#[test]
+fn a_too_narrow_image_band_is_detected() {
+    // the quarter square with images of the gas only (band ½ Δx: no soil imaged): the gas
+    // next to the planes pairs with soil whose images are missing, the check warns at the
+    // first step, and the part departs from the whole model
+    let text = square(12, true, 0.02);
+    let c = Case::from_str_with("sym.toml", &text, &[]).unwrap();
+    let (mut p, materials, settings) = Simulation::<f64, 2>::case_parts(&c, "sym.toml").unwrap();
+    let planes = pdsph::case::symmetry::planes_of(&c, "sym.toml", &p).unwrap();
+    let mirror = pdsph::symmetry::Mirror::build(&mut p, &planes, 0.5 * DX);
+    let mut part = Simulation::new_mirrored(p, materials, settings, mirror).unwrap();
+    let mut whole = build::<2>(&square(12, false, 0.02));
+    let m = matching(&part, &whole);
+    part.step().unwrap();
+    whole.step().unwrap();
+    let w = part
+        .mirror()
+        .unwrap()
+        .band_warning()
+        .expect("the check warns");
+    assert!(
+        w.contains("no image across the plane") && w.contains("gas particle"),
+        "{w}"
+    );
+    let d = differences(&part, &whole, &m);
+    assert!(d.iter().any(|&x| x > 1e-6), "{d:?}");
+}
