@@ -155,13 +155,15 @@ impl BoundaryState {
     }
 
     /// After the second half kick: the held components of v, half a step of damping, and
-    /// the step's increments of the first `n_real` particles added (in a fixed order).
+    /// the step's increments of the first `n_real` particles added (in a fixed order), each
+    /// times its `weight` in the whole-model sums (a symmetric model's on-plane particles).
     pub fn end_step<T: Real, const D: usize>(
         &mut self,
         b: &Boundaries,
         p: &mut Particles<T, D>,
         half: f64,
         n_real: usize,
+        weight: Option<&[f64]>,
     ) {
         if !b.acts() {
             return;
@@ -171,7 +173,10 @@ impl BoundaryState {
         b.damp(p, &mut v, half, &mut self.inc);
         p.v = v;
         let inc = &self.inc;
-        let s = crate::exec::sum_ordered(n_real, Pair([0.0; 2]), |i| Pair(inc[i]));
+        let s = crate::exec::sum_ordered(n_real, Pair([0.0; 2]), |i| {
+            let w = weight.map_or(1.0, |w| w[i]);
+            Pair([inc[i][0] * w, inc[i][1] * w])
+        });
         self.work += s.0[0];
         self.absorbed += s.0[1];
     }

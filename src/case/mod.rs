@@ -30,6 +30,7 @@ pub mod grading;
 pub mod mesh;
 pub mod model;
 pub mod overrides;
+pub mod symmetry;
 pub mod validate;
 
 pub use crate::coupling::Coupling;
@@ -85,6 +86,10 @@ pub struct Case {
     /// `[[boundary]]`: fixed, prescribed-velocity and absorbing boundaries.
     #[serde(rename = "boundary", default, skip_serializing_if = "Vec::is_empty")]
     pub boundaries: Vec<boundary::BoundarySpec>,
+    /// Symmetry planes (`[[symmetry]]`, [`symmetry::SymmetrySpec`]): the model is the part on
+    /// one side of each, its mirror images stand for the rest.
+    #[serde(rename = "symmetry", default)]
+    pub symmetry: Vec<symmetry::SymmetrySpec>,
     /// Short names for keys a case is meant to be swept over: `charge = "region.1.particles"`
     /// lets `--set charge=1331` stand for `--set region.1.particles=1331`.
     #[serde(default)]
@@ -572,6 +577,7 @@ impl Case {
             gauges: Vec::new(),
             gravity: None,
             boundaries: Vec::new(),
+            symmetry: Vec::new(),
             aliases: Default::default(),
             base_dir: None,
         }

@@ -19,7 +19,7 @@ impl Case {
         if !(1..=3).contains(&self.dimension) {
             return bad("dimension", &self.dimension, "must be 1, 2 or 3");
         }
-        const TOP: [&str; 15] = [
+        const TOP: [&str; 16] = [
             "gravity",
             "boundary",
             "version",
@@ -35,6 +35,7 @@ impl Case {
             "material",
             "region",
             "gauge",
+            "symmetry",
         ];
         for (short, full) in &self.aliases {
             let empty = match full {
@@ -116,6 +117,7 @@ impl Case {
         }
         self.validate_boundaries(file)?;
         self.validate_gauges(file)?;
+        super::symmetry::validate(self, file)?;
         Ok(())
     }
 
