@@ -118,6 +118,10 @@ pub struct BoundaryState {
     pub absorbed: f64,
     /// This step's (constraint work, absorbed energy) per particle.
     pub inc: Vec<[f64; 2]>,
+    /// The own particles (the first `n_real`) and their weights in the whole-model sums,
+    /// for a model with symmetry planes (on-plane particles count ½ per plane; the images
+    /// after them not at all); `None`: every particle with weight 1.
+    pub weights: Option<(usize, Vec<f64>)>,
 }
 
 impl BoundaryState {
@@ -155,15 +159,13 @@ impl BoundaryState {
     }
 
     /// After the second half kick: the held components of v, half a step of damping, and
-    /// the step's increments of the first `n_real` particles added (in a fixed order), each
-    /// times its `weight` in the whole-model sums (a symmetric model's on-plane particles).
+    /// the step's increments of the own particles added (in a fixed order), each times its
+    /// weight in the whole-model sums ([`BoundaryState::weights`]).
     pub fn end_step<T: Real, const D: usize>(
         &mut self,
         b: &Boundaries,
         p: &mut Particles<T, D>,
         half: f64,
-        n_real: usize,
-        weight: Option<&[f64]>,
     ) {
         if !b.acts() {
             return;
@@ -173,8 +175,10 @@ impl BoundaryState {
         b.damp(p, &mut v, half, &mut self.inc);
         p.v = v;
         let inc = &self.inc;
+        let weight = self.weights.as_ref();
+        let n_real = weight.map_or(p.len(), |w| w.0);
         let s = crate::exec::sum_ordered(n_real, Pair([0.0; 2]), |i| {
-            let w = weight.map_or(1.0, |w| w[i]);
+            let w = weight.map_or(1.0, |w| w.1[i]);
             Pair([inc[i][0] * w, inc[i][1] * w])
         });
         self.work += s.0[0];

@@ -173,6 +173,9 @@ pub struct Simulation<T: Real, const D: usize> {
     pub boundary: crate::boundary::BoundaryState,
     /// Symmetry planes: the mirror images after the own particles ([`crate::symmetry`]).
     pub(crate) mirror: Option<crate::symmetry::Mirror>,
+    /// The own particles' count with symmetry planes (the mirror is out of `self` during a
+    /// step, as its hook, so this is kept apart).
+    own: Option<usize>,
 }
 
 /// Points inside a step where a distributed run with thin ghost layers replaces the ghosts'
@@ -365,8 +368,10 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             distributed: false,
             boundary: crate::boundary::BoundaryState {
                 inc,
+                weights: mirror.as_ref().map(|m| (m.n_real, m.weight.clone())),
                 ..Default::default()
             },
+            own: mirror.as_ref().map(|m| m.n_real),
             mirror,
         };
         if let (Some(m), Some(pd)) = (sim.mirror.as_ref(), sim.pd.as_mut()) {
@@ -391,9 +396,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
     /// Whole-model sums, outputs, gauges and boundary bookkeeping count these only; any
     /// particles after them are images that the step refreshes from their sources.
     pub fn n_real(&self) -> usize {
-        self.mirror
-            .as_ref()
-            .map_or(self.particles.len(), |m| m.n_real)
+        self.own.unwrap_or(self.particles.len())
     }
 
     /// The symmetry planes' mirror images, when the run has symmetry planes.
@@ -555,7 +558,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         if let Some(pd) = self.pd.as_mut() {
             pd.begin_step(&self.particles.u);
         }
-        let (bounds, n_real) = (&self.settings.boundaries, self.n_real());
+        let bounds = &self.settings.boundaries;
         self.boundary
             .begin_step(bounds, &mut self.particles, half.to_f64());
         {
@@ -598,8 +601,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             let acc = &self.acc;
             exec::for_each_mut(&mut p.v, |i, v| *v += acc[i] * half);
             let bounds = &self.settings.boundaries;
-            let weight = self.mirror.as_ref().map(|m| &m.weight[..]);
-            self.boundary.end_step(bounds, p, half.to_f64(), n_real, weight);
+            self.boundary.end_step(bounds, p, half.to_f64());
             let drho = &self.drho;
             exec::for_each_mut(&mut p.rho, |i, r| *r += drho[i] * half);
             let de = &self.de;

@@ -274,6 +274,44 @@ fn quarter_square_matches_whole_square() {
     check(&c, 4.0);
 }
 
+/// The boundaries' sums over a symmetric model: the quarter square with an absorbing layer
+/// on its outer faces takes a quarter of what the whole square with the layer on all four
+/// faces takes, to round-off (the on-plane particles of the layer count ½ per plane, the
+/// images not at all), while the part matches the whole.
+#[test]
+fn quarter_square_absorbs_a_quarter_of_the_whole_squares_energy() {
+    let layer = |faces: &str| {
+        format!(
+            "[[boundary]]\nkind = \"absorbing\"\nfaces = [{faces}]\nthickness = {:?}\n",
+            8.0 * DX
+        )
+    };
+    let mut part = build::<2>(&(square(12, true, 1.0) + &layer("\"x+\", \"y+\"")));
+    let mut whole =
+        build::<2>(&(square(12, false, 1.0) + &layer("\"x-\", \"x+\", \"y-\", \"y+\"")));
+    let m = matching(&part, &whole);
+    let mut worst = 0.0f64;
+    for _ in 0..100 {
+        part.step().unwrap();
+        whole.step().unwrap();
+        let (a, b) = (part.summary(), whole.summary());
+        worst = worst.max((4.0 * a.absorbed - b.absorbed).abs() / b.absorbed.max(1e-300));
+        assert!(differences(&part, &whole, &m).iter().all(|&d| d < 1e-12));
+    }
+    let (a, b) = (part.summary(), whole.summary());
+    eprintln!(
+        "quarter vs whole with absorbing faces, 100 steps: absorbed 4×part {:.6e} J, whole {:.6e} J (largest relative difference {worst:.2e}), of a total {:.4e} J",
+        4.0 * a.absorbed,
+        b.absorbed,
+        b.total_energy()
+    );
+    assert!(
+        b.absorbed > 1e-3 * b.total_energy(),
+        "the layer takes energy"
+    );
+    assert!(worst < 1e-12, "{worst}");
+}
+
 /// Round-off while intact, the energies within 10⁻¹² of the total and the broken bonds
 /// within the rounding of the part's count (2^k / 2) over the run.
 fn check(c: &Comparison, scale: f64) {
@@ -387,6 +425,16 @@ fn bad_symmetry_planes_are_refused_naming_file_key_and_reason() {
             quarter("[[symmetry]]\naxis = \"y\"\nat = 0.002\n"),
             "symmetry[0].at",
             "cuts the model",
+        ),
+        (
+            quarter("[[symmetry]]\naxis = \"x\"\nat = 0.0\nband = -0.01\n"),
+            "symmetry[0].band",
+            "positive distance",
+        ),
+        (
+            quarter("[[symmetry]]\naxis = \"x\"\nat = 0.0\nband = nan\n"),
+            "symmetry[0].band",
+            "positive distance",
         ),
         (
             quarter("[[symmetry]]\naxis = \"x\"\nat = 0.0\nside = 1\n"),
