@@ -216,7 +216,10 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             return Simulation::new(p, materials, settings);
         }
         let planes = super::symmetry::planes_of(case, file, &p)?;
-        let band = crate::symmetry::image_band(&p, &materials, &settings);
+        let band = case.symmetry.iter().filter_map(|s| s.band).fold(
+            crate::symmetry::image_band(&p, &materials, &settings),
+            f64::max,
+        );
         let mirror = crate::symmetry::Mirror::build(&mut p, &planes, band);
         Simulation::new_mirrored(p, materials, settings, mirror)
     }

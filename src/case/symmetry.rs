@@ -17,6 +17,11 @@ pub struct SymmetrySpec {
     pub axis: String,
     /// The plane's coordinate along the axis (m).
     pub at: f64,
+    /// How far from the plane (m, in the reference configuration) an own soil particle gets
+    /// an image, when wider than the default band ([`crate::symmetry::image_band`]): for gas
+    /// whose smoothing length grows past twice its initial one near the plane.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub band: Option<f64>,
 }
 
 /// The axis index of a spelling (`"x"` → 0).
@@ -53,6 +58,16 @@ pub fn validate(case: &Case, file: &str) -> Result<()> {
                 spec.at,
                 "must be a finite coordinate (m)",
             ));
+        }
+        if let Some(b) = spec.band {
+            if !(b.is_finite() && b > 0.0) {
+                return Err(Error::invalid(
+                    file,
+                    format!("symmetry[{s}].band"),
+                    b,
+                    "must be a positive distance (m)",
+                ));
+            }
         }
         if let Some(t) = case.symmetry[..s]
             .iter()

@@ -3,6 +3,7 @@
 
 mod bad_input;
 mod boundaries;
+mod buried;
 mod cli;
 mod common;
 mod coupled;
