@@ -493,7 +493,7 @@ velocity = [0.0, -0.5]
     )
 }
 
-fn mixed_file(tag: &str) -> String {
+pub(crate) fn mixed_file(tag: &str) -> String {
     let dir = crate::common::scratch(&format!("ground-{tag}"));
     let path = dir.join("mixed.toml");
     std::fs::write(&path, mixed().replace("end = 1.0", "end = 3e-4")).unwrap();

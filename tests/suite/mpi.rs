@@ -547,3 +547,52 @@ follow = "material"
         );
     }
 }
+
+/// Gravity, a geostatic column, a prescribed-velocity plate and absorbing sides under
+/// `mpirun -np 2` and `-np 3`: the final state is the single-process run's bit for bit, and
+/// rank 0's summary carries the same boundary work, absorbed and potential energy to
+/// round-off (each rank sums its own particles, as for every whole-model sum of a
+/// distributed run).
+#[test]
+fn mpi_boundaries_and_gravity_are_bitwise() {
+    if mpi_bin().is_none() {
+        return;
+    }
+    let case = crate::boundaries::mixed_file("mpi");
+    let outs = bitwise(&case, &["output.interval=1e-4"], "40", "mpi_boundaries");
+    let last = |dir: &Path| {
+        let s = std::fs::read_to_string(dir.join("summary.csv")).unwrap();
+        let head: Vec<String> = s
+            .lines()
+            .next()
+            .unwrap()
+            .split(',')
+            .map(String::from)
+            .collect();
+        let row: Vec<String> = s
+            .lines()
+            .last()
+            .unwrap()
+            .split(',')
+            .map(String::from)
+            .collect();
+        let col = |name: &str| -> f64 {
+            row[head.iter().position(|h| h == name).unwrap()]
+                .parse()
+                .unwrap()
+        };
+        [col("boundary_work"), col("absorbed"), col("potential")]
+    };
+    let want = last(&outs[0].parent().unwrap().join("serial"));
+    assert!(want.iter().all(|&x| x != 0.0), "{want:?}");
+    for out in &outs {
+        let got = last(out);
+        for (a, b) in got.iter().zip(&want) {
+            assert!(
+                (a - b).abs() <= 1e-12 * b.abs(),
+                "{}: {got:?} vs {want:?}",
+                out.display()
+            );
+        }
+    }
+}
