@@ -63,6 +63,9 @@ pub struct Settings<T: Real> {
     pub coupling: Coupling,
     /// Gravity, geostatic stress and boundaries ([`crate::boundary`]; none by default).
     pub boundaries: crate::boundary::Boundaries,
+    /// The programmed burn of the JWL explosives ([`crate::sph::burn`]; none by default:
+    /// all burnt at t = 0).
+    pub burn: crate::sph::burn::Burn,
 }
 
 /// Global sums of one state (all in f64, summed in a fixed order).
@@ -373,7 +376,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             pd.sum_weights = Some(m.weight.clone());
             pd.centroid0 = m.centroid(&sim.particles);
         }
-        sim.update_state_fields(false);
+        sim.update_state_fields(false, sim.time);
         sim.compute_rates();
         sim.timings = Timings::default();
         sim.neighbour_stats = NeighbourStats::default();
@@ -429,8 +432,10 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         self.neighbours.builds
     }
 
-    /// Recomputes p, c and h from ρ and e (or from the predicted ρ*, e* when `predicted`).
-    fn update_state_fields(&mut self, predicted: bool) {
+    /// Recomputes p, c and h from ρ and e (or from the predicted ρ*, e* when `predicted`) at
+    /// time `t`: a JWL explosive under a programmed burn carries F p_JWL (its burn fraction F
+    /// at `t`, [`crate::sph::burn`]); its c is the products' c(ρ, e).
+    fn update_state_fields(&mut self, predicted: bool, t: f64) {
         let p = &mut self.particles;
         let rho: &[T] = if predicted { &self.rho_pred } else { &p.rho };
         let e: &[T] = if predicted { &self.e_pred } else { &p.e };
@@ -438,12 +443,22 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         let variable_h = self.settings.variable_h;
         let inv_d = T::one() / T::count(D);
         let eos = &self.gas_eos;
+        let burn = &self.settings.burn;
         let (kind, mat, mass, spacing) = (&p.kind, &p.material, &p.mass, &p.spacing);
+        let x0 = &p.x0;
         exec::for_each_mut2(&mut p.p, &mut p.c, |i, pi, ci| {
             if kind[i] == Kind::Gas {
                 let g = eos[mat[i] as usize].expect("gas material");
                 *pi = g.pressure(rho[i], e[i]);
-                *ci = g.sound_speed(rho[i], *pi);
+                *ci = g.sound_speed(rho[i], e[i], *pi);
+                if let (true, Some(d)) = (burn.is_on(), g.detonation_velocity()) {
+                    let d = d.to_f64();
+                    let h0 = (eta * spacing[i]).to_f64();
+                    let f = burn.fraction(t, burn.lighting_time(&x0[i], d), d, h0);
+                    if f < 1.0 {
+                        *pi *= T::lit(f);
+                    }
+                }
             }
         });
         exec::for_each_mut(&mut p.h, |i, hi| {
@@ -589,7 +604,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         if !self.distributed {
             self.check_fields(self.step + 1, self.time + dt.to_f64())?;
         }
-        self.update_state_fields(true);
+        self.update_state_fields(true, self.time + dt.to_f64());
         sw.lap(&mut self.timings.solve_others);
         self.compute_rates_with(hook);
         let mut sw = Stopwatch::start();
@@ -605,7 +620,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             let de = &self.de;
             exec::for_each_mut(&mut p.e, |i, e| *e += de[i] * half);
         }
-        self.update_state_fields(false);
+        self.update_state_fields(false, self.time + dt.to_f64());
         self.step += 1;
         self.time += dt.to_f64();
         let r = if self.distributed {

@@ -104,13 +104,15 @@ choice! {
         Elastic = "elastic",
         /// Drucker–Prager soil (PD), Eqs. (26)–(41).
         DruckerPrager = "drucker_prager",
+        /// The explosive's JWL detonation products (SPH), lit by the programmed burn.
+        Jwl = "jwl",
     } default IdealGas
 }
 
 impl Model {
     /// `true` for the explosive gas (SPH particles), `false` for a soil (PD particles).
     pub fn is_gas(self) -> bool {
-        self == Model::IdealGas
+        matches!(self, Model::IdealGas | Model::Jwl)
     }
 }
 

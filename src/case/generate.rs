@@ -20,7 +20,10 @@ fn initial_state(reg: &RegionSpec, spec: &MaterialSpec) -> (Kind, f64, f64) {
     let energy_of = |e: Option<f64>, pr: Option<f64>| -> Option<f64> {
         e.or(pr.map(|pr| pr / ((gamma - 1.0) * rho0)))
     };
-    if is_gas {
+    if let Some(e_jwl) = super::jwl::jwl_energy(spec) {
+        // a JWL explosive starts at its detonation energy per unit mass (or the region's)
+        (Kind::Gas, rho0, reg.energy.unwrap_or(e_jwl))
+    } else if is_gas {
         let e0 = energy_of(reg.energy, reg.pressure)
             .or(energy_of(
                 spec.energy,
@@ -242,6 +245,14 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                 .position(|m| m.name == reg.material)
                 .expect("validated");
             let spec = &case.materials[mi];
+            if let (crate::case::Model::Jwl, Some(pr)) = (spec.model, reg.pressure) {
+                return Err(Error::invalid(
+                    file,
+                    format!("region[{r}].pressure"),
+                    pr,
+                    "does not apply to a model = \"jwl\" material (give its energy instead)",
+                ));
+            }
             let is_gas = spec.model.is_gas();
             let kind = if is_gas { Kind::Gas } else { Kind::Soil };
             let velocity = reg
@@ -384,6 +395,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             family_search: case.neighbour.families,
             coupling: case.coupling,
             boundaries: case.resolve_boundaries(file, &p, &materials)?,
+            burn: case.resolve_burn(file, &p, &materials)?,
         };
         Ok((p, materials, settings))
     }

@@ -27,6 +27,7 @@ pub mod choices;
 pub mod gauge;
 pub mod generate;
 pub mod grading;
+pub mod jwl;
 pub mod mesh;
 pub mod model;
 pub mod overrides;
@@ -90,6 +91,9 @@ pub struct Case {
     /// one side of each, its mirror images stand for the rest.
     #[serde(rename = "symmetry", default)]
     pub symmetry: Vec<symmetry::SymmetrySpec>,
+    /// `[detonation]`: the programmed burn of the JWL explosives (none: all burnt at t = 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub detonation: Option<jwl::DetonationSpec>,
     /// Short names for keys a case is meant to be swept over: `charge = "region.1.particles"`
     /// lets `--set charge=1331` stand for `--set region.1.particles=1331`.
     #[serde(default)]
@@ -300,16 +304,41 @@ pub struct ParallelControl {
 pub struct MaterialSpec {
     /// Name regions refer to.
     pub name: String,
-    /// `"ideal_gas"` (SPH), `"elastic"` or `"drucker_prager"` (PD soil).
+    /// `"ideal_gas"` or `"jwl"` (SPH), `"elastic"` or `"drucker_prager"` (PD soil).
     pub model: Model,
     /// Reference density ρ⁰ (kg/m³).
     pub density: f64,
     /// Ideal gas: adiabatic index γ.
     #[serde(default)]
     pub gamma: Option<f64>,
-    /// Ideal gas: specific internal energy e₀ (J/kg).
+    /// Ideal gas and JWL: specific internal energy e₀ (J/kg; for JWL the detonation energy
+    /// per unit mass, E₀/ρ₀).
     #[serde(default)]
     pub energy: Option<f64>,
+    /// JWL: a shipped parameter set (`"tnt"`) filling the JWL keys not given.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub preset: Option<String>,
+    /// JWL: A (Pa).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub a: Option<f64>,
+    /// JWL: B (Pa).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub b: Option<f64>,
+    /// JWL: R₁.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub r1: Option<f64>,
+    /// JWL: R₂.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub r2: Option<f64>,
+    /// JWL: ω.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub omega: Option<f64>,
+    /// JWL: detonation velocity D (m/s).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub detonation_velocity: Option<f64>,
+    /// JWL: Chapman–Jouguet pressure P_CJ (Pa).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cj_pressure: Option<f64>,
     /// Ideal gas: initial pressure (Pa), alternative to `energy`.
     #[serde(default)]
     pub pressure: Option<f64>,
@@ -578,6 +607,7 @@ impl Case {
             gravity: None,
             boundaries: Vec::new(),
             symmetry: Vec::new(),
+            detonation: None,
             aliases: Default::default(),
             base_dir: None,
         }

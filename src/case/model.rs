@@ -38,6 +38,10 @@ pub fn resolve_material<T: Real>(
                 gamma: T::lit(spec.gamma.unwrap_or(1.4)),
             }),
         },
+        Model::Jwl => Material::Gas {
+            name: spec.name.clone(),
+            eos: GasEos::Jwl(super::jwl::resolve_jwl::<T>(file, m, spec)?),
+        },
         Model::Elastic | Model::DruckerPrager => {
             Material::Soil(Box::new(resolve_soil::<T>(file, m, spec, dim)?))
         }
@@ -142,10 +146,15 @@ fn check_keys(file: &str, m: usize, mat: &MaterialSpec) -> Result<()> {
     if !(mat.density > 0.0 && mat.density.is_finite()) {
         return bad("density", &mat.density, "must be > 0");
     }
+    if mat.model != Model::Jwl {
+        if let Some((k, v)) = super::jwl::stray_jwl_key(mat) {
+            return bad(k, &v, "applies only to model = \"jwl\"");
+        }
+    }
     match mat.model {
-        Model::IdealGas => {
+        Model::IdealGas | Model::Jwl => {
             let g = mat.gamma.unwrap_or(1.4);
-            if !(g > 1.0 && g < 10.0) {
+            if mat.model == Model::IdealGas && !(g > 1.0 && g < 10.0) {
                 return bad("gamma", &g, "must be in (1, 10)");
             }
             if let (Some(_), Some(pr)) = (mat.energy, mat.pressure) {

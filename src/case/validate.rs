@@ -19,7 +19,8 @@ impl Case {
         if !(1..=3).contains(&self.dimension) {
             return bad("dimension", &self.dimension, "must be 1, 2 or 3");
         }
-        const TOP: [&str; 16] = [
+        const TOP: [&str; 17] = [
+            "detonation",
             "gravity",
             "boundary",
             "version",
@@ -118,6 +119,7 @@ impl Case {
         self.validate_boundaries(file)?;
         self.validate_gauges(file)?;
         super::symmetry::validate(self, file)?;
+        self.validate_detonation(file)?;
         Ok(())
     }
 

@@ -1,7 +1,8 @@
 //! Equations of state of the explosive gas (docs/method.md §4.8): [`GasEos`], one variant per
-//! model.
+//! model: the ideal gas here, the JWL products in [`super::jwl`].
 
 use crate::real::Real;
+use crate::sph::jwl::Jwl;
 
 /// Ideal-gas (γ-law) post-detonation gas, p = (γ − 1) ρ e (Eq. 22).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -39,6 +40,9 @@ impl<T: Real> IdealGas<T> {
 pub enum GasEos<T> {
     /// The γ-law gas (22).
     IdealGas(IdealGas<T>),
+    /// Jones–Wilkins–Lee detonation products ([`Jwl`]), lit by the programmed burn
+    /// ([`super::burn`]).
+    Jwl(Jwl<T>),
 }
 
 impl<T: Real> GasEos<T> {
@@ -47,14 +51,25 @@ impl<T: Real> GasEos<T> {
     pub fn pressure(&self, rho: T, e: T) -> T {
         match self {
             GasEos::IdealGas(g) => g.pressure(rho, e),
+            GasEos::Jwl(j) => j.pressure(rho, e),
         }
     }
 
-    /// Sound speed at density `rho` and pressure `p`.
+    /// Sound speed at density `rho`, specific internal energy `e` and pressure `p` (the
+    /// ideal gas uses ρ and p, the JWL products ρ and e).
     #[inline]
-    pub fn sound_speed(&self, rho: T, p: T) -> T {
+    pub fn sound_speed(&self, rho: T, e: T, p: T) -> T {
         match self {
             GasEos::IdealGas(g) => g.sound_speed(rho, p),
+            GasEos::Jwl(j) => j.sound_speed(rho, e),
+        }
+    }
+
+    /// The detonation velocity of a burning explosive (None: lit at t = 0, all burnt).
+    pub fn detonation_velocity(&self) -> Option<T> {
+        match self {
+            GasEos::IdealGas(_) => None,
+            GasEos::Jwl(j) => Some(j.detonation_velocity),
         }
     }
 }

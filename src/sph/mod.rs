@@ -1,8 +1,11 @@
 //! Smoothed particle hydrodynamics for the explosive gas (docs/method.md §4, the paper's §2.2).
 
+pub mod burn;
 pub mod eos;
+pub mod jwl;
 pub mod kernel;
 pub mod rates;
 
 pub use eos::IdealGas;
+pub use jwl::Jwl;
 pub use rates::{SphParams, SphRate};
