@@ -10,6 +10,7 @@ mod determinism;
 mod distributed;
 mod gauges;
 mod graded;
+mod jwl;
 mod mesh_import;
 mod mpi;
 mod pd_validation;
