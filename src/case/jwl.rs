@@ -123,7 +123,9 @@ fn jwl_keys(file: &str, m: usize, s: &MaterialSpec) -> Result<JwlKeys> {
         return bad(
             "cj_pressure",
             k.cj_pressure,
-            &format!("must be < ρ₀ D² = {rayleigh:.4e} Pa (the CJ volume 1 − P_CJ/(ρ₀D²) must be > 0)"),
+            &format!(
+                "must be < ρ₀ D² = {rayleigh:.4e} Pa (the CJ volume 1 − P_CJ/(ρ₀D²) must be > 0)"
+            ),
         );
     }
     for (name, v) in [("gamma", s.gamma), ("pressure", s.pressure)] {
@@ -213,7 +215,11 @@ impl Case {
         }
         if let Some(w) = det.width {
             if !(w > 0.0 && w <= 10.0) {
-                return bad("detonation.width", &w, "is outside (0, 10] smoothing lengths");
+                return bad(
+                    "detonation.width",
+                    &w,
+                    "is outside (0, 10] smoothing lengths",
+                );
             }
         }
         Ok(())

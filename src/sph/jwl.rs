@@ -200,13 +200,21 @@ mod tests {
     #[test]
     fn sound_speed_matches_the_finite_difference_derivatives() {
         let j = tnt();
-        for (rho, e) in [(1630.0, 4.3e6), (2200.0, 6.0e6), (400.0, 1.0e6), (20.0, 2e5)] {
+        for (rho, e) in [
+            (1630.0, 4.3e6),
+            (2200.0, 6.0e6),
+            (400.0, 1.0e6),
+            (20.0, 2e5),
+        ] {
             let (dr, de) = (rho * 1e-6, e * 1e-6);
             let dpdr = (j.pressure(rho + dr, e) - j.pressure(rho - dr, e)) / (2.0 * dr);
             let dpde = (j.pressure(rho, e + de) - j.pressure(rho, e - de)) / (2.0 * de);
             let c2 = dpdr + j.pressure(rho, e) / (rho * rho) * dpde;
             let got = j.sound_speed(rho, e);
-            assert!((got * got - c2).abs() < 1e-6 * c2, "{rho} {e}: {got}² vs {c2}");
+            assert!(
+                (got * got - c2).abs() < 1e-6 * c2,
+                "{rho} {e}: {got}² vs {c2}"
+            );
         }
     }
 
@@ -222,7 +230,10 @@ mod tests {
             assert!((p - ideal).abs() < 1e-6 * ideal, "V = {v}: {p} vs {ideal}");
             let c = j.sound_speed(rho, e);
             let c_ideal = (1.3 * 0.3 * e).sqrt();
-            assert!((c - c_ideal).abs() < 1e-5 * c_ideal, "V = {v}: {c} vs {c_ideal}");
+            assert!(
+                (c - c_ideal).abs() < 1e-5 * c_ideal,
+                "V = {v}: {c} vs {c_ideal}"
+            );
         }
     }
 

@@ -40,15 +40,15 @@ fn peak(prof: &[(f64, f64, f64)]) -> (f64, f64, f64) {
 }
 
 struct Tube {
-    /// Least-squares front speed over t in [1, 4] µs (m/s).
+    /// Least-squares front speed over t in [4, 8] µs (m/s).
     speed: f64,
-    /// Peak pressure at t = 4 µs (Pa) and its relative volume.
+    /// Peak pressure at t = 8 µs (Pa) and its relative volume.
     peak: f64,
     peak_v: f64,
     /// Largest |p − p_s(V)| / p_s(V) of the fully burnt particles between 3 and 15 mm behind
-    /// the front at 4 µs.
+    /// the front at 8 µs.
     isentrope: f64,
-    /// total energy / initial − 1 at 4 µs.
+    /// total energy / initial − 1 at 8 µs.
     energy: f64,
 }
 
@@ -58,8 +58,8 @@ fn tube(dx: f64, dt: f64) -> Tube {
     let mut sim = sim::<1>(TUBE, &sets);
     let e0 = sim.summary().total_energy();
     let (mut ts, mut xs) = (Vec::new(), Vec::new());
-    for k in 0..=12 {
-        let t = 1e-6 + k as f64 * 0.25e-6;
+    for k in 0..=16 {
+        let t = 4e-6 + k as f64 * 0.25e-6;
         sim.run_until(t, |_| Ok(())).unwrap();
         ts.push(sim.time);
         xs.push(peak(&profile(&sim)).0);
@@ -88,8 +88,10 @@ fn tube(dx: f64, dt: f64) -> Tube {
     }
 }
 
-/// The detonation tube at Δx = 0.2, 0.1, 0.05 mm (dt = 40 Δx/1 mm ns): the pressure peak
-/// runs at D within 1 %, the peak pressure rises towards P_CJ with refinement, the peak
+/// The detonation tube at Δx = 0.2, 0.1, 0.05 mm (dt = 40 ns per mm of Δx): the pressure
+/// peak runs at D within 1 % over [4, 8] µs (the front builds up over a run length that
+/// scales with Δx, no other length being in the problem: the peak at Δx, t equals the one at
+/// Δx/2, t/2 to the digits printed; its speed approaches D from below), the peak pressure rises towards P_CJ with refinement, the peak
 /// state lies on the Rayleigh line p = ρ₀D²(1 − V) within 1 % (mass and momentum across a
 /// steady front moving at D), and behind the front the products follow the closed-form CJ
 /// isentrope. The measured figures are printed for docs/method.md.
@@ -109,7 +111,11 @@ fn detonation_tube_runs_at_d_and_its_peak_approaches_the_cj_state() {
             100.0 * r.isentrope,
             r.energy
         );
-        assert!((r.speed / D_TNT - 1.0).abs() < 0.01, "front speed {}", r.speed);
+        assert!(
+            (r.speed / D_TNT - 1.0).abs() < 0.01,
+            "front speed {}",
+            r.speed
+        );
         let rayleigh = 1630.0 * D_TNT * D_TNT * (1.0 - r.peak_v);
         assert!(
             (r.peak / rayleigh - 1.0).abs() < 0.01,
@@ -117,7 +123,7 @@ fn detonation_tube_runs_at_d_and_its_peak_approaches_the_cj_state() {
             r.peak
         );
         assert!(r.peak < 1.02 * P_CJ, "peak {} above P_CJ", r.peak);
-        assert!(r.isentrope < 0.03, "isentrope {}", r.isentrope);
+        assert!(r.isentrope < 0.01, "isentrope {}", r.isentrope);
         assert!(r.energy.abs() < 1e-3, "energy balance {}", r.energy);
     }
     let (c, m, f) = (&runs[0].1, &runs[1].1, &runs[2].1);
@@ -145,7 +151,11 @@ fn an_unlit_particle_has_no_pressure_until_its_lighting_time() {
         for i in 0..p.len() {
             let tl = burn.lighting_time(&p.x0[i], D_TNT);
             if tl >= sim.time {
-                assert_eq!(p.p[i], 0.0, "particle {i} lit at {tl} has p at {}", sim.time);
+                assert_eq!(
+                    p.p[i], 0.0,
+                    "particle {i} lit at {tl} has p at {}",
+                    sim.time
+                );
                 unlit += 1;
             } else if tl + 2.0 * 1.3 * p.spacing[i] / D_TNT < sim.time {
                 assert_eq!(p.p[i], j.pressure(p.rho[i], p.e[i]));
@@ -197,7 +207,10 @@ fn bad_jwl_and_detonation_keys_are_refused_by_name() {
         assert!(e.contains("t.toml") && e.contains(want), "{sets:?}: {e}");
     }
     // without a preset every key is required
-    let e = case_err(&text, &["material.0={ name = \"tnt\", model = \"jwl\", density = 1630.0 }"]);
+    let e = case_err(
+        &text,
+        &["material.0={ name = \"tnt\", model = \"jwl\", density = 1630.0 }"],
+    );
     assert!(e.contains("material[0].a") && e.contains("required"), "{e}");
     // JWL keys on an ideal gas, a detonation without a JWL material
     let sod = std::fs::read_to_string(
@@ -244,5 +257,9 @@ fn tnt_cube_with_jwl_and_a_centre_detonation() {
     assert!(gas.iter().filter(|&&i| r(i) > 3e-3).all(|&i| p.p[i] == 0.0));
     let s = sim.summary();
     let m = s.momentum.iter().map(|c| c.abs()).fold(0.0, f64::max);
-    assert!(m < 1e-12 * s.momentum_scale.max(1e-30), "{m} vs {}", s.momentum_scale);
+    assert!(
+        m < 1e-12 * s.momentum_scale.max(1e-30),
+        "{m} vs {}",
+        s.momentum_scale
+    );
 }
