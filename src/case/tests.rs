@@ -179,10 +179,10 @@ fn an_elastic_soil_and_a_gas_resolve_to_their_variants() {
 fn an_unknown_choice_names_the_file_the_key_and_the_allowed_values() {
     for (set, key, value, allowed) in [
         (
-            "material.0.model=\"jwl\"",
+            "material.0.model=\"mie_gruneisen\"",
             "material[0].model",
-            "\"jwl\"",
-            "must be \"ideal_gas\", \"elastic\" or \"drucker_prager\"",
+            "\"mie_gruneisen\"",
+            "must be \"ideal_gas\", \"elastic\", \"drucker_prager\" or \"jwl\"",
         ),
         (
             "precision=\"f16\"",
