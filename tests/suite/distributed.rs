@@ -78,7 +78,7 @@ fn assert_sums_agree(a: &Summary, b: &Summary) {
     assert_eq!(a.free_particles, b.free_particles);
 }
 
-fn check<const D: usize>(
+pub(crate) fn check<const D: usize>(
     name: &str,
     sets: &[&str],
     steps: u64,

@@ -188,7 +188,7 @@ fn bad_jwl_and_detonation_keys_are_refused_by_name() {
     )
     .unwrap();
     for (sets, want) in [
-        (&["detonation.points=[[0.05]]"][..], "detonation.points[0]"),
+        (&["detonation.points=[[0.07]]"][..], "detonation.points[0]"),
         (&["detonation.points=[[-0.001]]"], "outside every explosive"),
         (&["detonation.points=[[0.0, 0.0]]"], "1 finite components"),
         (&["detonation.points=[]"], "at least one point"),
@@ -232,6 +232,19 @@ fn detonation_tube_is_bitwise_identical_serial_1_2_3_threads() {
 fn detonation_tube_restart_mid_burn_is_bitwise() {
     // the checkpoint at step 100 (0.4 µs) holds particles lit and unlit
     crate::robustness::restart_is_bitwise("cases/detonation_tube_1d.toml", "1e-6", 100);
+}
+
+/// The 2D buried charge as JWL TNT lit at its centre, over 60 steps of 25 ns (1.5 µs: the
+/// charge's corners are lit at 0.61 µs, the burn runs through the rank cut at x = 0): the
+/// distributed run is bitwise the single-process one on 2 and 3 ranks, both ghost schemes.
+#[test]
+fn buried_charge_with_jwl_is_bitwise_across_ranks() {
+    crate::distributed::check::<2>(
+        "buried_charge_2d.toml",
+        &["explosive=jwl"],
+        60,
+        pdsph::dist::DistOptions::default(),
+    );
 }
 
 /// `--set explosive=jwl` makes the paper's cube a JWL charge lit at its centre: a few steps
