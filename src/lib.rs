@@ -51,6 +51,7 @@ pub mod bonds;
 pub mod boundary;
 pub mod case;
 pub mod check;
+pub mod contact;
 pub mod coupling;
 pub mod dist;
 mod driver;

@@ -63,6 +63,8 @@ pub struct Settings<T: Real> {
     pub coupling: Coupling,
     /// Gravity, geostatic stress and boundaries ([`crate::boundary`]; none by default).
     pub boundaries: crate::boundary::Boundaries,
+    /// Contact between unbonded soil particles ([`crate::contact`]; off by default).
+    pub contact: Option<crate::contact::Contact>,
 }
 
 /// Global sums of one state (all in f64, summed in a fixed order).
@@ -98,11 +100,13 @@ pub struct Summary {
     pub boundary_work: f64,
     /// Energy taken out by the absorbing layer.
     pub absorbed: f64,
+    /// Potential energy of the contact forces, Σ over pairs of φ_ab ([`crate::contact`]).
+    pub contact: f64,
 }
 
 impl Summary {
     /// The energy whose constancy is the balance: kinetic + internal + stored + dissipated
-    /// + potential + absorbed − the boundaries' work.
+    /// + potential + absorbed + contact − the boundaries' work.
     pub fn total_energy(&self) -> f64 {
         self.kinetic
             + self.internal
@@ -110,12 +114,13 @@ impl Summary {
             + self.dissipated
             + self.potential
             + self.absorbed
+            + self.contact
             - self.boundary_work
     }
 }
 
 #[derive(Clone, Copy)]
-struct Sums([f64; 7]);
+struct Sums([f64; 8]);
 impl std::ops::Add for Sums {
     type Output = Sums;
     fn add(self, o: Sums) -> Sums {
@@ -173,6 +178,8 @@ pub struct Simulation<T: Real, const D: usize> {
     pub boundary: crate::boundary::BoundaryState,
     /// Symmetry planes: the mirror images after the own particles ([`crate::symmetry`]).
     pub(crate) mirror: Option<crate::symmetry::Mirror>,
+    /// Contact between unbonded soil particles, when the case switches it on.
+    pub contact: Option<crate::contact::ContactState<T, D>>,
 }
 
 /// Points inside a step where a distributed run with thin ghost layers replaces the ghosts'
@@ -316,6 +323,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         let mut linklist = 0.0;
         let inc = vec![[0.0; 2]; n];
         crate::boundary::constrain_initial(&settings.boundaries, &mut particles);
+        let mut contact = None;
         let pd = if particles.kind.contains(&Kind::Soil) {
             let soils: Vec<Option<&SoilMaterial<T>>> = materials
                 .iter()
@@ -324,6 +332,11 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                     _ => None,
                 })
                 .collect();
+            contact = settings.contact.map(|c| {
+                let pt = crate::contact::contact_points(&c, &particles, &soils);
+                let member = particles.kind.iter().map(|&k| k == Kind::Soil).collect();
+                crate::contact::ContactState::new(c, pt, member, settings.search)
+            });
             let mut pd = crate::pd::solver::PdState::new(
                 &particles,
                 &soils,
@@ -368,6 +381,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                 ..Default::default()
             },
             mirror,
+            contact,
         };
         if let (Some(m), Some(pd)) = (sim.mirror.as_ref(), sim.pd.as_mut()) {
             pd.sum_weights = Some(m.weight.clone());
@@ -526,6 +540,11 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             |i| rate[i].acc,
             &mut self.acc,
         );
+        if let (Some(c), Some(pd)) = (self.contact.as_mut(), self.pd.as_ref()) {
+            c.update(&self.x, &self.particles, &pd.families);
+            let ca = &c.acc;
+            exec::for_each_mut(&mut self.acc, |i, a| *a += ca[i]);
+        }
         self.settings.boundaries.add_gravity(&mut self.acc);
         exec::for_each_mut2(&mut self.drho, &mut self.de, |i, dr, de| {
             *dr = rate[i].drho;
@@ -755,7 +774,8 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         let p = &self.particles;
         let b = &self.settings.boundaries;
         let w = |i: usize| self.mirror.as_ref().map_or(1.0, |m| m.weight(i));
-        let s = exec::sum_ordered(self.n_real(), Sums([0.0; 7]), |i| {
+        let contact = self.contact.as_ref().map(|c| &c.energy[..]);
+        let s = exec::sum_ordered(self.n_real(), Sums([0.0; 8]), |i| {
             let m = p.mass[i].to_f64() * w(i);
             let v = crate::linalg::pad3(&p.v[i]);
             let v2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
@@ -772,6 +792,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                 m * v[2],
                 m * v2.sqrt(),
                 b.potential(p, i) * w(i),
+                contact.map_or(0.0, |c| c[i]),
             ])
         });
         let vmax = exec::max_ordered(self.n_real(), |i| p.v[i].norm().to_f64());
@@ -795,6 +816,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             potential: s.0[6],
             boundary_work: self.boundary.work,
             absorbed: self.boundary.absorbed,
+            contact: s.0[7],
             ..self.pd_summary()
         }
     }

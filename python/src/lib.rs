@@ -81,6 +81,7 @@ fn summary_dict<'py>(py: Python<'py>, s: &Summary) -> PyResult<Bound<'py, PyDict
     d.set_item("potential", s.potential)?;
     d.set_item("boundary_work", s.boundary_work)?;
     d.set_item("absorbed", s.absorbed)?;
+    d.set_item("contact", s.contact)?;
     Ok(d)
 }
 

@@ -384,6 +384,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             family_search: case.neighbour.families,
             coupling: case.coupling,
             boundaries: case.resolve_boundaries(file, &p, &materials)?,
+            contact: case.resolve_contact(),
         };
         Ok((p, materials, settings))
     }

@@ -23,6 +23,7 @@ use crate::neighbour::SearchMethod;
 use serde::{Deserialize, Serialize};
 
 pub mod boundary;
+pub mod contact;
 pub mod choices;
 pub mod gauge;
 pub mod generate;
@@ -86,6 +87,9 @@ pub struct Case {
     /// `[[boundary]]`: fixed, prescribed-velocity and absorbing boundaries.
     #[serde(rename = "boundary", default, skip_serializing_if = "Vec::is_empty")]
     pub boundaries: Vec<boundary::BoundarySpec>,
+    /// `[contact]`: contact between soil particles that are not bonded (off by default).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub contact: Option<contact::ContactSpec>,
     /// Symmetry planes (`[[symmetry]]`, [`symmetry::SymmetrySpec`]): the model is the part on
     /// one side of each, its mirror images stand for the rest.
     #[serde(rename = "symmetry", default)]
@@ -577,6 +581,7 @@ impl Case {
             gauges: Vec::new(),
             gravity: None,
             boundaries: Vec::new(),
+            contact: None,
             symmetry: Vec::new(),
             aliases: Default::default(),
             base_dir: None,

@@ -19,8 +19,9 @@ impl Case {
         if !(1..=3).contains(&self.dimension) {
             return bad("dimension", &self.dimension, "must be 1, 2 or 3");
         }
-        const TOP: [&str; 16] = [
+        const TOP: [&str; 17] = [
             "gravity",
+            "contact",
             "boundary",
             "version",
             "name",
@@ -116,6 +117,7 @@ impl Case {
             self.validate_region(file, r, reg)?;
         }
         self.validate_boundaries(file)?;
+        self.validate_contact(file)?;
         self.validate_gauges(file)?;
         super::symmetry::validate(self, file)?;
         Ok(())

@@ -41,6 +41,14 @@ pub fn run_distributed(
             "symmetry planes are not supported with ranks yet (run without --ranks/mpi, or model the whole body)",
         ));
     }
+    if case.resolve_contact().is_some() {
+        return Err(Error::invalid(
+            file,
+            "contact.enabled",
+            true,
+            "contact is not supported with ranks yet (its pairs join particles far apart in the reference configuration, which the ghost layers do not hold): run without --ranks/mpi",
+        ));
+    }
     // the ranks block on each other: keep them off the pool's workers (LocalComm)
     opts.exec_settings(case).run_here(|| {
         crate::dispatch_case!(case, |T, D| run_generic::<T, D>(

@@ -568,6 +568,7 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
             potential: s[8],
             boundary_work: self.boundary[0],
             absorbed: self.boundary[1],
+            contact: 0.0,
         }
     }
 

@@ -188,11 +188,14 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             return Err(bad(format!("checkpoint format version {version} is not supported (this build reads versions {OLDEST_FORMAT_VERSION} to {FORMAT_VERSION})")));
         }
         let dim = r.u32().map_err(|e| bad_bytes(&file, e))? as usize;
-        self.read_checkpoint_body(&mut r, dim, version)
+        let out = self
+            .read_checkpoint_body(&mut r, dim, version)
             .map_err(|e| match e {
                 Fail::Bytes(e) => bad_bytes(&file, e),
                 Fail::Case(m) => bad(m),
-            })
+            })?;
+        self.refresh_contact();
+        Ok(out)
     }
 
     fn read_checkpoint_body(

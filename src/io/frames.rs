@@ -106,12 +106,12 @@ pub fn soil_fields<T: Real, const D: usize>(sim: &Simulation<T, D>) -> Vec<Field
 }
 
 /// The header of `summary.csv`.
-pub const SUMMARY_HEADER: &str = "step,time,kinetic,internal,stored,dissipated,total_energy,px,py,pz,max_speed,broken_bonds,free_particles,soil_extent,potential,boundary_work,absorbed";
+pub const SUMMARY_HEADER: &str = "step,time,kinetic,internal,stored,dissipated,total_energy,px,py,pz,max_speed,broken_bonds,free_particles,soil_extent,potential,boundary_work,absorbed,contact";
 
 /// One `summary.csv` row.
 pub fn summary_row(s: &Summary) -> String {
     format!(
-        "{},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{},{},{:e},{:e},{:e},{:e}",
+        "{},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{},{},{:e},{:e},{:e},{:e},{:e}",
         s.step,
         s.time,
         s.kinetic,
@@ -128,7 +128,8 @@ pub fn summary_row(s: &Summary) -> String {
         s.soil_extent,
         s.potential,
         s.boundary_work,
-        s.absorbed
+        s.absorbed,
+        s.contact
     )
 }
 

@@ -114,7 +114,8 @@ class Summary:
     dissipated: float
     """Energy dissipated by plasticity and artificial viscosity (J)."""
     total_energy: float
-    """kinetic + internal + stored + dissipated + potential + absorbed − boundary_work (J),
+    """kinetic + internal + stored + dissipated + potential + absorbed + contact
+    − boundary_work (J),
     the balance's total."""
     momentum: Tuple[float, float, float]
     """Total linear momentum Σ m v (unused components 0)."""
@@ -134,6 +135,8 @@ class Summary:
     """Work done on the model by the prescribed motion of its boundaries (J)."""
     absorbed: float = 0.0
     """Energy taken out by the absorbing layer (J)."""
+    contact: float = 0.0
+    """Potential energy of the contact forces between unbonded soil particles (J)."""
 
     @classmethod
     def _from(cls, d: Mapping[str, Any]) -> "Summary":

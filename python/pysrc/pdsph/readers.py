@@ -77,7 +77,7 @@ def read_csv(path: PathLike, as_frame: bool = False) -> Any:
 def read_summary(path: PathLike, as_frame: bool = False) -> Any:
     """Reads ``summary.csv``: one row per frame (``step``, ``time``, the energies,
     momentum, ``max_speed``, ``broken_bonds``, ``free_particles``, ``soil_extent``,
-    ``potential``, ``boundary_work``, ``absorbed``)."""
+    ``potential``, ``boundary_work``, ``absorbed``, ``contact``)."""
     return read_csv(path, as_frame)
 
 

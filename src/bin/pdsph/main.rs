@@ -448,6 +448,11 @@ fn print_report(rep: &pdsph::run::RunReport, name: &str, ranks: usize, out: &std
     } else {
         String::new()
     };
+    let ground = if l.contact != 0.0 {
+        format!("{ground}, contact {:.4e}", l.contact)
+    } else {
+        ground
+    };
     // with boundaries the reference is the largest energy term seen, not the initial one
     // (a model at rest under gravity starts with none)
     let scale = [
@@ -459,6 +464,7 @@ fn print_report(rep: &pdsph::run::RunReport, name: &str, ranks: usize, out: &std
         l.potential,
         l.absorbed,
         l.boundary_work,
+        l.contact,
     ]
     .iter()
     .fold(0.0f64, |m, x| m.max(x.abs()));
