@@ -5,6 +5,7 @@ mod bad_input;
 mod boundaries;
 mod cli;
 mod common;
+mod contact;
 mod coupled;
 mod determinism;
 mod distributed;
