@@ -28,8 +28,8 @@
 
 use crate::exec;
 use crate::linalg::Vector;
-use crate::neighbour::{make_search, SearchMethod, VerletList};
 use crate::material::soil::SoilMaterial;
+use crate::neighbour::{make_search, SearchMethod, VerletList};
 use crate::particles::{Kind, Particles};
 use crate::pd::family::Families;
 use crate::real::Real;
@@ -79,18 +79,22 @@ pub fn contact_points<T: Real, const D: usize>(
 ) -> Vec<ContactPoint<T>> {
     let beta = micromodulus_factor(D);
     (0..p.len())
-        .map(|i| match soils.get(p.material[i] as usize).copied().flatten() {
-            Some(s) if p.kind[i] == Kind::Soil => {
-                let dx = p.spacing[i].to_f64();
-                let delta = s.horizon_factor * dx;
-                ContactPoint {
-                    modulus: T::lit(params.stiffness * beta * s.bulk() / delta.powi(D as i32 + 1)),
-                    horizon: T::lit(delta),
-                    distance: T::lit(params.distance * dx),
+        .map(
+            |i| match soils.get(p.material[i] as usize).copied().flatten() {
+                Some(s) if p.kind[i] == Kind::Soil => {
+                    let dx = p.spacing[i].to_f64();
+                    let delta = s.horizon_factor * dx;
+                    ContactPoint {
+                        modulus: T::lit(
+                            params.stiffness * beta * s.bulk() / delta.powi(D as i32 + 1),
+                        ),
+                        horizon: T::lit(delta),
+                        distance: T::lit(params.distance * dx),
+                    }
                 }
-            }
-            _ => ContactPoint::default(),
-        })
+                _ => ContactPoint::default(),
+            },
+        )
         .collect()
 }
 

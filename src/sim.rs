@@ -618,7 +618,8 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             exec::for_each_mut(&mut p.v, |i, v| *v += acc[i] * half);
             let bounds = &self.settings.boundaries;
             let weight = self.mirror.as_ref().map(|m| &m.weight[..]);
-            self.boundary.end_step(bounds, p, half.to_f64(), n_real, weight);
+            self.boundary
+                .end_step(bounds, p, half.to_f64(), n_real, weight);
             let drho = &self.drho;
             exec::for_each_mut(&mut p.rho, |i, r| *r += drho[i] * half);
             let de = &self.de;

@@ -98,10 +98,13 @@ impl Case {
 
     /// The contact parameters of the run (`None` unless `[contact] enabled = true`).
     pub fn resolve_contact(&self) -> Option<Contact> {
-        self.contact.as_ref().filter(|c| c.enabled).map(|c| Contact {
-            stiffness: c.stiffness,
-            distance: c.distance,
-            reference_fraction: c.reference_fraction,
-        })
+        self.contact
+            .as_ref()
+            .filter(|c| c.enabled)
+            .map(|c| Contact {
+                stiffness: c.stiffness,
+                distance: c.distance,
+                reference_fraction: c.reference_fraction,
+            })
     }
 }

@@ -23,8 +23,8 @@ use crate::neighbour::SearchMethod;
 use serde::{Deserialize, Serialize};
 
 pub mod boundary;
-pub mod contact;
 pub mod choices;
+pub mod contact;
 pub mod gauge;
 pub mod generate;
 pub mod grading;

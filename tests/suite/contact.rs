@@ -9,7 +9,7 @@ use pdsph::{Case, Simulation};
 
 const DX: f64 = 0.001;
 
-/// Two 2D elastic blocks 10 × 10 Δx, 5 Δx apart (no bonds between them: δ = 3.015 Δx),
+/// Two 2D elastic blocks of 11 × 11 nodes (Δx = 1 mm), 5 Δx apart (no bonds between them: δ = 3.015 Δx),
 /// moving at ±`v` m/s along x towards each other; `contact` is the `[contact]` text.
 fn blocks(v: f64, contact: &str) -> String {
     blocks_at(v, 0.015, contact)
@@ -95,7 +95,11 @@ fn collide(v: f64, dt: f64, steps: usize) -> (f64, f64, f64, f64, f64, f64, u64)
     for i in 0..p.len() {
         for b in pd.families.bonds(i) {
             let j = pd.families.neighbour[b] as usize;
-            assert_eq!(p.x0[i][0] < 0.0125, p.x0[j][0] < 0.0125, "a bond across the gap");
+            assert_eq!(
+                p.x0[i][0] < 0.0125,
+                p.x0[j][0] < 0.0125,
+                "a bond across the gap"
+            );
         }
     }
     let s0 = s.summary();
@@ -119,7 +123,15 @@ fn collide(v: f64, dt: f64, steps: usize) -> (f64, f64, f64, f64, f64, f64, u64)
             ma += p.mass[i];
         }
     }
-    (rmin, worst_e, worst_p, peak, e0, pa / ma, s.summary().broken_bonds)
+    (
+        rmin,
+        worst_e,
+        worst_p,
+        peak,
+        e0,
+        pa / ma,
+        s.summary().broken_bonds,
+    )
 }
 
 #[test]
@@ -142,12 +154,21 @@ fn blocks_driven_into_each_other_stay_apart_conserve_momentum_and_energy() {
         worst_e / worst_e2,
     );
     assert!(peak > 0.05 * e0, "the blocks met: {peak:e}");
-    assert!(rmin >= bound && rmin2 >= bound, "closest {rmin:e}, {rmin2:e} below the bound {bound:e}");
+    assert!(
+        rmin >= bound && rmin2 >= bound,
+        "closest {rmin:e}, {rmin2:e} below the bound {bound:e}"
+    );
     assert!(va < -0.5 * v, "block A rebounds: {va}");
-    assert!(worst_p < 1e-13 && worst_p2 < 1e-13, "momentum {worst_p:e} {worst_p2:e}");
+    assert!(
+        worst_p < 1e-13 && worst_p2 < 1e-13,
+        "momentum {worst_p:e} {worst_p2:e}"
+    );
     // the velocity–Verlet error of a conservative force: second order in dt
     assert!(worst_e < 5e-3, "energy balance {worst_e:e}");
-    assert!(worst_e / worst_e2 > 3.0, "balance {worst_e:e} → {worst_e2:e} at dt/2");
+    assert!(
+        worst_e / worst_e2 > 3.0,
+        "balance {worst_e:e} → {worst_e2:e} at dt/2"
+    );
 }
 
 #[test]
@@ -162,14 +183,17 @@ fn without_contact_the_blocks_pass_into_each_other() {
     assert!(rmin < 0.5 * DX, "closest {rmin:e}");
 }
 
-/// A 2D block 10 × 10 Δx dropped at 2 m/s under gravity onto a block 20 × 10 Δx on a fixed
-/// base (two rows held, an absorbing layer along its bottom face). The upper block falls
-/// through a uniform mass-proportional damping η = 300 s⁻¹ (the absorbing layer along the
-/// top face, grading power 0, strength η L/c_p), so that it settles in milliseconds instead
-/// of bouncing on the elastic contact for seconds; the contact itself has no damping.
+/// A 2D block 11 × 11 nodes (Δx = 1 mm) dropped under gravity G = 500 m/s² onto a block
+/// 21 × 11 nodes on a fixed base (three rows held, an absorbing layer along its bottom face),
+/// from 3.2 Δx above it (beyond the horizon δ = 3.015 Δx: no bond joins them) at 0.5 m/s. The
+/// upper block falls through a uniform mass-proportional damping η = 1000 s⁻¹ (the absorbing
+/// layer along the top face,
+/// grading power 0, strength η L/c_p; its terminal speed G/η is the initial 0.5 m/s), so
+/// that it settles in milliseconds instead of bouncing on the elastic contact for seconds;
+/// the contact itself has no damping.
 fn drop_case() -> String {
     let cp = (150e6 * 0.7 / (1.3 * 0.4) / 1900.0f64).sqrt();
-    let strength = 300.0 * 0.012 / cp;
+    let strength = 1000.0 * 0.012 / cp;
     format!(
         r#"version = 1
 dimension = 2
@@ -178,7 +202,7 @@ dt = 1e-6
 end = 1.0
 cfl = 0.5
 [gravity]
-g = [0.0, -9.81]
+g = [0.0, -500.0]
 [[material]]
 name = "soil"
 model = "elastic"
@@ -194,15 +218,15 @@ spacing = {DX}
 [[region]]
 material = "soil"
 shape = "box"
-min = [0.005, 0.0142]
-max = [0.015, 0.0242]
+min = [0.005, 0.0132]
+max = [0.015, 0.0232]
 spacing = {DX}
-velocity = [0.0, -2.0]
+velocity = [0.0, -0.5]
 [[boundary]]
 kind = "fixed"
 shape = "box"
 min = [-1.0, -1.0]
-max = [1.0, 0.002]
+max = [1.0, 0.0025]
 [[boundary]]
 kind = "absorbing"
 faces = ["y-"]
@@ -219,8 +243,8 @@ strength = {strength}
 
 #[test]
 fn a_block_dropped_on_another_under_gravity_comes_to_rest_on_it() {
-    let v0 = 2.0;
-    let g = 9.81;
+    let v0 = 0.5;
+    let g = 500.0;
     let mut s = sim_of(&drop_case());
     let upper: Vec<bool> = (0..s.len()).map(|i| s.particles.x0[i][1] > 0.012).collect();
     // (largest speed of the upper block, its mean v_y, gap to the lower block, Σ contact
@@ -245,7 +269,7 @@ fn a_block_dropped_on_another_under_gravity_comes_to_rest_on_it() {
     };
     let e0 = s.summary().total_energy();
     let (mut min_gap, mut worst_e, mut vpeak) = (f64::INFINITY, 0.0f64, 0.0f64);
-    let steps = 20000;
+    let steps = 15000;
     for k in 0..steps {
         s.step().unwrap();
         let st = stats(&s);
@@ -261,7 +285,7 @@ fn a_block_dropped_on_another_under_gravity_comes_to_rest_on_it() {
     let (vmax, vmean, gap, load) = stats(&s);
     let m = s.summary();
     eprintln!(
-        "contact, block dropped at {v0} m/s under gravity: largest speed in contact {vpeak:.3e} m/s; after {:.0} ms the upper block's largest speed {vmax:.3e} m/s, mean v_y {vmean:.3e} m/s, gap to the lower block {:.4} Δx (smallest {:.4} Δx), contact force on it {load:.5} of its weight, whole model's largest speed {:.3e} m/s; absorbed {:.4e} J/m, contact energy {:.4e} J/m, largest |E − E₀|/E₀ {worst_e:.3e}",
+        "contact, block dropped at {v0} m/s under gravity {g} m/s²: largest speed in contact {vpeak:.3e} m/s; after {:.0} ms the upper block's largest speed {vmax:.3e} m/s, mean v_y {vmean:.3e} m/s, gap to the lower block {:.4} Δx (smallest {:.4} Δx), contact force on it {load:.5} of its weight, whole model's largest speed {:.3e} m/s; absorbed {:.4e} J/m, contact energy {:.4e} J/m, largest |E − E₀|/E₀ {worst_e:.3e}",
         steps as f64 * 1e-3,
         gap / DX,
         min_gap / DX,
@@ -270,17 +294,20 @@ fn a_block_dropped_on_another_under_gravity_comes_to_rest_on_it() {
         m.contact
     );
     assert!(vpeak > 0.2 * v0, "the block hit the other: {vpeak:e}");
-    assert!(min_gap > 0.5 * DX, "the block went into the other: {min_gap:e}");
+    assert!(
+        min_gap > 0.5 * DX,
+        "the block went into the other: {min_gap:e}"
+    );
     assert!(gap < 1.35 * DX, "the block rests in contact: {gap:e}");
     assert!(vmax < 1e-2 * v0, "largest speed {vmax:e}");
-    assert!((load - 1.0).abs() < 0.02, "contact force / weight {load}");
+    assert!((load - 1.0).abs() < 0.01, "contact force / weight {load}");
     assert!(worst_e < 1e-2, "energy balance {worst_e:e}");
 }
 
 fn blocks_file(tag: &str) -> String {
     let dir = crate::common::scratch(&format!("contact-{tag}"));
     let path = dir.join("blocks.toml");
-    // 20 m/s from 4.2 Δx apart: in contact from step ~140 on
+    // 20 m/s from 3.2 Δx apart: in contact from step ~90 on
     let text = blocks_at(20.0, 0.0132, ON).replace("end = 1.6e-3", "end = 2.5e-4");
     std::fs::write(&path, text).unwrap();
     path.to_str().unwrap().to_string()
@@ -317,7 +344,10 @@ fn contact_is_refused_on_ranks_naming_the_key() {
     });
     for e in errs {
         let e = e.expect("refused");
-        assert!(e.contains("contact.toml") && e.contains("contact.enabled") && e.contains("ranks"), "{e}");
+        assert!(
+            e.contains("contact.toml") && e.contains("contact.enabled") && e.contains("ranks"),
+            "{e}"
+        );
     }
 }
 
@@ -325,15 +355,30 @@ fn contact_is_refused_on_ranks_naming_the_key() {
 fn bad_contact_keys_are_refused_naming_the_key() {
     let base = blocks(5.0, "");
     let with = |c: &str| format!("{base}[contact]\nenabled = true\n{c}\n");
-    expect_error("contact_stiffness", &with("stiffness = 0.0"), &[], &["contact.stiffness", "(0, 10000]"]);
-    expect_error("contact_distance", &with("distance = 4.0"), &[], &["contact.distance", "(0, 3]"]);
+    expect_error(
+        "contact_stiffness",
+        &with("stiffness = 0.0"),
+        &[],
+        &["contact.stiffness", "(0, 10000]"],
+    );
+    expect_error(
+        "contact_distance",
+        &with("distance = 4.0"),
+        &[],
+        &["contact.distance", "(0, 3]"],
+    );
     expect_error(
         "contact_fraction",
         &with("reference_fraction = 1.5"),
         &[],
         &["contact.reference_fraction", "(0, 1]"],
     );
-    expect_error("contact_unknown", &with("friction = 0.3"), &[], &["friction"]);
+    expect_error(
+        "contact_unknown",
+        &with("friction = 0.3"),
+        &[],
+        &["friction"],
+    );
     let gas = r#"version = 1
 dimension = 2
 [time]
@@ -354,7 +399,69 @@ spacing = 0.001
 [contact]
 enabled = true
 "#;
-    expect_error("contact_gas", gas, &[], &["contact.enabled", "needs a soil material"]);
+    expect_error(
+        "contact_gas",
+        gas,
+        &[],
+        &["contact.enabled", "needs a soil material"],
+    );
     let sym = format!("{}[[symmetry]]\naxis = \"y\"\nat = 0.0\n", with(""));
-    expect_error("contact_symmetry", &sym, &[], &["contact.enabled", "symmetry planes"]);
+    expect_error(
+        "contact_symmetry",
+        &sym,
+        &[],
+        &["contact.enabled", "symmetry planes"],
+    );
+}
+
+#[test]
+fn cubes_driven_into_each_other_in_3d_stay_apart_and_conserve_momentum() {
+    // two cubes of 7³ nodes (Δx = 1 mm) 4.2 Δx apart at ±10 m/s along x
+    let text = blocks_at(10.0, 0.0132, ON)
+        .replace("dimension = 2", "dimension = 3")
+        .replace("min = [0.0, 0.0]", "min = [0.0, 0.0, 0.0]")
+        .replace("max = [0.01, 0.01]", "max = [0.006, 0.006, 0.006]")
+        .replace("min = [0.0132, 0.0]", "min = [0.0102, 0.0, 0.0]")
+        .replace("max = [0.0232, 0.01]", "max = [0.0162, 0.006, 0.006]")
+        .replace("velocity = [10, 0.0]", "velocity = [10, 0.0, 0.0]")
+        .replace("velocity = [-10, 0.0]", "velocity = [-10, 0.0, 0.0]");
+    let c = Case::from_str_with("contact.toml", &text, &[]).expect("case parses");
+    let mut s = Simulation::<f64, 3>::from_case(&c, "contact.toml").expect("set-up");
+    let s0 = s.summary();
+    let e0 = s0.total_energy();
+    assert!(s0.contact == 0.0);
+    let split = 0.0082;
+    let closest = |s: &Simulation<f64, 3>| {
+        let p = &s.particles;
+        let mut m = f64::INFINITY;
+        for i in 0..p.len() {
+            for j in 0..p.len() {
+                if p.x0[i][0] < split && p.x0[j][0] > split {
+                    m = m.min((p.x(i) - p.x(j)).norm());
+                }
+            }
+        }
+        m
+    };
+    let (mut rmin, mut worst_e, mut worst_p, mut peak) = (f64::INFINITY, 0.0f64, 0.0f64, 0.0f64);
+    for _ in 0..700 {
+        s.step().unwrap();
+        rmin = rmin.min(closest(&s));
+        let m = s.summary();
+        worst_e = worst_e.max((m.total_energy() - e0).abs() / e0);
+        worst_p =
+            worst_p.max(m.momentum.iter().map(|x| x * x).sum::<f64>().sqrt() / s0.momentum_scale);
+        peak = peak.max(m.contact);
+    }
+    // (the pair energy bound of the 2D test is void here: one pair could take E₀ and still
+    // be apart only for E₀ < c V² d²/(2δ), V = Δx³ being small; the 2D runs show that
+    // without contact the blocks reach r = 0)
+    eprintln!(
+        "contact, two 3D cubes at ±10 m/s: closest approach {:.4} Δx, peak contact energy {peak:.4e} of E₀ = {e0:.4e} J, largest |ΣmV|/Σm|v| {worst_p:.3e}, largest |E − E₀|/E₀ {worst_e:.3e}",
+        rmin / DX,
+    );
+    assert!(peak > 0.05 * e0, "the cubes met: {peak:e}");
+    assert!(rmin > 0.5 * DX, "closest {rmin:e}");
+    assert!(worst_p < 1e-13, "momentum {worst_p:e}");
+    assert!(worst_e < 5e-3, "energy balance {worst_e:e}");
 }

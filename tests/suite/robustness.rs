@@ -209,7 +209,9 @@ fn a_killed_run_leaves_only_complete_files() {
     assert!(pvd.matches("<DataSet").count() <= n);
     let summary = std::fs::read_to_string(dir.join("summary.csv")).unwrap();
     assert!(
-        summary.lines().all(|l| l.split(',').count() == 17),
+        summary
+            .lines()
+            .all(|l| l.split(',').count() == pdsph::output::SUMMARY_HEADER.split(',').count()),
         "a summary row is incomplete"
     );
 }
