@@ -145,7 +145,8 @@ impl<T: Real, const D: usize> ContactState<T, D> {
     }
 
     /// Evaluates the contact forces at the current positions `x` (= X + u): brings the pair
-    /// list up to date and gathers each particle's acceleration, pair energy and pair count.
+    /// list up to date and gathers each particle's acceleration and its share of the pair
+    /// energies.
     pub fn update(&mut self, x: &[Vector<T, D>], p: &Particles<T, D>, families: &Families<T, D>) {
         // the list holds the pairs within ½ (d_a + d_b) + skin, which every pair with
         // r < d_ab is
