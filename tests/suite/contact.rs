@@ -254,8 +254,8 @@ fn a_block_dropped_on_another_under_gravity_comes_to_rest_on_it() {
         let c = s.contact.as_ref().unwrap();
         let (mut vmax, mut m, mut mv, mut fy) = (0.0f64, 0.0, 0.0, 0.0);
         let (mut ymin, mut lower_top) = (f64::INFINITY, f64::NEG_INFINITY);
-        for i in 0..p.len() {
-            if upper[i] {
+        for (i, &up) in upper.iter().enumerate() {
+            if up {
                 vmax = vmax.max(p.v[i].norm());
                 m += p.mass[i];
                 mv += p.mass[i] * p.v[i][1];
