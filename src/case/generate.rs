@@ -399,6 +399,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             coupling: case.coupling,
             boundaries: case.resolve_boundaries(file, &p, &materials)?,
             burn: case.resolve_burn(file, &p, &materials)?,
+            contact: case.resolve_contact(),
         };
         Ok((p, materials, settings))
     }

@@ -24,6 +24,7 @@ use serde::{Deserialize, Serialize};
 
 pub mod boundary;
 pub mod choices;
+pub mod contact;
 pub mod gauge;
 pub mod generate;
 pub mod grading;
@@ -87,6 +88,9 @@ pub struct Case {
     /// `[[boundary]]`: fixed, prescribed-velocity and absorbing boundaries.
     #[serde(rename = "boundary", default, skip_serializing_if = "Vec::is_empty")]
     pub boundaries: Vec<boundary::BoundarySpec>,
+    /// `[contact]`: contact between soil particles that are not bonded (off by default).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub contact: Option<contact::ContactSpec>,
     /// Symmetry planes (`[[symmetry]]`, [`symmetry::SymmetrySpec`]): the model is the part on
     /// one side of each, its mirror images stand for the rest.
     #[serde(rename = "symmetry", default)]
@@ -606,6 +610,7 @@ impl Case {
             gauges: Vec::new(),
             gravity: None,
             boundaries: Vec::new(),
+            contact: None,
             symmetry: Vec::new(),
             detonation: None,
             aliases: Default::default(),

@@ -19,9 +19,10 @@ impl Case {
         if !(1..=3).contains(&self.dimension) {
             return bad("dimension", &self.dimension, "must be 1, 2 or 3");
         }
-        const TOP: [&str; 17] = [
+        const TOP: [&str; 18] = [
             "detonation",
             "gravity",
+            "contact",
             "boundary",
             "version",
             "name",
@@ -117,6 +118,7 @@ impl Case {
             self.validate_region(file, r, reg)?;
         }
         self.validate_boundaries(file)?;
+        self.validate_contact(file)?;
         self.validate_gauges(file)?;
         super::symmetry::validate(self, file)?;
         self.validate_detonation(file)?;

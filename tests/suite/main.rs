@@ -6,6 +6,7 @@ mod boundaries;
 mod buried;
 mod cli;
 mod common;
+mod contact;
 mod coupled;
 mod determinism;
 mod distributed;
