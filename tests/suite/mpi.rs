@@ -596,3 +596,20 @@ fn mpi_boundaries_and_gravity_are_bitwise() {
         }
     }
 }
+
+/// The JWL detonation tube under `mpirun -np 2` and `-np 3`, run to its end (the front at
+/// 55 mm, past every rank's cut): the programmed burn (lighting times from the reference positions) and the
+/// JWL pressure give the single-process state bit for bit.
+#[test]
+fn mpi_jwl_detonation_is_bitwise() {
+    if mpi_bin().is_none() {
+        return;
+    }
+    let case = Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/detonation_tube_1d.toml");
+    bitwise(
+        case.to_str().unwrap(),
+        &["output.vtk=false"],
+        "2000",
+        "mpi_jwl",
+    );
+}
