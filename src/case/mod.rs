@@ -29,6 +29,7 @@ pub mod gauge;
 pub mod generate;
 pub mod grading;
 pub mod jwl;
+pub mod memory;
 pub mod mesh;
 pub mod model;
 pub mod overrides;

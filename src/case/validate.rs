@@ -114,9 +114,11 @@ impl Case {
                 message: "no [[region]] is given".into(),
             });
         }
+        let mut estimates = Vec::with_capacity(self.regions.len());
         for (r, reg) in self.regions.iter().enumerate() {
-            self.validate_region(file, r, reg)?;
+            estimates.push(self.validate_region(file, r, reg)?);
         }
+        super::memory::check(self, file, &estimates, super::memory::available_bytes())?;
         self.validate_boundaries(file)?;
         self.validate_contact(file)?;
         self.validate_gauges(file)?;
@@ -125,7 +127,10 @@ impl Case {
         Ok(())
     }
 
-    fn validate_region(&self, file: &str, r: usize, reg: &RegionSpec) -> Result<()> {
+    /// The checks of region `r`; returns its estimated particle count (0 where it adds none
+    /// or where the count is not known before generation: meshes, `mode = "modify"`).
+    fn validate_region(&self, file: &str, r: usize, reg: &RegionSpec) -> Result<f64> {
+        let mut estimate = 0.0;
         let key = |k: &str| format!("region[{r}].{k}");
         let bad =
             |k: &str, v: &dyn std::fmt::Display, e: &str| Err(Error::invalid(file, key(k), v, e));
@@ -264,6 +269,7 @@ impl Case {
                 .iter()
                 .map(|a| a.len() as f64)
                 .product();
+            estimate = est;
             if est > 2e8 {
                 return bad(
                     "grading",
@@ -279,6 +285,7 @@ impl Case {
                 return bad("spacing", &dx, "must be > 0");
             }
             let est = shape.lattice_estimate(d, dx);
+            estimate = est;
             if est > 2e8 {
                 return bad(
                     "spacing",
@@ -324,7 +331,7 @@ impl Case {
         if reg.density == Some(0.0) {
             return bad("density", &0.0, "must be > 0");
         }
-        Ok(())
+        Ok(estimate)
     }
 
     /// The keys of a `shape = "mesh"` region (the mesh itself is read by

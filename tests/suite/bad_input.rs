@@ -278,3 +278,38 @@ spacing = 0.001
         &["material[0].stabilisation", "dimension 2 or 3"],
     );
 }
+
+/// A case too large for the machine is refused before anything is allocated, with its
+/// estimate and the memory available (a 1 m cube of soil at 2.5 mm: 6.4·10⁷ particles,
+/// ≈ 280 GB; the 2·10⁸ particle limit alone would let it through).
+#[test]
+fn a_case_too_large_for_the_memory_is_refused_with_its_estimate() {
+    if pdsph::case::memory::available_bytes().is_none_or(|a| a > 2e11) {
+        return; // no MemAvailable, or a machine where such a case fits
+    }
+    let text = r#"
+version = 1
+dimension = 3
+[time]
+dt = 1e-7
+end = 1e-6
+[[material]]
+name = "sand"
+model = "elastic"
+density = 1900.0
+youngs_modulus = 150e6
+poisson_ratio = 0.3
+[[region]]
+material = "sand"
+shape = "box"
+min = [0.0, 0.0, 0.0]
+max = [1.0, 1.0, 1.0]
+spacing = 0.0025
+"#;
+    expect_error(
+        "too_large",
+        text,
+        &[],
+        &["region[0].spacing", "GB", "memory available", "6.4"],
+    );
+}
