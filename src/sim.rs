@@ -809,7 +809,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                 m * v[2],
                 m * v2.sqrt(),
                 b.potential(p, i) * w(i),
-                contact.map_or(0.0, |c| c[i]),
+                contact.map_or(0.0, |c| c[i] * w(i)),
             ])
         });
         let vmax = exec::max_ordered(self.n_real(), |i| p.v[i].norm().to_f64());

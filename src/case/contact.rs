@@ -55,7 +55,7 @@ impl Default for ContactSpec {
 }
 
 impl Case {
-    /// Checks `[contact]`: the ranges, a soil material to act on, no symmetry planes.
+    /// Checks `[contact]`: the ranges and a soil material to act on.
     pub(crate) fn validate_contact(&self, file: &str) -> Result<()> {
         let Some(c) = &self.contact else {
             return Ok(());
@@ -83,14 +83,6 @@ impl Case {
                 "contact.enabled",
                 true,
                 "needs a soil material (contact acts between soil particles)",
-            ));
-        }
-        if !self.symmetry.is_empty() {
-            return Err(Error::invalid(
-                file,
-                "contact.enabled",
-                true,
-                "is not supported with symmetry planes yet (model the whole body, or leave contact off)",
             ));
         }
         Ok(())

@@ -405,13 +405,6 @@ enabled = true
         &[],
         &["contact.enabled", "needs a soil material"],
     );
-    let sym = format!("{}[[symmetry]]\naxis = \"y\"\nat = 0.0\n", with(""));
-    expect_error(
-        "contact_symmetry",
-        &sym,
-        &[],
-        &["contact.enabled", "symmetry planes"],
-    );
 }
 
 #[test]

@@ -312,6 +312,40 @@ fn quarter_square_absorbs_a_quarter_of_the_whole_squares_energy() {
     assert!(worst < 1e-12, "{worst}");
 }
 
+/// Contact between unbonded soil particles across a symmetry plane: the quarter square with
+/// `[contact]` on matches the whole square with it, the own particles meeting the images of
+/// the fragments as the whole model's meet the fragments themselves; the contact energy of the
+/// part (each pair's half to each end, on-plane particles weighted ½ per plane) is a quarter of
+/// the whole's, and the other energies agree as without contact.
+#[test]
+fn quarter_square_with_contact_matches_whole_square() {
+    let on = "[contact]\nenabled = true\n";
+    let mut part = build::<2>(&(square(12, true, 0.02) + on));
+    let mut whole = build::<2>(&(square(12, false, 0.02) + on));
+    let m = matching(&part, &whole);
+    let (mut worst, mut largest, mut energy) = (0.0f64, 0.0f64, 0.0f64);
+    for _ in 0..600 {
+        part.step().unwrap();
+        whole.step().unwrap();
+        let (a, b) = (part.summary(), whole.summary());
+        let total = b.kinetic + b.internal + b.stored + b.dissipated;
+        worst = worst.max((4.0 * a.contact - b.contact).abs() / total);
+        largest = largest.max(b.contact / total);
+        energy = energy.max((4.0 * a.kinetic - b.kinetic).abs() / total);
+    }
+    let d = differences(&part, &whole, &m);
+    let (a, b) = (part.summary(), whole.summary());
+    eprintln!(
+        "2D quarter vs whole with contact, 600 steps: contact energy 4×part − whole ≤ {worst:.2e} of the total (largest contact energy {largest:.3e} of it), kinetic ≤ {energy:.2e}; u, v, σ {d:?}; broken 4×part {} whole {}",
+        4 * a.broken_bonds,
+        b.broken_bonds
+    );
+    assert!(largest > 1e-6, "the fragments touch: {largest}");
+    assert!(worst < 1e-12 && energy < 1e-12, "{worst} {energy}");
+    assert!((4.0 * a.broken_bonds as f64 - b.broken_bonds as f64).abs() <= 2.0);
+    assert_eq!(part.mirror().unwrap().band_warning(), None);
+}
+
 /// Round-off while intact, the energies within 10⁻¹² of the total and the broken bonds
 /// within the rounding of the part's count (2^k / 2) over the run.
 fn check(c: &Comparison, scale: f64) {
