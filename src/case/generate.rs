@@ -36,16 +36,27 @@ fn initial_state(reg: &RegionSpec, spec: &MaterialSpec) -> (Kind, f64, f64) {
     }
 }
 
-/// v(X) = velocity + ω ẑ × (X − c): the region's velocity plus the rigid rotation field of
-/// `angular_velocity` about the axis through `axis`.
+/// v(X) = velocity + ω ẑ × (X − c) + v_r (X − c)/|X − c|: the region's velocity plus the
+/// rigid rotation field of `angular_velocity` about the axis through `axis` (= c) and the
+/// radial field of `radial_velocity` from c (zero at c).
 fn velocity_field<T: Real, const D: usize>(
     reg: &RegionSpec,
     velocity: Vector<T, D>,
     axis: Vec<f64>,
 ) -> impl Fn(&Vector<T, D>) -> Vector<T, D> {
     let omega = reg.angular_velocity.unwrap_or(0.0);
+    let radial = reg.radial_velocity.unwrap_or(0.0);
     move |x0: &Vector<T, D>| -> Vector<T, D> {
         let mut v = velocity;
+        if radial != 0.0 {
+            let d: Vec<f64> = (0..D).map(|k| x0[k].to_f64() - axis[k]).collect();
+            let r = d.iter().map(|a| a * a).sum::<f64>().sqrt();
+            if r > 0.0 {
+                for k in 0..D {
+                    v[k] += T::lit(radial * d[k] / r);
+                }
+            }
+        }
         if omega != 0.0 && D >= 2 {
             let dx = x0[0].to_f64() - axis[0];
             let dy = x0[1].to_f64() - axis[1];
@@ -263,7 +274,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                 .as_ref()
                 .map(|v| Vector::<T, D>::from_fn(|k, _| T::lit(v[k])))
                 .unwrap_or_else(Vector::<T, D>::zeros);
-            // v = velocity + ω ẑ × (X − c): the rigid rotation field of `angular_velocity`
+            // v = velocity + ω ẑ × (X − c) + v_r (X − c)/|X − c|: `angular_velocity`, `radial_velocity`
             let axis: Vec<f64> = match (&reg.center, &shape) {
                 (Some(c), _) => c.clone(),
                 (None, crate::geometry::Shape::Box { min, max }) => {
@@ -273,7 +284,9 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                 | (None, crate::geometry::Shape::Cylinder { center, .. }) => center.clone(),
             };
             let velocity_at = velocity_field::<T, D>(reg, velocity, axis);
-            let has_velocity = reg.velocity.is_some() || reg.angular_velocity.is_some();
+            let has_velocity = reg.velocity.is_some()
+                || reg.angular_velocity.is_some()
+                || reg.radial_velocity.is_some();
             let (_, rho0, e0) = initial_state(reg, spec);
             let gamma = spec.gamma.unwrap_or(1.4);
             let energy_of = |e: Option<f64>, pr: Option<f64>| -> Option<f64> {

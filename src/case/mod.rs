@@ -490,6 +490,11 @@ pub struct RegionSpec {
     /// shape's centre), added to `velocity`: v = velocity + ω ẑ × (X − c). Dimension ≥ 2.
     #[serde(default)]
     pub angular_velocity: Option<f64>,
+    /// Initial radial velocity v_r (m/s) from `center` (default: the shape's centre), added to
+    /// `velocity`: v = velocity + v_r (X − c)/|X − c| (zero at c); negative converges, as in
+    /// the cylindrical and spherical Noh problems.
+    #[serde(default)]
+    pub radial_velocity: Option<f64>,
     /// Gas: initial specific internal energy (J/kg), overriding the material's.
     #[serde(default)]
     pub energy: Option<f64>,

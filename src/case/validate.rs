@@ -203,6 +203,11 @@ impl Case {
         vec_ok("center", &reg.center)?;
         vec_ok("velocity", &reg.velocity)?;
         vec_ok("offset", &reg.offset)?;
+        if let Some(w) = reg.radial_velocity {
+            if !w.is_finite() {
+                return bad("radial_velocity", &w, "must be finite");
+            }
+        }
         if let Some(w) = reg.angular_velocity {
             if !w.is_finite() {
                 return bad("angular_velocity", &w, "must be finite");

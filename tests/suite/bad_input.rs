@@ -313,3 +313,13 @@ spacing = 0.0025
         &["region[0].spacing", "GB", "memory available", "6.4"],
     );
 }
+
+#[test]
+fn a_non_finite_radial_velocity_is_reported() {
+    expect_error(
+        "radial_nan",
+        &format!("{GOOD}radial_velocity = nan\n"),
+        &[],
+        &["region[0].radial_velocity", "must be finite"],
+    );
+}
