@@ -121,7 +121,7 @@ pub struct BoundaryState {
     /// The own particles (the first `n_real`) and their weights in the whole-model sums,
     /// for a model with symmetry planes (on-plane particles count ½ per plane; the images
     /// after them not at all); `None`: every particle with weight 1.
-    pub weights: Option<(usize, Vec<f64>)>,
+    pub weights: Option<(usize, std::sync::Arc<[f64]>)>,
 }
 
 impl BoundaryState {

@@ -326,7 +326,9 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             distributed: false,
             boundary: crate::boundary::BoundaryState {
                 inc,
-                weights: mirror.as_ref().map(|m| (m.n_real, m.weight.clone())),
+                weights: mirror
+                    .as_ref()
+                    .map(|m| (m.n_real, std::sync::Arc::clone(&m.weight))),
                 ..Default::default()
             },
             own: mirror.as_ref().map(|m| m.n_real),
@@ -334,7 +336,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             contact,
         };
         if let (Some(m), Some(pd)) = (sim.mirror.as_ref(), sim.pd.as_mut()) {
-            pd.sum_weights = Some(m.weight.clone());
+            pd.sum_weights = Some(std::sync::Arc::clone(&m.weight));
             pd.centroid0 = m.centroid(&sim.particles);
         }
         sim.update_state_fields(false, sim.time);

@@ -44,8 +44,10 @@ pub struct Mirror {
     pub images: Vec<(u32, u8)>,
     /// Own particles on planes: the index and the axes of the planes it lies on.
     pub on_plane: Vec<(u32, u8)>,
-    /// Weight of each own particle in whole-model sums: 2^−m on m planes, else 1.
-    pub weight: Vec<f64>,
+    /// Weight of each own particle in whole-model sums: 2^−m on m planes, else 1. One copy,
+    /// shared with `PdState::sum_weights` and `BoundaryState::weights`, which sum inside a
+    /// step while the mirror is out of the simulation as the step's hook.
+    pub weight: std::sync::Arc<[f64]>,
     /// Axes normal to a plane (bit k: axis k).
     pub normal_axes: u8,
     /// The band (m) within which an own soil particle is imaged ([`image_band`]).
@@ -164,7 +166,7 @@ impl Mirror {
             n_real: n,
             images,
             on_plane,
-            weight,
+            weight: weight.into(),
             normal_axes,
             band,
             warned: None,

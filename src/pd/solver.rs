@@ -77,7 +77,7 @@ pub struct PdState<T: Real, const D: usize> {
     /// With symmetry planes, the weights of the own particles in the sums of work, viscous
     /// dissipation, plastic dissipation and broken bonds (the images after them count 0);
     /// `None`: every particle with weight 1.
-    pub sum_weights: Option<Vec<f64>>,
+    pub sum_weights: Option<std::sync::Arc<[f64]>>,
     fs: Vec<Matrix<T, D>>,
     fcur: Vec<Matrix<T, D>>,
     /// Per-particle records of the bond loops (kinematics, then force; see `bondloop`).

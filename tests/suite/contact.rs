@@ -355,24 +355,25 @@ fn contact_is_refused_on_ranks_naming_the_key() {
 fn bad_contact_keys_are_refused_naming_the_key() {
     let base = blocks(5.0, "");
     let with = |c: &str| format!("{base}[contact]\nenabled = true\n{c}\n");
-    expect_error(
-        "contact_stiffness",
-        &with("stiffness = 0.0"),
-        &[],
-        &["contact.stiffness", "(0, 10000]"],
-    );
-    expect_error(
-        "contact_distance",
-        &with("distance = 4.0"),
-        &[],
-        &["contact.distance", "(0, 3]"],
-    );
-    expect_error(
-        "contact_fraction",
-        &with("reference_fraction = 1.5"),
-        &[],
-        &["contact.reference_fraction", "(0, 1]"],
-    );
+    for (name, key, want) in [
+        (
+            "contact_stiffness",
+            "stiffness = 0.0",
+            ["contact.stiffness", "(0, 10000]"],
+        ),
+        (
+            "contact_distance",
+            "distance = 4.0",
+            ["contact.distance", "(0, 3]"],
+        ),
+        (
+            "contact_fraction",
+            "reference_fraction = 1.5",
+            ["contact.reference_fraction", "(0, 1]"],
+        ),
+    ] {
+        expect_error(name, &with(key), &[], &want);
+    }
     expect_error(
         "contact_unknown",
         &with("friction = 0.3"),
