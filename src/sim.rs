@@ -14,7 +14,9 @@ use crate::sph::rates::{SphView, SphWork};
 use crate::sph::{kernel, SphParams, SphRate};
 use crate::timing::{Stopwatch, Timings};
 
+mod hook;
 mod summary;
+pub use hook::{NoHook, StepHook, Then};
 pub use summary::Summary;
 
 /// An entry of the material table.
@@ -130,51 +132,6 @@ pub struct Simulation<T: Real, const D: usize> {
     pub contact: Option<crate::contact::ContactState<T, D>>,
 }
 
-/// Points inside a step where a distributed run with thin ghost layers replaces the ghosts'
-/// values by their owners' ([`crate::dist`]); the single-process step uses [`NoHook`].
-pub trait StepHook<T: Real, const D: usize> {
-    /// After the drift: u, v, the predicted v*, ρ*, e* and ρ, e.
-    fn after_drift(
-        &mut self,
-        p: &mut Particles<T, D>,
-        v_pred: &mut [Vector<T, D>],
-        rho_pred: &mut [T],
-        e_pred: &mut [T],
-    );
-    /// After the PD kinematics: P K⁻¹ and F, and the SPH view of the soil (ρ, h, p, c).
-    fn after_kinematics(
-        &mut self,
-        p: &mut Particles<T, D>,
-        point: &mut [crate::pd::solver::PdPoint<T, D>],
-    );
-    /// After the SPH correction matrices: M⁻ᵀ.
-    fn after_prepare(&mut self, minv_t: &mut [crate::linalg::Matrix<T, D>]);
-    /// After the accelerations at the new level (symmetry planes hold the normal components
-    /// of their particles at zero); nothing by default.
-    fn after_rates(&mut self, _acc: &mut [Vector<T, D>]) {}
-}
-
-/// The hook of a single-process step: nothing to replace.
-pub struct NoHook;
-
-impl<T: Real, const D: usize> StepHook<T, D> for NoHook {
-    fn after_drift(
-        &mut self,
-        _: &mut Particles<T, D>,
-        _: &mut [Vector<T, D>],
-        _: &mut [T],
-        _: &mut [T],
-    ) {
-    }
-    fn after_kinematics(
-        &mut self,
-        _: &mut Particles<T, D>,
-        _: &mut [crate::pd::solver::PdPoint<T, D>],
-    ) {
-    }
-    fn after_prepare(&mut self, _: &mut [crate::linalg::Matrix<T, D>]) {}
-}
-
 /// Figures of a whole distributed run that a rank's part of the particles cannot compute
 /// from its own particles alone; [`Simulation::new_with`] uses them in place of its own.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -243,7 +200,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         Self::new_inner(particles, materials, settings, None, Some(mirror))
     }
 
-    fn new_inner(
+    pub(crate) fn new_inner(
         mut particles: Particles<T, D>,
         materials: Vec<Material<T>>,
         settings: Settings<T>,
@@ -363,6 +320,24 @@ impl<T: Real, const D: usize> Simulation<T, D> {
     /// The symmetry planes' mirror images, when the run has symmetry planes.
     pub fn mirror(&self) -> Option<&crate::symmetry::Mirror> {
         self.mirror.as_ref()
+    }
+
+    /// Runs `f` with a distributed run's ghost exchange `ghosts` as the step hook, followed
+    /// at each point by this simulation's own (the mirror images' refresh, from sources the
+    /// exchange has just brought up to date).
+    pub(crate) fn with_ghost_hook<R>(
+        &mut self,
+        ghosts: &mut dyn StepHook<T, D>,
+        f: impl FnOnce(&mut Self, &mut dyn StepHook<T, D>) -> R,
+    ) -> R {
+        match self.mirror.take() {
+            Some(mut m) => {
+                let r = f(self, &mut Then(ghosts, &mut m));
+                self.mirror = Some(m);
+                r
+            }
+            None => f(self, ghosts),
+        }
     }
 
     /// Runs `f` with the step hook of this simulation: the mirror images' refresh with

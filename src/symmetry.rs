@@ -64,13 +64,13 @@ fn sign(mask: u8, k: usize) -> bool {
 
 /// `R v` for the reflections `mask`.
 #[inline]
-fn reflect<T: Real, const D: usize>(mask: u8, v: &Vector<T, D>) -> Vector<T, D> {
+pub(crate) fn reflect<T: Real, const D: usize>(mask: u8, v: &Vector<T, D>) -> Vector<T, D> {
     Vector::<T, D>::from_fn(|k, _| if sign(mask, k) { -v[k] } else { v[k] })
 }
 
 /// `R A R` for the reflections `mask`.
 #[inline]
-fn reflect_tensor<T: Real, const D: usize>(mask: u8, a: &Matrix<T, D>) -> Matrix<T, D> {
+pub(crate) fn reflect_tensor<T: Real, const D: usize>(mask: u8, a: &Matrix<T, D>) -> Matrix<T, D> {
     Matrix::<T, D>::from_fn(|r, c| {
         if sign(mask, r) != sign(mask, c) {
             -a[(r, c)]
@@ -247,6 +247,56 @@ impl Mirror {
     #[inline]
     pub fn weight(&self, i: usize) -> f64 {
         self.weight[i]
+    }
+
+    /// The mirror of a distributed rank's particles, the run's particles `gidx` (sorted; the
+    /// images among them last, each with its source): the same planes and band, the images
+    /// and on-plane particles that are here, with local indices, and the weights of the
+    /// own particles here.
+    pub fn restricted(&self, gidx: &[u32]) -> Mirror {
+        let n_real = gidx.partition_point(|&g| (g as usize) < self.n_real);
+        let own = &gidx[..n_real];
+        let images = gidx[n_real..]
+            .iter()
+            .map(|&g| {
+                let (s, m) = self.images[g as usize - self.n_real];
+                let ls = own
+                    .binary_search(&s)
+                    .expect("a rank holding an image holds its source");
+                (ls as u32, m)
+            })
+            .collect();
+        let on_plane = own
+            .iter()
+            .enumerate()
+            .filter_map(|(l, &g)| {
+                self.on_plane
+                    .binary_search_by_key(&g, |&(i, _)| i)
+                    .ok()
+                    .map(|k| (l as u32, self.on_plane[k].1))
+            })
+            .collect();
+        Mirror {
+            planes: self.planes.clone(),
+            n_real,
+            images,
+            on_plane,
+            weight: own.iter().map(|&g| self.weight[g as usize]).collect(),
+            normal_axes: self.normal_axes,
+            band: self.band,
+            warned: None,
+        }
+    }
+
+    /// `x` of a source reflected in the axes `mask` about the planes.
+    pub fn reflect_point(&self, mask: u8, x: &[f64; 3]) -> [f64; 3] {
+        let mut y = *x;
+        for pl in &self.planes {
+            if mask & (1 << pl.axis) != 0 {
+                y[pl.axis] = 2.0 * pl.at - y[pl.axis];
+            }
+        }
+        y
     }
 
     /// Calls `f(image, source, mask)` for every image.

@@ -225,9 +225,24 @@ impl<T: Real, const D: usize> Simulation<T, D> {
     /// planes, checked against the particles and their mirror images appended
     /// ([`crate::symmetry::Mirror::build`]).
     pub fn from_parts(case: &Case, file: &str, parts: CaseParts<T, D>) -> Result<Self> {
+        let ((p, materials, settings), mirror) = Self::mirrored_parts(case, file, parts)?;
+        match mirror {
+            None => Simulation::new(p, materials, settings),
+            Some(m) => Simulation::new_mirrored(p, materials, settings, m),
+        }
+    }
+
+    /// A case's parts ([`Simulation::case_parts`]) with its `[[symmetry]]` planes checked
+    /// against the particles and their mirror images appended
+    /// ([`crate::symmetry::Mirror::build`]); without planes, the parts unchanged and `None`.
+    pub fn mirrored_parts(
+        case: &Case,
+        file: &str,
+        parts: CaseParts<T, D>,
+    ) -> Result<(CaseParts<T, D>, Option<crate::symmetry::Mirror>)> {
         let (mut p, materials, settings) = parts;
         if case.symmetry.is_empty() {
-            return Simulation::new(p, materials, settings);
+            return Ok(((p, materials, settings), None));
         }
         let planes = super::symmetry::planes_of(case, file, &p)?;
         let band = case.symmetry.iter().filter_map(|s| s.band).fold(
@@ -235,7 +250,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             f64::max,
         );
         let mirror = crate::symmetry::Mirror::build(&mut p, &planes, band);
-        Simulation::new_mirrored(p, materials, settings, mirror)
+        Ok(((p, materials, settings), Some(mirror)))
     }
 
     /// The particles (in storage order), material table and settings of a validated case:

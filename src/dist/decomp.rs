@@ -321,37 +321,81 @@ pub struct Plan {
     pub local: Vec<Vec<u32>>,
 }
 
-/// The particles each rank needs, for current positions `x`, reference positions `x0`,
-/// PD family membership `family_member`, gas particles `gas`, the owners from `rcb`, the
+/// What the layer cut knows of every particle of the run (the same on every rank).
+#[derive(Clone, Debug, Default)]
+pub struct Points {
+    /// Current positions.
+    pub x: Vec<[f64; 3]>,
+    /// Reference positions.
+    pub x0: Vec<[f64; 3]>,
+    /// PD family members.
+    pub family_member: Vec<bool>,
+    /// Gas particles.
+    pub gas: Vec<bool>,
+    /// Particles whose current-position neighbourhood every rank owning them holds, near
+    /// the gas or not: the soil of a run with contact (its pairs join particles close now,
+    /// whatever their reference distance). Empty: none.
+    pub current: Vec<bool>,
+    /// Per particle, the source of a mirror image ([`NO_SOURCE`] for the model's own
+    /// particles). Empty: no images. An image is owned by no rank: a rank that holds it
+    /// holds its source too and copies it from there ([`crate::symmetry`]).
+    pub source: Vec<u32>,
+    /// Work of each particle, for the RCB.
+    pub weight: Vec<f64>,
+}
+
+/// [`Points::source`] of the model's own particles; [`Plan::owner`] of a mirror image.
+pub const NO_SOURCE: u32 = u32::MAX;
+
+impl Points {
+    /// The model's own particles: those that are no mirror image (the first ones).
+    pub fn n_real(&self) -> usize {
+        if self.source.is_empty() {
+            return self.x.len();
+        }
+        self.source.iter().take_while(|&&s| s == NO_SOURCE).count()
+    }
+
+    /// The RCB of the model's own particles over `ranks`.
+    pub fn rcb(&self, dim: usize, ranks: usize) -> Rcb {
+        let n = self.n_real();
+        Rcb::build(&self.x[..n], &self.weight[..n], dim, ranks)
+    }
+}
+
+/// The particles each rank needs, for the particles `pts`, the owners from `rcb`, the
 /// current-position ghost width `width` and the largest horizon `delta`. A rank holds,
 /// besides its own particles:
 /// 1. every particle within `width` of the box of its owned SPH-active particles' current
 ///    positions (the SPH chains: a neighbour's corrected gradient sums over that neighbour's
-///    neighbours). SPH-active are the gas and everything within `width` of the gas's box: a
-///    particle farther than that has no SPH neighbour until the next cut;
+///    neighbours). SPH-active are the gas, everything within `width` of the gas's box and
+///    the particles marked [`Points::current`]: a particle farther than that has no SPH
+///    neighbour until the next cut;
 /// 2. every family member within 2δ (reference) of the box of its owned family members'
 ///    reference positions (an owned particle reads P K⁻¹ of its family, which sums over
 ///    theirs);
 /// 3. every family member within δ (reference) of the box of the family members of 1 (their
-///    J and stress set the pressure and volume the SPH reads).
+///    J and stress set the pressure and volume the SPH reads);
+/// 4. the source of every mirror image it holds (an image is held as 1–3 say, and owned by
+///    no rank: its owner is [`NO_SOURCE`]).
 ///
 /// With `thin` (the ghosts' P K⁻¹, F, M⁻ᵀ and soil pressure come from their owners in the
 /// step), 1 is one reach wide (the caller's `width`), 2 is one horizon, and 3 is not needed.
-#[allow(clippy::too_many_arguments)]
-pub fn plan(
-    x: &[[f64; 3]],
-    x0: &[[f64; 3]],
-    family_member: &[bool],
-    gas: &[bool],
-    rcb: &Rcb,
-    dim: usize,
-    width: f64,
-    delta: f64,
-    thin: bool,
-) -> Plan {
+pub fn plan(pts: &Points, rcb: &Rcb, dim: usize, width: f64, delta: f64, thin: bool) -> Plan {
+    let (x, x0, family_member, gas) = (&pts.x, &pts.x0, &pts.family_member, &pts.gas);
+    let current = |i: usize| pts.current.get(i).copied().unwrap_or(false);
+    let source = |i: usize| pts.source.get(i).copied().unwrap_or(NO_SOURCE);
     let ranks = rcb.ranks();
     let n = x.len();
-    let owner: Vec<u32> = x.iter().map(|p| rcb.owner(p) as u32).collect();
+    let owner: Vec<u32> = (0..n)
+        .map(|i| {
+            if source(i) == NO_SOURCE {
+                rcb.owner(&x[i]) as u32
+            } else {
+                NO_SOURCE
+            }
+        })
+        .collect();
     let mut gas_box = Aabb::EMPTY;
     for i in 0..n {
         if gas[i] {
@@ -361,8 +405,11 @@ pub fn plan(
     let mut cur = vec![Aabb::EMPTY; ranks];
     let mut refb = vec![Aabb::EMPTY; ranks];
     for i in 0..n {
+        if owner[i] == NO_SOURCE {
+            continue;
+        }
         let o = owner[i] as usize;
-        if gas_box.distance(&x[i]) <= width {
+        if current(i) || gas_box.distance(&x[i]) <= width {
             cur[o].add(&x[i]);
         }
         if family_member[i] {
@@ -376,11 +423,13 @@ pub fn plan(
     let mut b2 = vec![Aabb::EMPTY; ranks];
     let mut mark = vec![u32::MAX; ranks];
     for i in 0..n {
-        let o = owner[i] as usize;
-        local[o].push(i as u32);
-        mark[o] = i as u32;
-        if family_member[i] {
-            b2[o].add(&x0[i]);
+        if owner[i] != NO_SOURCE {
+            let o = owner[i] as usize;
+            local[o].push(i as u32);
+            mark[o] = i as u32;
+            if family_member[i] {
+                b2[o].add(&x0[i]);
+            }
         }
         for r in cur.near(&x[i]) {
             if mark[r] != i as u32 {
@@ -413,9 +462,18 @@ pub fn plan(
         }
     }
     for (l, e) in local.iter_mut().zip(extra) {
-        if !e.is_empty() {
-            l.extend(e);
+        let len = l.len();
+        l.extend(e);
+        // the sources of the images held
+        let sources: Vec<u32> = l
+            .iter()
+            .map(|&i| source(i as usize))
+            .filter(|&s| s != NO_SOURCE)
+            .collect();
+        l.extend(sources);
+        if l.len() > len {
             l.sort_unstable();
+            l.dedup();
         }
     }
     Plan { owner, local }
@@ -450,9 +508,16 @@ pub fn ghost_stats(
     delta: f64,
     thin: bool,
 ) -> GhostStats {
-    let rcb = Rcb::build(x, &vec![1.0; x.len()], dim, ranks);
-    let fm = vec![delta > 0.0; x.len()];
-    let pl = plan(x, x, &fm, gas, &rcb, dim, width, delta, thin);
+    let pts = Points {
+        x: x.to_vec(),
+        x0: x.to_vec(),
+        family_member: vec![delta > 0.0; x.len()],
+        gas: gas.to_vec(),
+        weight: vec![1.0; x.len()],
+        ..Points::default()
+    };
+    let rcb = pts.rcb(dim, ranks);
+    let pl = plan(&pts, &rcb, dim, width, delta, thin);
     let mut owned = vec![0usize; ranks];
     for &o in &pl.owner {
         owned[o as usize] += 1;

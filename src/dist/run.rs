@@ -33,20 +33,17 @@ pub fn run_distributed(
     comm: &dyn Comm,
     progress: &mut (dyn FnMut(Progress) + Send),
 ) -> Result<RunReport> {
-    if let Some(s) = case.symmetry.first() {
+    if let (Some(s), Some(crate::case::Layers::Deep)) =
+        (case.symmetry.first(), case.parallel.layers)
+    {
         return Err(Error::invalid(
             file,
-            "symmetry[0].axis",
-            format!("\"{}\"", s.axis),
-            "symmetry planes are not supported with ranks yet (run without --ranks/mpi, or model the whole body)",
-        ));
-    }
-    if case.resolve_contact().is_some() {
-        return Err(Error::invalid(
-            file,
-            "contact.enabled",
-            true,
-            "contact is not supported with ranks yet (its pairs join particles far apart in the reference configuration, which the ghost layers do not hold): run without --ranks/mpi",
+            "parallel.layers",
+            "\"deep\"",
+            format!(
+                "\"thin\" with symmetry planes (symmetry[0].axis = \"{}\"): the mirror images are refreshed after each of the thin layers' exchanges",
+                s.axis
+            ),
         ));
     }
     // the ranks block on each other: keep them off the pool's workers (LocalComm)
@@ -105,7 +102,7 @@ impl Output {
         let piece = format!("failed_r{}.vtu", comm.rank());
         io::write_vtu(
             &self.dir.join("frames").join(&piece),
-            &fr.select(&d.owned),
+            &fr.select(&d.owned[..d.sim.n_real()]),
             f32s,
         )
         .map_err(out_err)?;
@@ -130,7 +127,7 @@ impl Output {
             let name = format!("frame_{:06}", self.frames);
             let piece = format!("{name}_r{}.vtu", comm.rank());
             let fr = frame(&d.sim);
-            let mine = fr.select(&d.owned);
+            let mine = fr.select(&d.owned[..d.sim.n_real()]);
             let r =
                 io::write_vtu(&self.dir.join("frames").join(&piece), &mine, f32s).map_err(out_err);
             collective(comm, r)?;
@@ -402,12 +399,13 @@ fn run_generic<T: Real, const D: usize>(
         }
         None => None,
     };
-    let (p, materials, settings) = Simulation::<T, D>::case_parts(case, file)?;
+    let parts = Simulation::<T, D>::case_parts(case, file)?;
     let counts = (
-        p.len(),
-        p.count(crate::Kind::Gas),
-        p.count(crate::Kind::Soil),
+        parts.0.len(),
+        parts.0.count(crate::Kind::Gas),
+        parts.0.count(crate::Kind::Soil),
     );
+    let ((p, materials, settings), mirror) = Simulation::<T, D>::mirrored_parts(case, file, parts)?;
     let mut pre = 0.0;
     sw.lap(&mut pre);
     let def = DistOptions::default();
@@ -422,9 +420,12 @@ fn run_generic<T: Real, const D: usize>(
     let mut gauges = crate::gauge::Gauges::of_case(case);
     let mut resumed = None;
     let mut d = match &opts.restart {
-        None => DistSim::new(comm, p, materials, settings, dopts)?,
+        None => DistSim::new_mirrored(comm, p, mirror, materials, settings, dopts)?,
         Some(ck) => {
-            let mut full = Simulation::new(p, materials.clone(), settings.clone())?;
+            let mut full = match mirror {
+                None => Simulation::new(p, materials.clone(), settings.clone())?,
+                Some(m) => Simulation::new_mirrored(p, materials.clone(), settings.clone(), m)?,
+            };
             let st = full.restore_checkpoint(ck)?;
             // every rank checks (the same answer); rank 0 records accepted changes
             let mut quiet = opts.clone();

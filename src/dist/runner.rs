@@ -33,18 +33,20 @@
 mod exchange;
 mod gather;
 mod records;
+mod sums;
 
 use self::exchange::Exchanger;
 use self::records::{build_from, read_records, write_record, Record};
 use super::comm::Comm;
-use super::decomp::{Plan, Rcb};
+use super::decomp::{Plan, Points, Rcb, NO_SOURCE};
 use crate::coupling::Coupling;
 use crate::error::{Error, Result};
 use crate::io::codec::{Reader, Writer};
 use crate::linalg::pad3;
 use crate::particles::{Kind, Particles};
 use crate::real::Real;
-use crate::sim::{Material, PartGlobals, Settings, Simulation, Summary};
+use crate::sim::{Material, PartGlobals, Settings, Simulation};
+use crate::symmetry::Mirror;
 
 /// Settings of the decomposition.
 #[derive(Clone, Copy, Debug)]
@@ -117,8 +119,31 @@ pub struct DistSim<'c, T: Real, const D: usize> {
     broken: u64,
     /// The boundaries' (work, absorbed energy) of the whole run so far.
     boundary: [f64; 2],
+    /// The symmetry planes' mirror of the whole run (its images are the last particles).
+    mirror: Option<Mirror>,
+    /// The largest contact distance (0 without contact): the current-position reach of the
+    /// soil's contact pairs.
+    contact_reach: f64,
+    /// Weight of each local particle in the whole-model sums (2^−m on m symmetry planes).
+    weight: Vec<f64>,
     /// Counters.
     pub stats: DistStats,
+}
+
+/// The parts of a rank's [`DistSim`] that stay fixed between redistributions (the RCB and
+/// the width change only there).
+struct Fixed<T: Real> {
+    n_global: usize,
+    opts: DistOptions,
+    materials: Vec<Material<T>>,
+    settings: Settings<T>,
+    globals: PartGlobals,
+    centroid0: [f64; 3],
+    delta: f64,
+    rcb: Rcb,
+    width: f64,
+    mirror: Option<Mirror>,
+    contact_reach: f64,
 }
 
 /// One rank's share of a run's state at one step, kept by [`DistSim::snapshot`]: its owned
@@ -132,27 +157,8 @@ pub struct Snapshot {
     boundary: [f64; 2],
 }
 
-/// What every rank knows of every particle when it cuts the layers.
-struct Global {
-    gas: Vec<bool>,
-    x: Vec<[f64; 3]>,
-    x0: Vec<[f64; 3]>,
-    family_member: Vec<bool>,
-    weight: Vec<f64>,
-}
-
-fn plan<const D: usize>(g: &Global, rcb: &Rcb, width: f64, delta: f64, thin: bool) -> Plan {
-    super::decomp::plan(
-        &g.x,
-        &g.x0,
-        &g.family_member,
-        &g.gas,
-        rcb,
-        D,
-        width,
-        delta,
-        thin,
-    )
+fn plan<const D: usize>(g: &Points, rcb: &Rcb, width: f64, delta: f64, thin: bool) -> Plan {
+    super::decomp::plan(g, rcb, D, width, delta, thin)
 }
 
 /// The current-position ghost width for the reach `reach`: one radius (thin) or two, plus
@@ -181,14 +187,56 @@ fn horizon_max<T: Real, const D: usize>(
         .fold(0.0, f64::max)
 }
 
-fn global_of<T: Real, const D: usize>(p: &Particles<T, D>, coupling: Coupling) -> Global {
-    Global {
+/// What every rank knows of every particle of `p` when it cuts the layers: with `contact`,
+/// the soil's current-position neighbourhood is held; with `mirror`, its images (the last
+/// particles) are owned by no rank.
+fn points_of<T: Real, const D: usize>(
+    p: &Particles<T, D>,
+    coupling: Coupling,
+    contact: bool,
+    mirror: Option<&Mirror>,
+) -> Points {
+    let mut source = Vec::new();
+    if let Some(m) = mirror {
+        source = vec![NO_SOURCE; p.len()];
+        for (k, &(s, _)) in m.images.iter().enumerate() {
+            source[m.n_real + k] = s;
+        }
+    }
+    Points {
         gas: p.kind.iter().map(|&k| k == Kind::Gas).collect(),
         x: (0..p.len()).map(|i| pad3(&p.x(i))).collect(),
         x0: p.x0.iter().map(pad3).collect(),
         family_member: p.kind.iter().map(|&k| coupling.family_member(k)).collect(),
+        current: if contact {
+            p.kind.iter().map(|&k| k == Kind::Soil).collect()
+        } else {
+            Vec::new()
+        },
+        source,
         weight: vec![1.0; p.len()],
     }
+}
+
+/// The largest contact distance s_d Δx of the soil of `p` (0 without contact).
+fn contact_reach_of<T: Real, const D: usize>(p: &Particles<T, D>, settings: &Settings<T>) -> f64 {
+    settings.contact.map_or(0.0, |c| {
+        (0..p.len())
+            .filter(|&i| p.kind[i] == Kind::Soil)
+            .map(|i| c.distance * p.spacing[i].to_f64())
+            .fold(0.0, f64::max)
+    })
+}
+
+/// Refuses what a distributed run cannot do: symmetry planes with deep layers (the images
+/// are refreshed from sources that the thin layers' exchanges have just refreshed).
+fn check_supported(mirror: Option<&Mirror>, opts: &DistOptions) -> Result<()> {
+    if mirror.is_some() && !opts.thin {
+        return Err(Error::Output(
+            "symmetry planes with ranks need the thin ghost layers (parallel.layers = \"thin\", the default)".into(),
+        ));
+    }
+    Ok(())
 }
 
 fn subset<T: Real, const D: usize>(p: &Particles<T, D>, rows: &[u32]) -> Particles<T, D> {
@@ -211,50 +259,99 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
         settings: Settings<T>,
         opts: DistOptions,
     ) -> Result<Self> {
+        Self::new_mirrored(comm, full, None, materials, settings, opts)
+    }
+
+    /// This rank's part of the run of a validated case (`file` in messages), with its
+    /// symmetry planes' mirror images if it has any.
+    pub fn from_case(
+        comm: &'c dyn Comm,
+        case: &crate::Case,
+        file: &str,
+        opts: DistOptions,
+    ) -> Result<Self> {
+        let parts = Simulation::<T, D>::case_parts(case, file)?;
+        let ((p, m, s), mirror) = Simulation::<T, D>::mirrored_parts(case, file, parts)?;
+        Self::new_mirrored(comm, p, mirror, m, s, opts)
+    }
+
+    /// [`DistSim::new`] of particles whose last ones are the mirror images of `mirror`
+    /// (built by [`Mirror::build`]; `None`: no symmetry planes). An image is owned by no
+    /// rank: each rank holding one holds its source and refreshes the image from it after
+    /// each ghost exchange of the step.
+    pub fn new_mirrored(
+        comm: &'c dyn Comm,
+        full: Particles<T, D>,
+        mirror: Option<Mirror>,
+        materials: Vec<Material<T>>,
+        settings: Settings<T>,
+        opts: DistOptions,
+    ) -> Result<Self> {
+        check_supported(mirror.as_ref(), &opts)?;
         let globals = Simulation::<T, D>::globals_of(&full, &settings);
         let n = full.len();
         // the soil's initial centroid, summed as the single-process build sums it
-        let (mut c, mut m) = ([0.0; 3], 0.0);
-        for i in 0..n {
-            if full.kind[i] == Kind::Soil {
-                let x = pad3(&full.x0[i]);
-                let w = full.mass[i].to_f64();
-                for k in 0..3 {
-                    c[k] += w * x[k];
+        let c = match mirror.as_ref() {
+            Some(m) => m.centroid(&full),
+            None => {
+                let (mut c, mut m) = ([0.0; 3], 0.0);
+                for i in 0..n {
+                    if full.kind[i] == Kind::Soil {
+                        let x = pad3(&full.x0[i]);
+                        let w = full.mass[i].to_f64();
+                        for k in 0..3 {
+                            c[k] += w * x[k];
+                        }
+                        m += w;
+                    }
                 }
-                m += w;
+                if m > 0.0 {
+                    c = c.map(|x| x / m);
+                }
+                c
             }
-        }
-        if m > 0.0 {
-            c = c.map(|x| x / m);
-        }
+        };
         let coupling = settings.coupling;
         let delta = horizon_max(&full, &materials, coupling);
-        let g = global_of(&full, coupling);
-        let rcb = Rcb::build(&g.x, &g.weight, D, comm.size());
+        let contact_reach = contact_reach_of(&full, &settings);
+        let g = points_of(&full, coupling, settings.contact.is_some(), mirror.as_ref());
+        let rcb = g.rcb(D, comm.size());
         let reach = reach_of(full.h.iter().copied(), globals.hmin * settings.skin);
-        let width = width_of(&opts, reach);
+        let width = width_of(&opts, reach.max(contact_reach));
         let pl = plan::<D>(&g, &rcb, width, delta, opts.thin);
         let me = comm.rank();
         let local = subset(&full, &pl.local[me]);
-        let mut sim =
-            Simulation::new_with(local, materials.clone(), settings.clone(), Some(globals))?;
+        let local_mirror = mirror.as_ref().map(|m| m.restricted(&pl.local[me]));
+        let mut sim = Simulation::new_inner(
+            local,
+            materials.clone(),
+            settings.clone(),
+            Some(globals),
+            local_mirror,
+        )?;
         sim.distributed = true;
         if let Some(pd) = sim.pd.as_mut() {
             pd.centroid0 = c;
         }
-        let mut d = DistSim::assemble(
-            comm,
-            sim,
-            &pl,
-            (n, opts, materials, settings, globals, c, delta, rcb, width),
-            (0.0, 0.0, 0),
-        );
+        let fixed = Fixed {
+            n_global: n,
+            opts,
+            materials,
+            settings,
+            globals,
+            centroid0: c,
+            delta,
+            rcb,
+            width,
+            mirror,
+            contact_reach,
+        };
+        let mut d = DistSim::assemble(comm, sim, &pl, fixed, (0.0, 0.0, 0));
         if d.opts.thin {
             // the first rates again, with the ghosts' P K⁻¹ and M⁻ᵀ from their owners (the
             // state is the initial one everywhere, so the second evaluation only replaces the
             // rates; its PD work is zero, Δu being zero)
-            d.with_exchanger(|sim, ex| sim.compute_rates_with(ex));
+            d.with_exchanger(|sim, ex| sim.with_ghost_hook(ex, |s, h| s.compute_rates_with(h)));
         } else {
             d.exchange();
         }
@@ -282,41 +379,28 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
     }
 
     /// A rank's part from its simulation `sim` of the local set of `pl`, the run's fixed
-    /// parts (particle count, options, materials, settings, globals, centroid, horizon, RCB,
-    /// width) and the global (work, viscous, broken) sums so far.
-    #[allow(clippy::type_complexity)]
+    /// parts and the global (work, viscous, broken) sums so far.
     fn assemble(
         comm: &'c dyn Comm,
         sim: Simulation<T, D>,
         pl: &Plan,
-        fixed: (
-            usize,
-            DistOptions,
-            Vec<Material<T>>,
-            Settings<T>,
-            PartGlobals,
-            [f64; 3],
-            f64,
-            Rcb,
-            f64,
-        ),
+        fixed: Fixed<T>,
         sums: (f64, f64, u64),
     ) -> Self {
-        let (n_global, opts, materials, settings, globals, centroid0, delta, rcb, width) = fixed;
         let mut d = DistSim {
             comm,
             sim,
             gidx: Vec::new(),
             owned: Vec::new(),
-            n_global,
-            opts,
-            materials,
-            settings,
-            globals,
-            centroid0,
-            delta,
-            rcb,
-            width,
+            n_global: fixed.n_global,
+            opts: fixed.opts,
+            materials: fixed.materials,
+            settings: fixed.settings,
+            globals: fixed.globals,
+            centroid0: fixed.centroid0,
+            delta: fixed.delta,
+            rcb: fixed.rcb,
+            width: fixed.width,
             send: Vec::new(),
             recv: Vec::new(),
             x_cut: Vec::new(),
@@ -324,6 +408,9 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
             viscous: sums.1,
             broken: sums.2,
             boundary: [0.0; 2],
+            mirror: fixed.mirror,
+            contact_reach: fixed.contact_reach,
+            weight: Vec::new(),
             stats: DistStats::default(),
         };
         d.set_lists(pl);
@@ -347,6 +434,15 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
             .map(|&i| pl.owner[i as usize] as usize == me)
             .collect();
         (self.send, self.recv) = lists(pl, me, &self.gidx);
+        self.weight = self
+            .gidx
+            .iter()
+            .map(|&g| match self.mirror.as_ref() {
+                Some(m) if (g as usize) < m.n_real => m.weight[g as usize],
+                Some(_) => 0.0,
+                None => 1.0,
+            })
+            .collect();
         self.x_cut = (0..self.gidx.len())
             .map(|i| pad3(&self.sim.particles.x(i)))
             .collect();
@@ -378,43 +474,11 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
         self.owned.iter().filter(|&&o| o).count()
     }
 
-    /// Adds this step's PD work, viscous dissipation and newly broken bonds of all ranks.
-    fn accumulate(&mut self) {
-        if self.settings.boundaries.acts() {
-            let inc = &self.sim.boundary.inc;
-            let mut s = [0.0; 2];
-            for i in 0..self.owned.len() {
-                if self.owned[i] {
-                    s[0] += inc[i][0];
-                    s[1] += inc[i][1];
-                }
-            }
-            self.comm.allreduce_sum(&mut s);
-            self.boundary[0] += s[0];
-            self.boundary[1] += s[1];
-        }
-        let Some(pd) = self.sim.pd.as_ref() else {
-            return;
-        };
-        let mut s = [0.0; 3];
-        for i in 0..self.owned.len() {
-            if self.owned[i] {
-                s[0] += pd.point[i].work;
-                s[1] += pd.point[i].viscous;
-                s[2] += pd.point[i].newly as f64;
-            }
-        }
-        self.comm.allreduce_sum(&mut s);
-        self.work += s[0];
-        self.viscous += s[1];
-        self.broken += s[2] as u64;
-    }
-
     /// One step of the whole run: the local step, the ghost exchange, the collective checks
     /// (fields, CFL) and, when the layers no longer cover the dependencies, a redistribution.
     pub fn step(&mut self) -> Result<()> {
         if self.opts.thin {
-            self.with_exchanger(|sim, ex| sim.step_with(ex))?;
+            self.with_exchanger(|sim, ex| sim.with_ghost_hook(ex, |s, h| s.step_with(h)))?;
         } else {
             self.sim.step()?;
             self.exchange();
@@ -437,7 +501,7 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
             .map(|i| h[i]);
         let mut m = [
             d_max,
-            reach_of(h_owned, self.globals.hmin * self.settings.skin),
+            reach_of(h_owned, self.globals.hmin * self.settings.skin).max(self.contact_reach),
         ];
         self.comm.allreduce_max(&mut m);
         // a dependency chain spans one (thin) or two (deep) reaches of the current positions;
@@ -500,78 +564,6 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
         }
     }
 
-    /// The global sums of the whole run (every rank gets the same).
-    pub fn summary(&self) -> Summary {
-        let p = &self.sim.particles;
-        let mut s = [0.0; 9];
-        let mut mx = [0.0f64, 0.0];
-        let b = &self.settings.boundaries;
-        let pd = self.sim.pd.as_ref();
-        for i in 0..p.len() {
-            if !self.owned[i] {
-                continue;
-            }
-            let m = p.mass[i].to_f64();
-            let v = pad3(&p.v[i]);
-            let v2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
-            s[0] += 0.5 * m * v2;
-            if p.kind[i] == Kind::Gas {
-                s[1] += m * p.e[i].to_f64();
-            }
-            for k in 0..3 {
-                s[2 + k] += m * v[k];
-            }
-            s[5] += m * v2.sqrt();
-            s[8] += b.potential(p, i);
-            mx[0] = mx[0].max(p.v[i].norm().to_f64());
-            if let Some(pd) = pd {
-                if pd.member[i] {
-                    s[6] +=
-                        (p.volume0[i] * pd.point[i].j).to_f64() * pd.state[i].plastic_work.to_f64();
-                }
-                if pd.shape.free[i] {
-                    s[7] += 1.0;
-                }
-                if p.kind[i] == Kind::Soil {
-                    let x = pad3(&p.x(i));
-                    let c = self.centroid0;
-                    let d = ((x[0] - c[0]).powi(2) + (x[1] - c[1]).powi(2) + (x[2] - c[2]).powi(2))
-                        .sqrt();
-                    mx[1] = mx[1].max(d);
-                }
-            }
-        }
-        self.comm.allreduce_sum(&mut s);
-        self.comm.allreduce_max(&mut mx);
-        let plastic = s[6];
-        Summary {
-            step: self.sim.step,
-            time: self.sim.time,
-            kinetic: s[0],
-            internal: s[1],
-            momentum: [s[2], s[3], s[4]],
-            momentum_scale: s[5],
-            max_speed: mx[0],
-            stored: if pd.is_some() {
-                self.work - plastic
-            } else {
-                0.0
-            },
-            dissipated: if pd.is_some() {
-                plastic + self.viscous
-            } else {
-                0.0
-            },
-            broken_bonds: self.broken,
-            free_particles: s[7] as u64,
-            soil_extent: if pd.is_some() { mx[1] } else { 0.0 },
-            potential: s[8],
-            boundary_work: self.boundary[0],
-            absorbed: self.boundary[1],
-            contact: 0.0,
-        }
-    }
-
     /// Moves particles to the ranks whose regions now hold them (rebuilding the RCB when the
     /// work is out of balance) and cuts the ghost layers again.
     pub fn redistribute(&mut self) -> Result<()> {
@@ -583,7 +575,8 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
         let coupling = self.settings.coupling;
         let pd = self.sim.pd.as_ref();
         // per owned particle: global index, work, x, X and the flags (1: family member,
-        // 2: gas)
+        // 2: gas, 4: its current-position neighbourhood held, the soil with contact)
+        let contact = self.settings.contact.is_some();
         let mut mine = Writer::new();
         for i in 0..p.len() {
             if !self.owned[i] {
@@ -596,15 +589,19 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
             mine.f64(work);
             mine.f64s(&pad3(&p.x(i)));
             mine.f64s(&pad3(&p.x0[i]));
-            mine.u8(coupling.family_member(p.kind[i]) as u8 + 2 * (p.kind[i] == Kind::Gas) as u8);
+            mine.u8(coupling.family_member(p.kind[i]) as u8
+                + 2 * (p.kind[i] == Kind::Gas) as u8
+                + 4 * (contact && p.kind[i] == Kind::Soil) as u8);
         }
         let all = self.comm.allgather(mine.into_bytes());
         let n = self.n_global;
-        let mut g = Global {
+        let mut g = Points {
             gas: vec![false; n],
             x: vec![[0.0; 3]; n],
             x0: vec![[0.0; 3]; n],
             family_member: vec![false; n],
+            current: vec![false; n],
+            source: Vec::new(),
             weight: vec![0.0; n],
         };
         let mut rank_work = vec![0.0; ranks];
@@ -622,6 +619,7 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
                     let flags = rd.u8()?;
                     g.family_member[k] = flags & 1 != 0;
                     g.gas[k] = flags & 2 != 0;
+                    g.current[k] = flags & 4 != 0;
                     rank_work[r] += g.weight[k];
                     Ok(())
                 };
@@ -630,10 +628,21 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
                 })?;
             }
         }
+        if let Some(m) = self.mirror.as_ref() {
+            // the images, owned by no rank, where their sources now are
+            g.source = vec![NO_SOURCE; n];
+            for (k, &(src, mask)) in m.images.iter().enumerate() {
+                let (i, src) = (m.n_real + k, src as usize);
+                g.source[i] = src as u32;
+                g.x[i] = m.reflect_point(mask, &g.x[src]);
+                g.x0[i] = m.reflect_point(mask, &g.x0[src]);
+                (g.gas[i], g.family_member[i]) = (g.gas[src], g.family_member[src]);
+            }
+        }
         let mean = rank_work.iter().sum::<f64>() / ranks as f64;
         let most = rank_work.iter().copied().fold(0.0, f64::max);
         if most > self.opts.rebalance * mean {
-            self.rcb = Rcb::build(&g.x, &g.weight, D, ranks);
+            self.rcb = g.rcb(D, ranks);
             self.stats.rebalances += 1;
         }
         let reach = {
@@ -648,7 +657,7 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
             self.comm.allreduce_max(&mut r);
             r[0]
         };
-        self.width = width_of(&self.opts, reach);
+        self.width = width_of(&self.opts, reach.max(self.contact_reach));
         log::debug!(
             "redistribute: positions gathered at {:.3} s",
             t.elapsed().as_secs_f64()
@@ -676,6 +685,19 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
         let mut recs = read_records::<T, D>(&got)?;
         recs.sort_by_key(|r| r.gidx);
         let rows = &pl.local[me];
+        if let Some(m) = self.mirror.as_ref() {
+            // the images held here, from their sources' records (the images come last)
+            for &gi in rows.iter().filter(|&&gi| gi as usize >= m.n_real) {
+                let (src, mask) = m.images[gi as usize - m.n_real];
+                let k = recs.binary_search_by_key(&src, |r| r.gidx).map_err(|_| {
+                    Error::Output(format!(
+                        "rank {me}: redistribution holds image {gi} without its source {src}"
+                    ))
+                })?;
+                let image = Record::image_of(&recs[k], gi, mask, &m.planes);
+                recs.push(image);
+            }
+        }
         if recs.len() != rows.len() || recs.iter().zip(rows).any(|(r, &g)| r.gidx != g) {
             return Err(Error::Output(format!(
                 "rank {me}: redistribution received {} particle states for {} local particles",
@@ -698,7 +720,7 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
             "redistribute: records exchanged and read at {:.3} s",
             t.elapsed().as_secs_f64()
         );
-        let mut sim = self.build_from(&recs)?;
+        let mut sim = self.build_from(&recs, &pl.local[me])?;
         sim.timings = self.sim.timings;
         sim.neighbour_stats = self.sim.neighbour_stats;
         self.install(sim, &pl);
@@ -713,14 +735,15 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
         Ok(())
     }
 
-    /// A simulation of the particles of `recs` (sorted by global index) in their states.
-    fn build_from(&self, recs: &[Record<T, D>]) -> Result<Simulation<T, D>> {
+    /// A simulation of the particles of `recs` (sorted by global index, the run's particles
+    /// `gidx`) in their states.
+    fn build_from(&self, recs: &[Record<T, D>], gidx: &[u32]) -> Result<Simulation<T, D>> {
         build_from(
             recs,
             &self.materials,
             &self.settings,
-            self.globals,
-            self.centroid0,
+            (self.globals, self.centroid0),
+            self.mirror.as_ref().map(|m| m.restricted(gidx)),
             (self.sim.step, self.sim.time, self.sim.dt),
         )
     }
@@ -756,9 +779,10 @@ fn lists(pl: &Plan, me: usize, gidx: &[u32]) -> (Vec<Vec<u32>>, Vec<Vec<u32>>) {
     }
     let mut recv = vec![Vec::new(); ranks];
     for (k, &gi) in gidx.iter().enumerate() {
-        let o = pl.owner[gi as usize] as usize;
-        if o != me {
-            recv[o].push(k as u32);
+        let o = pl.owner[gi as usize];
+        // a mirror image is refreshed from its source here, not received
+        if o != NO_SOURCE && o as usize != me {
+            recv[o as usize].push(k as u32);
         }
     }
     (send, recv)

@@ -1,8 +1,8 @@
 //! Contact between unbonded soil particles (`[contact]`, docs/method.md "Contact between soil
 //! particles"): two blocks driven into each other (closest approach against the energy
 //! bound, momentum, energy balance; without contact they interpenetrate), a block dropped on
-//! another under gravity comes to rest, bitwise runs (threads, serial, restart), refused with
-//! ranks, and the refused inputs.
+//! another under gravity comes to rest, bitwise runs (threads, serial, restart, 2 and 3
+//! ranks), and the refused inputs.
 
 use crate::bad_input::expect_error;
 use pdsph::{Case, Simulation};
@@ -328,27 +328,24 @@ fn contact_is_bitwise_on_threads_and_serial_and_across_a_restart() {
 }
 
 #[test]
-fn contact_is_refused_on_ranks_naming_the_key() {
-    use pdsph::dist::LocalComm;
-    use pdsph::run::RunOptions;
-    let c = Case::from_str_with("contact.toml", &blocks(5.0, ON), &[]).unwrap();
-    let opts = RunOptions {
-        out: Some(crate::common::scratch("contact-ranks")),
-        threads: Some(1),
-        ..Default::default()
-    };
-    let errs = LocalComm::run(2, |comm| {
-        pdsph::dist::run_distributed(&c, "contact.toml", &opts, comm, &mut |_| {})
-            .err()
-            .map(|e| e.to_string())
-    });
-    for e in errs {
-        let e = e.expect("refused");
-        assert!(
-            e.contains("contact.toml") && e.contains("contact.enabled") && e.contains("ranks"),
-            "{e}"
-        );
-    }
+fn contact_on_2_and_3_ranks_is_bitwise_the_single_process_run() {
+    // the blocks of the bitwise test, 20 m/s from 3.2 Δx apart: in contact from step ~90 on,
+    // across the RCB cut between them; the approach carries them past the ghost margin, so
+    // the ranks redistribute while the blocks are in contact
+    let text = blocks_at(20.0, 0.0132, ON);
+    let c = Case::from_str_with("blocks.toml", &text, &[]).unwrap();
+    let (sum, stats) = crate::distributed::check_case::<2>(
+        &c,
+        "blocks.toml",
+        140,
+        pdsph::dist::DistOptions::default(),
+        &[false, true],
+    );
+    assert!(sum.contact > 0.0, "the blocks are in contact at the end");
+    assert!(
+        stats.iter().any(|s| s.redistributions > 0),
+        "no redistribution: {stats:?}"
+    );
 }
 
 #[test]

@@ -5,15 +5,20 @@
 use crate::common::case;
 use pdsph::dist::{Comm, DistOptions, DistSim, DistStats, LocalComm};
 use pdsph::output::{final_csv_row, FINAL_CSV_HEADER};
-use pdsph::{Simulation, Summary};
+use pdsph::{Case, Simulation, Summary};
 
 fn serial<const D: usize>(name: &str, sets: &[&str], steps: u64) -> (String, Summary) {
-    let mut sim: Simulation<f64, D> = Simulation::from_case(&case(name, sets), name).unwrap();
+    serial_case::<D>(&case(name, sets), name, steps)
+}
+
+/// The final CSV and the sums of the single-process run of `c` after `steps` steps.
+fn serial_case<const D: usize>(c: &Case, name: &str, steps: u64) -> (String, Summary) {
+    let mut sim: Simulation<f64, D> = Simulation::from_case(c, name).unwrap();
     for _ in 0..steps {
         sim.step().unwrap();
     }
     let p = &sim.particles;
-    let mut rows: Vec<usize> = (0..p.len()).collect();
+    let mut rows: Vec<usize> = (0..sim.n_real()).collect();
     rows.sort_by_key(|&i| p.id[i]);
     let mut s = format!("{FINAL_CSV_HEADER}\n");
     for i in rows {
@@ -24,17 +29,15 @@ fn serial<const D: usize>(name: &str, sets: &[&str], steps: u64) -> (String, Sum
 }
 
 fn distributed<const D: usize>(
+    c: &Case,
     name: &str,
-    sets: &[&str],
     steps: u64,
     ranks: usize,
     opts: DistOptions,
 ) -> (String, Summary, Vec<DistStats>) {
-    let c = case(name, sets);
     let out = LocalComm::run(ranks, |comm| {
         assert_eq!(comm.size(), ranks);
-        let (p, m, s) = Simulation::<f64, D>::case_parts(&c, name).unwrap();
-        let mut d = DistSim::new(comm, p, m, s, opts).unwrap();
+        let mut d = DistSim::<f64, D>::from_case(comm, c, name, opts).unwrap();
         for _ in 0..steps {
             d.step().unwrap();
         }
@@ -74,6 +77,14 @@ fn assert_sums_agree(a: &Summary, b: &Summary) {
             a.momentum_scale
         );
     }
+    for (x, y, what) in [
+        (a.potential, b.potential, "potential"),
+        (a.boundary_work, b.boundary_work, "boundary work"),
+        (a.absorbed, b.absorbed, "absorbed"),
+        (a.contact, b.contact, "contact"),
+    ] {
+        assert!(close(x, y, e.max(x.abs())), "{what}: {x:e} vs {y:e}");
+    }
     assert_eq!(a.broken_bonds, b.broken_bonds);
     assert_eq!(a.free_particles, b.free_particles);
 }
@@ -84,13 +95,27 @@ pub(crate) fn check<const D: usize>(
     steps: u64,
     opts: DistOptions,
 ) -> Vec<DistStats> {
-    let (want, sum) = serial::<D>(name, sets, steps);
-    let mut stats = Vec::new();
     // both ghost-layer schemes
-    for thin in [false, true] {
+    check_case::<D>(&case(name, sets), name, steps, opts, &[false, true]).1
+}
+
+/// Runs `c` for `steps` steps on one process and on 2 and 3 ranks with each ghost-layer
+/// scheme of `thin` (true: thin layers) and asserts that the final state is bitwise the
+/// single-process one and the sums agree to round-off; returns the single-process sums and
+/// the ranks' counters.
+pub(crate) fn check_case<const D: usize>(
+    c: &Case,
+    name: &str,
+    steps: u64,
+    opts: DistOptions,
+    thin: &[bool],
+) -> (Summary, Vec<DistStats>) {
+    let (want, sum) = serial_case::<D>(c, name, steps);
+    let mut stats = Vec::new();
+    for &thin in thin {
         let opts = DistOptions { thin, ..opts };
         for ranks in [2, 3] {
-            let (got, dsum, st) = distributed::<D>(name, sets, steps, ranks, opts);
+            let (got, dsum, st) = distributed::<D>(c, name, steps, ranks, opts);
             assert!(
                 got == want,
                 "{name}, {ranks} ranks, thin layers {thin}: the final state differs from the single-process run"
@@ -99,7 +124,7 @@ pub(crate) fn check<const D: usize>(
             stats.extend(st);
         }
     }
-    stats
+    (sum, stats)
 }
 
 #[test]

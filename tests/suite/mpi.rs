@@ -613,3 +613,22 @@ fn mpi_jwl_detonation_is_bitwise() {
         "mpi_jwl",
     );
 }
+
+/// The shipped 2D half-space (a symmetry plane through the charge, absorbing sides and base,
+/// gravity and geostatic stress, gauges), with contact between the soil particles on, under
+/// `mpirun -np 2` and `-np 3`: the mirror images are held by the ranks that hold their
+/// sources (and refreshed from them after each ghost exchange), the soil's current-position
+/// layers are cut for the contact pairs, and the final state is the single-process run's bit
+/// for bit. (Contact pairs across the ranks' cuts are tested in `contact.rs`.)
+#[test]
+fn mpi_symmetry_plane_and_contact_are_bitwise() {
+    if mpi_bin().is_none() {
+        return;
+    }
+    bitwise(
+        "cases/buried_charge_half_space_2d.toml",
+        &["output.vtk=false", "contact.enabled=true"],
+        "60",
+        "mpi_symmetry",
+    );
+}

@@ -1,6 +1,6 @@
 //! Symmetry planes by mirror images: an eighth (3D) or a quarter (2D) of a symmetric coupled
-//! problem against the whole one, nothing crossing a plane, bitwise determinism and
-//! restarts, and the validation of `[[symmetry]]`.
+//! problem against the whole one, nothing crossing a plane, bitwise determinism (threads,
+//! serial, ranks) and restarts, and the validation of `[[symmetry]]`.
 
 use pdsph::{Case, Simulation};
 
@@ -489,9 +489,100 @@ fn bad_symmetry_planes_are_refused_naming_file_key_and_reason() {
     assert!(Simulation::<f64, 2>::from_case(&c, "sym.toml").is_ok());
 }
 
+/// Symmetric runs on 2 and 3 ranks (thin layers; ranks as threads): the final state is the
+/// single-process run's bit for bit and the whole-model sums agree to round-off. The images
+/// are owned by no rank: a rank holding one holds its source and refreshes the image after
+/// each ghost exchange. The quarter square breaks bonds next to the planes and, with a thin
+/// ghost margin, redistributes (the images re-made from their sources' records); it runs
+/// with contact too; the eighth cube has three planes.
 #[test]
-fn symmetry_with_ranks_is_refused_naming_the_key() {
-    let c = Case::from_str_with("sym.toml", &square(4, true, 0.02), &[]).unwrap();
+fn symmetric_runs_on_2_and_3_ranks_are_bitwise_the_single_process_run() {
+    use pdsph::dist::DistOptions;
+    let thin_margin = DistOptions {
+        margin: 0.2,
+        ..Default::default()
+    };
+    let c = Case::from_str_with("sym.toml", &square(12, true, 0.02), &[]).unwrap();
+    let (sum, st) = crate::distributed::check_case::<2>(&c, "sym.toml", 300, thin_margin, &[true]);
+    assert!(sum.broken_bonds > 0, "bonds break");
+    assert!(
+        st.iter().any(|s| s.redistributions > 0),
+        "no redistribution: {st:?}"
+    );
+    let on = "[contact]\nenabled = true\n";
+    let c = Case::from_str_with("sym.toml", &(square(12, true, 0.02) + on), &[]).unwrap();
+    crate::distributed::check_case::<2>(&c, "sym.toml", 300, thin_margin, &[true]);
+    let c = Case::from_str_with("sym.toml", &cube(6, true, 0.02), &[]).unwrap();
+    crate::distributed::check_case::<3>(&c, "sym.toml", 40, DistOptions::default(), &[true]);
+}
+
+/// A symmetric run checkpointed on 2 ranks restarts on one process and on 3 ranks, and
+/// both end bitwise where the uninterrupted single-process run ends.
+#[test]
+fn a_symmetric_checkpoint_from_ranks_restarts_on_one_process_and_on_ranks() {
+    use pdsph::dist::{run_distributed, LocalComm};
+    use pdsph::run::{run_case, RunOptions};
+    let c = Case::from_str_with("sym.toml", &square(12, true, 0.02), &[]).unwrap();
+    let dir = crate::common::scratch("symmetry-ranks-restart");
+    let base = RunOptions {
+        threads: Some(1),
+        ..Default::default()
+    };
+    let csv = |tag: &str| dir.join(format!("{tag}.csv"));
+    let whole = RunOptions {
+        out: Some(dir.join("whole")),
+        final_csv: Some(csv("whole")),
+        max_steps: Some(200),
+        ..base.clone()
+    };
+    run_case(&c, "sym.toml", &whole, &mut |_| {}).unwrap();
+    let first = RunOptions {
+        out: Some(dir.join("first")),
+        max_steps: Some(100),
+        checkpoint_every: Some(100),
+        ..base.clone()
+    };
+    for r in LocalComm::run(2, |comm| {
+        run_distributed(&c, "sym.toml", &first, comm, &mut |_| {}).map(|_| ())
+    }) {
+        r.unwrap();
+    }
+    let ck = dir.join("first").join("checkpoint.ckpt");
+    let again = |tag: &str| RunOptions {
+        out: Some(dir.join(tag)),
+        final_csv: Some(csv(tag)),
+        max_steps: Some(200),
+        restart: Some(ck.clone()),
+        ..base.clone()
+    };
+    run_case(&c, "sym.toml", &again("one"), &mut |_| {}).unwrap();
+    let three = again("three");
+    for r in LocalComm::run(3, |comm| {
+        run_distributed(&c, "sym.toml", &three, comm, &mut |_| {}).map(|_| ())
+    }) {
+        r.unwrap();
+    }
+    let want = std::fs::read(csv("whole")).unwrap();
+    assert!(
+        std::fs::read(csv("one")).unwrap() == want,
+        "restart on one process differs"
+    );
+    assert!(
+        std::fs::read(csv("three")).unwrap() == want,
+        "restart on 3 ranks differs"
+    );
+}
+
+/// Symmetry planes with ranks need the thin ghost layers: the deep ones are refused naming
+/// the key.
+#[test]
+fn symmetry_with_deep_ghost_layers_is_refused_naming_the_key() {
+    let c = Case::from_str_with(
+        "sym.toml",
+        &square(4, true, 0.02),
+        &["parallel.layers=\"deep\"".into()],
+    )
+    .unwrap();
     let dir = crate::common::scratch("symmetry-ranks");
     let opts = pdsph::run::RunOptions {
         out: Some(dir),
@@ -506,7 +597,7 @@ fn symmetry_with_ranks_is_refused_naming_the_key() {
     for e in errs {
         let e = e.expect("refused");
         assert!(
-            e.contains("sym.toml") && e.contains("symmetry[0]") && e.contains("ranks"),
+            e.contains("sym.toml") && e.contains("parallel.layers") && e.contains("thin"),
             "{e}"
         );
     }

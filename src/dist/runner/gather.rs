@@ -4,9 +4,11 @@
 //! [`Snapshot`]s of the ranks) and the final CSV gathered on rank 0.
 
 use super::records::{build_from, read_records, write_record, Record};
-use super::{global_of, horizon_max, plan, reach_of, width_of, DistOptions, DistSim, Snapshot};
+use super::{
+    check_supported, contact_reach_of, horizon_max, plan, points_of, reach_of, width_of,
+    DistOptions, DistSim, Fixed, Snapshot,
+};
 use crate::dist::comm::Comm;
-use crate::dist::decomp::Rcb;
 use crate::error::{Error, Result};
 use crate::io::codec::{DecodeError, Reader, Writer};
 use crate::real::Real;
@@ -24,14 +26,17 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
     ) -> Result<Self> {
         let p = &full.particles;
         let n = p.len();
+        let mirror = full.mirror().cloned();
+        check_supported(mirror.as_ref(), &opts)?;
         let globals = Simulation::<T, D>::globals_of(p, &settings);
         let coupling = settings.coupling;
         let delta = horizon_max(p, &materials, coupling);
-        let g = global_of(p, coupling);
-        let rcb = Rcb::build(&g.x, &g.weight, D, comm.size());
+        let contact_reach = contact_reach_of(p, &settings);
+        let g = points_of(p, coupling, settings.contact.is_some(), mirror.as_ref());
+        let rcb = g.rcb(D, comm.size());
         let width = width_of(
             &opts,
-            reach_of(p.h.iter().copied(), globals.hmin * settings.skin),
+            reach_of(p.h.iter().copied(), globals.hmin * settings.skin).max(contact_reach),
         );
         let pl = plan::<D>(&g, &rcb, width, delta, opts.thin);
         let me = comm.rank();
@@ -45,23 +50,28 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
             &recs,
             &materials,
             &settings,
-            globals,
-            centroid0,
+            (globals, centroid0),
+            mirror.as_ref().map(|m| m.restricted(&pl.local[me])),
             (full.step, full.time, full.dt),
         )?;
         let sums = full
             .pd
             .as_ref()
             .map_or((0.0, 0.0, 0), |pd| (pd.work, pd.viscous, pd.broken as u64));
-        let mut d = DistSim::assemble(
-            comm,
-            sim,
-            &pl,
-            (
-                n, opts, materials, settings, globals, centroid0, delta, rcb, width,
-            ),
-            sums,
-        );
+        let fixed = Fixed {
+            n_global: n,
+            opts,
+            materials,
+            settings,
+            globals,
+            centroid0,
+            delta,
+            rcb,
+            width,
+            mirror,
+            contact_reach,
+        };
+        let mut d = DistSim::assemble(comm, sim, &pl, fixed, sums);
         d.boundary = [full.boundary.work, full.boundary.absorbed];
         Ok(d)
     }
@@ -110,6 +120,20 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
         }
         let mut recs = read_records::<T, D>(&got)?;
         recs.sort_by_key(|r| r.gidx);
+        if let Some(m) = self.mirror.as_ref() {
+            // the images, from their sources (the own particles, gathered in index order)
+            if recs.len() == m.n_real {
+                for (k, &(src, mask)) in m.images.iter().enumerate() {
+                    let image = Record::image_of(
+                        &recs[src as usize],
+                        (m.n_real + k) as u32,
+                        mask,
+                        &m.planes,
+                    );
+                    recs.push(image);
+                }
+            }
+        }
         if recs.len() != self.n_global {
             return Err(Error::Output(format!(
                 "checkpoint: gathered {} particle states of {}",
@@ -122,8 +146,8 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
             &recs,
             &self.materials,
             &self.settings,
-            self.globals,
-            self.centroid0,
+            (self.globals, self.centroid0),
+            self.mirror.clone(),
             (step, time, T::lit(dt)),
         )?;
         if let Some(pd) = full.pd.as_mut() {

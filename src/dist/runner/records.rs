@@ -41,6 +41,9 @@ pub(crate) struct Record<T: Real, const D: usize> {
     pub de: T,
     /// The PD state (`None` in a run without soil).
     pub pd: Option<PdRecord<T, D>>,
+    /// A mirror image made on this rank from its source's record ([`Record::image_of`]),
+    /// never sent: its bond row is empty.
+    pub image: bool,
 }
 
 impl<T: Real, const D: usize> Record<T, D> {
@@ -67,6 +70,41 @@ impl<T: Real, const D: usize> Record<T, D> {
             drho: sim.drho[i],
             de: sim.de[i],
             pd,
+            image: false,
+        }
+    }
+
+    /// The record of the mirror image `gidx` of the particle of `src`, reflected in the
+    /// axes `mask` of `planes` as [`crate::symmetry::Mirror::build`] reflects it: X, u, v
+    /// and the next half kick's acceleration reflected, F as R F R, the scalars and the
+    /// soil state copied. Its bonds are left unbroken ([`build_from`]): an image's own
+    /// bonds, stress and rates are never read, since at every point of the step its u, v,
+    /// ρ, e, P K⁻¹, F, J, q, h, p, c and M⁻ᵀ are its source's, reflected.
+    pub fn image_of(src: &Self, gidx: u32, mask: u8, planes: &[crate::symmetry::Plane]) -> Self {
+        use crate::symmetry::{reflect, reflect_tensor};
+        let mut particle = src.particle.clone();
+        particle.id = gidx;
+        for pl in planes {
+            if mask & (1 << pl.axis) != 0 {
+                particle.x0[pl.axis] = T::lit(2.0 * pl.at) - particle.x0[pl.axis];
+            }
+        }
+        particle.u = reflect(mask, &particle.u);
+        particle.v = reflect(mask, &particle.v);
+        Record {
+            gidx,
+            particle,
+            acc: reflect(mask, &src.acc),
+            drho: src.drho,
+            de: src.de,
+            pd: src.pd.as_ref().map(|pd| PdRecord {
+                row: Vec::new(),
+                state: pd.state,
+                f: reflect_tensor(mask, &pd.f),
+                j: pd.j,
+                q: pd.q,
+            }),
+            image: true,
         }
     }
 
@@ -128,6 +166,7 @@ impl<T: Real, const D: usize> Record<T, D> {
             drho,
             de,
             pd,
+            image: false,
         })
     }
 }
@@ -160,23 +199,29 @@ pub(crate) fn read_records<T: Real, const D: usize>(bufs: &[Vec<u8>]) -> Result<
     Ok(recs)
 }
 
-/// A simulation of the particles of `recs` (sorted by global index) in their states, at
-/// (step, time, dt) `at`.
+/// A simulation of the particles of `recs` (sorted by global index; the mirror images, if
+/// any, last, as `mirror` lists them) in their states, at (step, time, dt) `at`.
 pub(crate) fn build_from<T: Real, const D: usize>(
     recs: &[Record<T, D>],
     materials: &[Material<T>],
     settings: &Settings<T>,
-    globals: PartGlobals,
-    centroid0: [f64; 3],
+    (globals, centroid0): (PartGlobals, [f64; 3]),
+    mirror: Option<crate::symmetry::Mirror>,
     at: (u64, f64, T),
 ) -> Result<Simulation<T, D>> {
     let mut p = Particles::<T, D>::default();
     for r in recs {
         p.push_record(r.particle.clone());
     }
-    let mut sim = Simulation::new_with(p, materials.to_vec(), settings.clone(), Some(globals))?;
+    let mut sim = Simulation::new_inner(
+        p,
+        materials.to_vec(),
+        settings.clone(),
+        Some(globals),
+        mirror,
+    )?;
     sim.distributed = true;
-    // the first rates of `new_with` changed fields: put the states back
+    // the first rates of `new_inner` changed fields: put the states back
     for (i, r) in recs.iter().enumerate() {
         sim.particles.set_record(i, r.particle.clone());
         sim.acc[i] = r.acc;
@@ -194,20 +239,23 @@ pub(crate) fn build_from<T: Real, const D: usize>(
                     r.gidx
                 ))
             })?;
-            let f = &mut pd.families;
-            // the local row is the part of the owner's row whose ends are here
-            let mut k = 0;
-            for b in f.offsets[i]..f.offsets[i + 1] {
-                let g = gidx[f.neighbour[b] as usize];
-                while k < pr.row.len() && pr.row[k].0 < g {
-                    k += 1;
+            // the local row is the part of the owner's row whose ends are here (an image's
+            // row stays unbroken)
+            if !r.image {
+                let f = &mut pd.families;
+                let mut k = 0;
+                for b in f.offsets[i]..f.offsets[i + 1] {
+                    let g = gidx[f.neighbour[b] as usize];
+                    while k < pr.row.len() && pr.row[k].0 < g {
+                        k += 1;
+                    }
+                    assert!(
+                        k < pr.row.len() && pr.row[k].0 == g,
+                        "bond {} → {g} of the local family is not in its owner's",
+                        r.gidx
+                    );
+                    f.broken[b] = pr.row[k].1;
                 }
-                assert!(
-                    k < pr.row.len() && pr.row[k].0 == g,
-                    "bond {} → {g} of the local family is not in its owner's",
-                    r.gidx
-                );
-                f.broken[b] = pr.row[k].1;
             }
             pd.state[i].set_values(&pr.state);
             let pt = &mut pd.point[i];
@@ -217,6 +265,8 @@ pub(crate) fn build_from<T: Real, const D: usize>(
         }
         pd.refresh_shape();
     }
+    // the contact's pair energies of these positions and broken bonds
+    sim.refresh_contact();
     Ok(sim)
 }
 
