@@ -165,6 +165,7 @@ fn sph_rates_on<T: Real>(bencher: Bencher, sim: &Simulation<T, 3>, level: pdsph:
         c: &p.c,
         h: &p.h,
         kind: &p.kind,
+        e: &p.e,
     };
     let mut work = SphWork::<T, 3>::default();
     let mut out = vec![SphRate::<T, 3>::default(); p.len()];

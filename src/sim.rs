@@ -458,6 +458,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             c: &p.c,
             h: &p.h,
             kind: &p.kind,
+            e: &self.e_pred,
         };
         self.guarded = self
             .sph_work

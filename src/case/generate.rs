@@ -419,6 +419,8 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                 corrected_gradient: s.corrected_gradient,
                 guard: T::lit(s.guard),
                 eta: T::lit(s.eta),
+                conductivity: T::lit(s.conductivity),
+                conductivity_signal: s.conductivity_signal,
             },
             variable_h: s.variable_h,
             skin: case.neighbour.skin,

@@ -208,6 +208,12 @@ pub struct SphControl {
     /// σ_min(M) below which the plain gradient is used.
     #[serde(default = "default_guard")]
     pub guard: f64,
+    /// α_u of the artificial conductivity between gas particles (0: none).
+    #[serde(default)]
+    pub conductivity: f64,
+    /// Its signal speed: `"velocity"` (default) or `"pressure"`.
+    #[serde(default)]
+    pub conductivity_signal: crate::sph::ConductivitySignal,
 }
 
 fn default_eta() -> f64 {
@@ -236,6 +242,8 @@ impl Default for SphControl {
             epsilon: default_eps(),
             corrected_gradient: true,
             guard: default_guard(),
+            conductivity: 0.0,
+            conductivity_signal: Default::default(),
         }
     }
 }

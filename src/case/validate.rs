@@ -92,6 +92,9 @@ impl Case {
                 return bad(k, &v, "must be ≥ 0");
             }
         }
+        if !(s.conductivity >= 0.0 && s.conductivity <= 4.0) {
+            return bad("sph.conductivity", &s.conductivity, "must be in [0, 4]");
+        }
         if !(self.neighbour.skin >= 0.0 && self.neighbour.skin <= 2.0) {
             return bad(
                 "neighbour.skin",

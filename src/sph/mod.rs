@@ -8,4 +8,4 @@ pub mod rates;
 
 pub use eos::IdealGas;
 pub use jwl::Jwl;
-pub use rates::{SphParams, SphRate};
+pub use rates::{ConductivitySignal, SphParams, SphRate};

@@ -28,6 +28,25 @@ pub struct SphParams<T> {
     pub guard: T,
     /// h = η (m/ρ)^{1/D}.
     pub eta: T,
+    /// α_u of the artificial conductivity between gas particles (Price 2008; 0: none, the
+    /// paper's scheme).
+    pub conductivity: T,
+    /// The conductivity's signal speed.
+    pub conductivity_signal: ConductivitySignal,
+}
+
+/// The signal speed v_sig of the artificial conductivity (docs/method.md, "Artificial
+/// conductivity").
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ConductivitySignal {
+    /// v_sig = |v_AB · x̂_AB| (Wadsley, Veeravalli & Couchman 2008; Price et al. 2018): acts
+    /// where the flow converges or diverges, at shocks and walls.
+    #[default]
+    Velocity,
+    /// v_sig = (|p_A − p_B|/ρ̄_AB)^{1/2} (Price 2008): acts at pressure jumps, not at
+    /// contact discontinuities in pressure equilibrium.
+    Pressure,
 }
 
 /// The rates of one particle.
@@ -69,6 +88,9 @@ pub struct SphView<'a, T: Real, const D: usize> {
     pub h: &'a [T],
     /// Particle kinds.
     pub kind: &'a [Kind],
+    /// Specific internal energies (the predicted e at the new time level; read by the
+    /// artificial conductivity only).
+    pub e: &'a [T],
 }
 
 /// The fields of one particle that a neighbour's row reads, packed so that a gather touches
@@ -89,6 +111,9 @@ struct Packed<T: Real, const D: usize> {
     inv_m: T,
     c: T,
     rho: T,
+    /// p and e (the artificial conductivity).
+    p: T,
+    e: T,
     gas: bool,
 }
 
@@ -105,6 +130,8 @@ impl<T: Real, const D: usize> Packed<T, D> {
             inv_m: T::zero(),
             c: T::zero(),
             rho: T::zero(),
+            p: T::zero(),
+            e: T::zero(),
             gas: false,
         }
     }
@@ -190,6 +217,7 @@ impl<T: Real, const D: usize> SphWork<T, D> {
         );
         assert!(s.v.len() == n && s.mass.len() == n && s.rho.len() == n);
         assert!(s.p.len() == n && s.c.len() == n && s.h.len() == n && s.kind.len() == n);
+        assert_eq!(s.e.len(), n);
         self.part.resize(n, Packed::zero());
         crate::exec::for_each_mut(&mut self.part, |i, o| {
             let rho = s.rho[i];
@@ -205,6 +233,8 @@ impl<T: Real, const D: usize> SphWork<T, D> {
                 inv_m: T::one() / s.mass[i],
                 c: s.c[i],
                 rho,
+                p: s.p[i],
+                e: s.e[i],
                 gas: s.kind[i] == Kind::Gas,
             };
         });
@@ -288,6 +318,11 @@ impl<T: Real, const D: usize> SphWork<T, D> {
     ///   weighs what a gas–gas pair does whatever the density jump, so a gas next to soil at
     ///   its pressure is at rest to round-off (ARCHITECTURE.md).
     ///
+    /// - artificial conductivity between gas particles (Price 2008), with α_u > 0:
+    ///   ė_A += Σ_B m_B α_u v_sig (e_A − e_B)/ρ̄_AB x̂_AB·∇_A W_AB, the plain ∇W (so each pair's
+    ///   flux is exactly antisymmetric and Σ m e is unchanged by it);
+    ///   v_sig x̂·∇W = |v_AB·x_AB| F_AB for the velocity signal.
+    ///
     /// Monaghan viscosity: Π_AB = (−α c̄ μ + β μ²)/ρ̄ for v_AB·x_AB < 0,
     /// μ = h v_AB·x_AB/(r² + εh²).
     ///
@@ -336,6 +371,8 @@ impl<T: Real, const D: usize> SphWork<T, D> {
             beta: params.beta,
             eps: params.epsilon,
             soil_share,
+            cond: params.conductivity,
+            cond_velocity: params.conductivity_signal == ConductivitySignal::Velocity,
         };
         crate::exec::for_each_mut(out, |i, o| {
             *o = SphRate::default();

@@ -323,3 +323,21 @@ fn a_non_finite_radial_velocity_is_reported() {
         &["region[0].radial_velocity", "must be finite"],
     );
 }
+
+#[test]
+fn bad_artificial_conductivity_is_reported() {
+    for v in ["-0.5", "5.0", "nan"] {
+        expect_error(
+            "bad_conductivity",
+            GOOD,
+            &["--set", &format!("sph.conductivity={v}")],
+            &["sph.conductivity", "[0, 4]"],
+        );
+    }
+    expect_error(
+        "bad_conductivity_signal",
+        GOOD,
+        &["--set", "sph.conductivity_signal=\"entropy\""],
+        &["conductivity_signal"],
+    );
+}

@@ -44,6 +44,63 @@ fn sod_density_l1_error_is_below_5e_3_and_falls_with_resolution() {
     assert!(fine < 0.8 * shipped, "shipped {shipped} fine {fine}");
 }
 
+/// The L1 density error of the Sod case at t = 0.15 in the measure PySPH's figure uses: over
+/// the particles with |x| < 0.5, sorted by x, Σ |ρ_i − ρ_exact| w_i / (x_last − x_first),
+/// w_i half the distance between particle i's two neighbours (the whole distance to the one
+/// neighbour at the ends).
+fn sod_l1_weighted(sets: &[&str]) -> f64 {
+    let mut sim = sim::<1>("sod_1d.toml", sets);
+    sim.run_until(0.15, |_| Ok(())).unwrap();
+    let ex = Riemann::new((1.0, 0.0, 1.0), (0.125, 0.0, 0.1), 1.4);
+    let p = &sim.particles;
+    let mut pts: Vec<(f64, f64)> = (0..p.len())
+        .map(|i| (p.x(i)[0], p.rho[i]))
+        .filter(|(x, _)| x.abs() < 0.5)
+        .collect();
+    pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let n = pts.len();
+    let l1: f64 = (0..n)
+        .map(|k| {
+            let w = if k == 0 {
+                pts[1].0 - pts[0].0
+            } else if k == n - 1 {
+                pts[n - 1].0 - pts[n - 2].0
+            } else {
+                0.5 * (pts[k + 1].0 - pts[k - 1].0)
+            };
+            (pts[k].1 - ex.sample(pts[k].0 / sim.time).0).abs() * w
+        })
+        .sum();
+    l1 / (pts[n - 1].0 - pts[0].0)
+}
+
+/// The Sod tube in PySPH's measure (720 particles in (−0.5, 0.5) at the shipped spacing):
+/// 3.70e-3, level with PySPH's 3.73e-3, and first order under refinement (7.29e-3 at 360,
+/// 1.91e-3 at 1440). Half of it is the contact, where the particle that started at the
+/// interface keeps the density of the start (0.81 against 0.43): its density is integrated by
+/// the continuity equation and no velocity gradient corrects it later. The artificial
+/// conductivity does not remove that particle's excess and smears the contact further
+/// (5.30e-3 at α_u = 2, pressure signal), so the Sod case runs without it.
+#[test]
+fn sod_l1_in_the_spacing_weighted_measure_at_t_0_15() {
+    let shipped = sod_l1_weighted(&[]);
+    let coarse = sod_l1_weighted(&[
+        "region.0.spacing=0.0015625",
+        "region.1.spacing=0.0125",
+        "time.dt=2.5e-4",
+    ]);
+    let with_conductivity = sod_l1_weighted(&[
+        "sph.conductivity=2.0",
+        "sph.conductivity_signal=\"pressure\"",
+    ]);
+    eprintln!(
+        "Sod L1 (spacing-weighted, t = 0.15): 360 particles {coarse:.3e}, 720 {shipped:.3e}, 720 with conductivity {with_conductivity:.3e}"
+    );
+    assert!(shipped < 3.8e-3, "{shipped}");
+    assert!(shipped < 0.6 * coarse, "{coarse} {shipped}");
+    assert!(with_conductivity > shipped);
+}
+
 /// The shock radius: the radius of the maximum of the radially binned density (bins of
 /// Δr = 0.005), refined by the parabola through the largest bin and its two neighbours (the
 /// refinement moves the estimate by less than a bin, and makes it independent of the bin
@@ -92,6 +149,30 @@ fn sedov<const D: usize>(sets: &[&str], end: f64) -> f64 {
         100.0 * e
     );
     e
+}
+
+/// With the artificial conductivity (α_u = 2, pressure signal; docs/method.md "Artificial
+/// conductivity") the Sedov shock radius is within 1 % of the exact one in 2D at the shipped
+/// spacing and twice it, and in 3D at the shipped spacing, where the paper's scheme is
+/// +2.6 % (2D) and −2.0 % (3D) off. Measured: 2D +0.11 % (Δx = 0.02), +0.05 % (0.01),
+/// −0.50 % (0.005); 3D −0.51 %.
+#[test]
+fn sedov_with_artificial_conductivity_within_1_percent() {
+    const C: [&str; 2] = [
+        "sph.conductivity=2.0",
+        "sph.conductivity_signal=\"pressure\"",
+    ];
+    let coarse = sedov::<2>(
+        &[C[0], C[1], "region.0.spacing=0.02", "region.1.radius=0.04"],
+        0.1,
+    );
+    let shipped = sedov::<2>(&C, 0.1);
+    let paper = sedov::<2>(&[], 0.1);
+    let three = sedov::<3>(&C, 0.05);
+    for e in [coarse, shipped, three] {
+        assert!(e.abs() < 0.01, "error {e}");
+    }
+    assert!(paper.abs() > 0.02, "the paper's scheme: {paper}");
 }
 
 #[test]
@@ -187,6 +268,7 @@ fn linear_fields<T: Real, const D: usize>(tol: f64) {
         c: &z,
         h: &h,
         kind: &kind,
+        e: &z,
     };
     let params = pdsph::sph::SphParams {
         alpha: T::one(),
@@ -195,6 +277,8 @@ fn linear_fields<T: Real, const D: usize>(tol: f64) {
         corrected_gradient: true,
         guard: T::lit(0.3),
         eta: T::lit(1.3),
+        conductivity: T::zero(),
+        conductivity_signal: Default::default(),
     };
     let mut minv = vec![Matrix::<T, D>::identity(); m];
     correction_matrices(&view, &list.list, &params, &mut minv);
@@ -322,6 +406,7 @@ fn graded_gas_smoothing_lengths_and_corrected_gradient() {
             c: &p.c,
             h: &p.h,
             kind: &p.kind,
+            e: &p.e,
         };
         let params = pdsph::sph::SphParams {
             alpha: 1.0,
@@ -330,6 +415,8 @@ fn graded_gas_smoothing_lengths_and_corrected_gradient() {
             corrected_gradient: true,
             guard: 0.3,
             eta: 1.3,
+            conductivity: 0.0,
+            conductivity_signal: Default::default(),
         };
         let mut minv = vec![Matrix::<f64, D>::identity(); p.len()];
         correction_matrices(&view, list, &params, &mut minv);
@@ -370,6 +457,51 @@ fn graded_gas_smoothing_lengths_and_corrected_gradient() {
     }
     check::<2>();
     check::<3>();
+}
+
+/// The planar Noh case's densities at `t`: the mean over the plateau 0.05 < |x| < 0.15
+/// (exact 4) and over the centre |x| < 0.005 (two spacings each side at the shipped
+/// Δx = 0.0025; exact 4).
+fn planar_noh(sets: &[&str]) -> (f64, f64) {
+    let mut sim = sim::<1>("noh_1d.toml", sets);
+    sim.run_until(0.6, |_| Ok(())).unwrap();
+    let p = &sim.particles;
+    let mean = |lo: f64, hi: f64| {
+        let (mut s, mut n) = (0.0, 0);
+        for i in 0..p.len() {
+            let x = p.x(i)[0].abs();
+            if x >= lo && x < hi {
+                s += p.rho[i];
+                n += 1;
+            }
+        }
+        assert!(n >= 4, "{n} particles in [{lo}, {hi})");
+        s / n as f64
+    };
+    let (plateau, centre) = (mean(0.05, 0.15), mean(0.0, 0.005));
+    eprintln!("planar Noh {sets:?}: plateau {plateau:.4}, centre {centre:.4} (exact 4)");
+    (plateau, centre)
+}
+
+/// The planar Noh problem (`cases/noh_1d.toml`, γ = 5/3, streams at ±1, t = 0.6,
+/// Δx = 0.0025): with the case's artificial conductivity the plateau is within 2 % of 4
+/// (measured +1.95 %) and the centre within 5 % (−4.1 %); the paper's scheme (no
+/// conductivity) over-shoots the plateau by 5.3 % and its wall heating takes the centre's
+/// smallest density to 2.2. With Δx and dt halved the discrete problem is self-similar, so
+/// the plateau is the same and the centre's dip narrower (−1.8 % over the same |x|).
+#[test]
+fn planar_noh_with_conductivity_plateau_within_2_and_centre_within_5_percent() {
+    let (plateau, centre) = planar_noh(&[]);
+    assert!((plateau / 4.0 - 1.0).abs() < 0.02, "plateau {plateau}");
+    assert!((centre / 4.0 - 1.0).abs() < 0.05, "centre {centre}");
+    let (paper, _) = planar_noh(&["sph.conductivity=0"]);
+    assert!(paper / 4.0 - 1.0 > 0.04, "the paper's scheme: {paper}");
+    let (fine, fine_centre) = planar_noh(&["region.0.spacing=0.00125", "time.dt=1.25e-4"]);
+    assert!((fine / plateau - 1.0).abs() < 1e-3, "{fine} {plateau}");
+    assert!(
+        (fine_centre / 4.0 - 1.0).abs() < (centre / 4.0 - 1.0).abs(),
+        "{fine_centre} {centre}"
+    );
 }
 
 /// The exact cylindrical Noh density at radius `r` and time `t` (γ = 5/3, ρ₀ = 1, v₀ = 1):
@@ -426,4 +558,25 @@ fn cylindrical_noh_converging_flow_and_its_pre_shock_and_plateau_densities() {
     );
     assert!((pre / pre_exact - 1.0).abs() < 0.02, "{pre} {pre_exact}");
     assert!((plateau / 16.0 - 1.0).abs() < 0.10, "{plateau}");
+    // with the artificial conductivity the plateau is within 2 % (measured +0.18 %)
+    let mut cond = crate::common::sim::<2>(
+        "noh_2d.toml",
+        &[
+            "sph.conductivity=2.0",
+            "sph.conductivity_signal=\"pressure\"",
+        ],
+    );
+    cond.run_until(0.6, |_| Ok(())).unwrap();
+    let p = &cond.particles;
+    let (mut s, mut n) = (0.0, 0);
+    for i in 0..p.len() {
+        let r = p.x(i).norm();
+        if r > 0.06 && r < 0.18 {
+            s += p.rho[i];
+            n += 1;
+        }
+    }
+    let plateau = s / n as f64;
+    eprintln!("cylindrical Noh with conductivity: plateau {plateau:.3} against 16");
+    assert!((plateau / 16.0 - 1.0).abs() < 0.02, "{plateau}");
 }

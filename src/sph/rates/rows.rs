@@ -14,6 +14,24 @@ pub(super) struct Consts<T> {
     pub(super) eps: T,
     /// Share of a gas–soil pair's work the gas takes.
     pub(super) soil_share: T,
+    /// α_u of the artificial conductivity (0: none).
+    pub(super) cond: T,
+    /// The conductivity's signal speed is |v_AB·x̂_AB| (else (|Δp|/ρ̄)^{1/2}).
+    pub(super) cond_velocity: bool,
+}
+
+/// The artificial conductivity's pair term of ė_A: m_B α_u v_sig (e_A − e_B)/ρ̄ x̂·∇_A W_AB,
+/// with x̂·∇W = F r (docs/method.md, "Artificial conductivity").
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn conduction<T: Real>(k: &Consts<T>, mj: T, de: T, rhobar: T, vdotx: T, r2: T, f: T, dp: T) -> T {
+    let flux = if k.cond_velocity {
+        // v_sig r = |v_AB·x_AB|
+        vdotx.abs()
+    } else {
+        (dp.abs() / rhobar).sqrt() * r2.sqrt()
+    };
+    mj * k.cond * flux * de / rhobar * f
 }
 
 /// One row of the rates loop: the particle, its in-support entries (F_AB, B) and the
@@ -152,6 +170,11 @@ unsafe fn row_scalar<T: Real, const D: usize>(
             let w = vij.dot(&gpair);
             if pj.gas {
                 de += pj.m * (pi.pr2 + half * visc) * w;
+                if k.cond > T::zero() {
+                    let rhobar = half * (pi.rho + pj.rho);
+                    let r2 = xij.norm_squared();
+                    de += conduction(k, pj.m, pi.e - pj.e, rhobar, vdotx, r2, f, pi.p - pj.p);
+                }
             } else {
                 de += soil_share * ms * w;
             }
@@ -306,6 +329,9 @@ unsafe fn lane_chunk<T: Real, const D: usize, const W: usize, const GAS: bool>(
                 k.soil_share * ms
             };
             s.de[l] = ew.mul_add(w, s.de[l]);
+            if k.cond > zero && pj.gas {
+                s.de[l] += conduction(k, pj.m, pi.e - pj.e, rhobar, vdotx, r2, f, pi.p - pj.p);
+            }
         }
     }
 }

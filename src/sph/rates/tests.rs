@@ -19,6 +19,7 @@ struct Set<T: Real, const D: usize> {
     p: Vec<T>,
     c: Vec<T>,
     h: Vec<T>,
+    e: Vec<T>,
     kind: Vec<Kind>,
     list: NeighbourList,
 }
@@ -46,6 +47,7 @@ fn set<T: Real, const D: usize>(n: usize, skin: f64) -> Set<T, D> {
     let rho = rv(1400.0, 1800.0);
     let p = rv(1e8, 3e9);
     let c = rv(1500.0, 5000.0);
+    let e = rv(1e5, 5e6);
     let vel = rv(-300.0, 300.0);
     let v = (0..total)
         .map(|i| Vector::<T, D>::from_fn(|c, _| vel[(i + 17 * c) % total]))
@@ -73,6 +75,7 @@ fn set<T: Real, const D: usize>(n: usize, skin: f64) -> Set<T, D> {
         p,
         c,
         h,
+        e,
         kind,
         list: NeighbourList { offsets, index },
     }
@@ -92,6 +95,7 @@ fn eval<T: Real, const D: usize>(
     level: SimdLevel,
     threads: usize,
     paper: bool,
+    cond: Option<ConductivitySignal>,
 ) -> Out<T, D> {
     let view = SphView {
         x: &s.x,
@@ -102,6 +106,7 @@ fn eval<T: Real, const D: usize>(
         c: &s.c,
         h: &s.h,
         kind: &s.kind,
+        e: &s.e,
     };
     let params = SphParams {
         alpha: T::lit(1.0),
@@ -110,6 +115,8 @@ fn eval<T: Real, const D: usize>(
         corrected_gradient: true,
         guard: T::lit(0.3),
         eta: T::lit(1.3),
+        conductivity: T::lit(if cond.is_some() { 1.0 } else { 0.0 }),
+        conductivity_signal: cond.unwrap_or_default(),
     };
     let mut w = SphWork::<T, D>::default();
     let mut out = vec![SphRate::default(); s.x.len()];
@@ -159,8 +166,14 @@ fn agree<T: Real, const D: usize>(n: usize, tol: f64) {
     // the same particles with a wider skin in the list
     let wide = set::<T, D>(n, 1.4);
     assert!(wide.list.len() > s.list.len());
-    for paper in [false, true] {
-        let reference = eval(&s, SimdLevel::Scalar, 1, paper);
+    let combos = [
+        (false, None),
+        (true, None),
+        (false, Some(ConductivitySignal::Velocity)),
+        (false, Some(ConductivitySignal::Pressure)),
+    ];
+    for (paper, cond) in combos {
+        let reference = eval(&s, SimdLevel::Scalar, 1, paper, cond);
         assert!(D == 1 || reference.0 > 0, "some particles are guarded");
         let live: usize = reference.3.iter().map(|&k| k as usize).sum();
         assert!(live < s.list.len(), "the support test drops the skin");
@@ -171,8 +184,8 @@ fn agree<T: Real, const D: usize>(n: usize, tol: f64) {
         ];
         assert!(scale.iter().all(|&s| s > 0.0));
         for level in levels() {
-            let a = eval(&s, level, 1, paper);
-            let b = eval(&s, level, 2, paper);
+            let a = eval(&s, level, 1, paper, cond);
+            let b = eval(&s, level, 2, paper, cond);
             assert_eq!(
                 bits(&a),
                 bits(&b),
@@ -181,7 +194,7 @@ fn agree<T: Real, const D: usize>(n: usize, tol: f64) {
             );
             // the skin entries of a list change nothing (a Verlet list is rebuilt at
             // different steps, e.g. after a restart)
-            let c = eval(&wide, level, 1, paper);
+            let c = eval(&wide, level, 1, paper, cond);
             assert_eq!(bits(&a), bits(&c), "{} D={D} {level:?}: skin", T::NAME);
             assert_eq!(a.0, reference.0, "guarded count");
             assert_eq!(a.3, reference.3, "entries kept");
@@ -225,4 +238,44 @@ fn simd_and_scalar_sph_rates_agree_on_a_perturbed_set() {
     agree::<f32, 2>(24, 1e-5);
     agree::<f64, 1>(60, 1e-12);
     agree::<f32, 1>(60, 1e-5);
+}
+
+/// The artificial conductivity moves internal energy between gas particles without creating
+/// any: Σ_A m_A ė_A of its terms is zero to round-off (each pair's flux is antisymmetric),
+/// at each signal speed and SIMD level, while the terms themselves are not small; energy
+/// flows from the hotter particle to the colder one.
+#[test]
+fn artificial_conductivity_conserves_energy_and_flows_down_the_gradient() {
+    fn check<const D: usize>(n: usize) {
+        let s = set::<f64, D>(n, 1.15);
+        for level in levels() {
+            let off = eval(&s, level, 1, false, None);
+            for sig in [ConductivitySignal::Velocity, ConductivitySignal::Pressure] {
+                let on = eval(&s, level, 1, false, Some(sig));
+                let (mut sum, mut abs) = (0.0, 0.0);
+                for i in 0..s.x.len() {
+                    let d = s.mass[i] * (on.2[i].de - off.2[i].de);
+                    sum += d;
+                    abs += d.abs();
+                    // the momentum and continuity are untouched
+                    assert_eq!(on.2[i].acc, off.2[i].acc);
+                    assert_eq!(on.2[i].drho, off.2[i].drho);
+                }
+                assert!(abs > 0.0);
+                assert!(
+                    sum.abs() < 1e-12 * abs,
+                    "D={D} {level:?} {sig:?}: {sum:e} of {abs:e}"
+                );
+                // the hottest gas particle loses energy to its neighbours
+                let hot = (0..s.x.len())
+                    .filter(|&i| s.kind[i] == Kind::Gas && on.3[i] > 0)
+                    .max_by(|&a, &b| s.e[a].partial_cmp(&s.e[b]).unwrap())
+                    .unwrap();
+                assert!(on.2[hot].de < off.2[hot].de, "D={D} {level:?} {sig:?}");
+            }
+        }
+    }
+    check::<1>(60);
+    check::<2>(24);
+    check::<3>(9);
 }

@@ -1,0 +1,219 @@
+//! The SPH accuracy figures (Sod L1, Sedov shock radii, planar and cylindrical Noh) of the
+//! shipped cases with `--set` overrides: `cargo run --release --example accuracy -- TEST
+//! [KEY=VALUE ...]`, TEST one of sod, sod-coarse, sod-fine, sedov2, sedov3, noh1, noh2.
+
+use pdsph::exact::{sedov_radius, Riemann};
+use pdsph::{Case, Simulation};
+use std::path::Path;
+
+fn case(name: &str, sets: &[String]) -> Case {
+    Case::load(
+        &Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("cases")
+            .join(name),
+        sets,
+    )
+    .unwrap()
+}
+
+/// L1 of ρ over |x| < 0.5 weighted by half the neighbour distance, over x_last − x_first.
+fn sod(sets: &[String]) {
+    let c = case("sod_1d.toml", sets);
+    let mut sim = Simulation::<f64, 1>::from_case(&c, "sod").unwrap();
+    sim.run_until(0.15, |_| Ok(())).unwrap();
+    let ex = Riemann::new((1.0, 0.0, 1.0), (0.125, 0.0, 0.1), 1.4);
+    let p = &sim.particles;
+    let mut pts: Vec<(f64, f64)> = (0..p.len())
+        .map(|i| (p.x(i)[0], p.rho[i]))
+        .filter(|(x, _)| x.abs() < 0.5)
+        .collect();
+    pts.sort_by(|a, b| a.0.partial_cmp(&b.0).unwrap());
+    let n = pts.len();
+    let mut l1 = 0.0;
+    let mut mean = 0.0;
+    let edges = [-0.5, -0.2, 0.0, 0.1, 0.2, 0.5];
+    let mut parts = [0.0; 5];
+    for k in 0..n {
+        let w = if k == 0 {
+            pts[1].0 - pts[0].0
+        } else if k == n - 1 {
+            pts[n - 1].0 - pts[n - 2].0
+        } else {
+            0.5 * (pts[k + 1].0 - pts[k - 1].0)
+        };
+        let e = (pts[k].1 - ex.sample(pts[k].0 / sim.time).0).abs();
+        l1 += e * w;
+        mean += e;
+        let b = edges.iter().rposition(|&x| pts[k].0 >= x).unwrap().min(4);
+        parts[b] += e * w;
+    }
+    println!(
+        "sod t={:.4} n={n} L1w={:.4e} mean={:.4e}",
+        sim.time,
+        l1 / (pts[n - 1].0 - pts[0].0),
+        mean / n as f64
+    );
+    let span = pts[n - 1].0 - pts[0].0;
+    println!(
+        "  parts [-.5,-.2] {:.2e} [-.2,0] {:.2e} [0,.1] {:.2e} [.1,.2] {:.2e} [.2,.5] {:.2e}",
+        parts[0] / span,
+        parts[1] / span,
+        parts[2] / span,
+        parts[3] / span,
+        parts[4] / span
+    );
+}
+
+fn shock_radius<const D: usize>(sim: &Simulation<f64, D>) -> f64 {
+    let p = &sim.particles;
+    let (nb, rmax) = (100, 0.5);
+    let mut s = vec![0.0; nb];
+    let mut c = vec![0.0; nb];
+    for i in 0..p.len() {
+        let b = (p.x(i).norm() / rmax * nb as f64) as usize;
+        if b < nb {
+            s[b] += p.rho[i];
+            c[b] += 1.0;
+        }
+    }
+    let prof: Vec<f64> = (0..nb)
+        .map(|b| if c[b] > 0.0 { s[b] / c[b] } else { 0.0 })
+        .collect();
+    let bp = (1..nb - 1)
+        .max_by(|&a, &b| prof[a].partial_cmp(&prof[b]).unwrap())
+        .unwrap();
+    let (l, m, r) = (prof[bp - 1], prof[bp], prof[bp + 1]);
+    let curv = l - 2.0 * m + r;
+    let off = if curv < 0.0 {
+        0.5 * (l - r) / curv
+    } else {
+        0.0
+    };
+    (bp as f64 + 0.5 + off) * rmax / nb as f64
+}
+
+fn sedov<const D: usize>(sets: &[String], end: f64) {
+    let name = if D == 2 {
+        "sedov_2d.toml"
+    } else {
+        "sedov_3d.toml"
+    };
+    let mut sim = Simulation::<f64, D>::from_case(&case(name, sets), name).unwrap();
+    let e0 = sim.summary();
+    sim.run_until(end, |_| Ok(())).unwrap();
+    let r = shock_radius(&sim);
+    let exact = sedov_radius(D, 1.0, 1.0, sim.time);
+    let e1 = sim.summary();
+    let t0 = e0.kinetic + e0.internal;
+    let t1 = e1.kinetic + e1.internal;
+    println!(
+        "sedov{D} t={:.4} R={r:.4} exact={exact:.4} err={:+.3}% energy {:+.2e}",
+        sim.time,
+        100.0 * (r / exact - 1.0),
+        (t1 - t0) / t0
+    );
+}
+
+/// Planar Noh: ρ = 1, v = ∓1 towards x = 0, γ = 5/3, to t = 0.6: plateau 4 inside |x| < 0.2.
+fn noh1(sets: &[String]) {
+    let c = case("noh_1d.toml", sets);
+    let mut sim = Simulation::<f64, 1>::from_case(&c, "noh1").unwrap();
+    sim.run_until(0.6, |_| Ok(())).unwrap();
+    let p = &sim.particles;
+    let t = sim.time;
+    let (mut s, mut n, mut cmin, mut cs, mut cn) = (0.0, 0, f64::INFINITY, 0.0, 0);
+    for i in 0..p.len() {
+        let x = p.x(i)[0].abs();
+        if x > 0.05 && x < 0.15 {
+            s += p.rho[i];
+            n += 1;
+        }
+        if x < 0.02 {
+            cmin = cmin.min(p.rho[i]);
+        }
+        if x < 0.005 {
+            cs += p.rho[i];
+            cn += 1;
+        }
+    }
+    let _ = t;
+    println!(
+        "noh1 plateau(0.05<|x|<0.15)={:.4} ({:+.2}%) centre(|x|<0.005)={:.4} ({:+.2}%) min(|x|<0.02)={cmin:.4}",
+        s / n as f64,
+        100.0 * (s / n as f64 / 4.0 - 1.0),
+        cs / cn as f64,
+        100.0 * (cs / cn as f64 / 4.0 - 1.0)
+    );
+}
+
+fn noh2(sets: &[String]) {
+    let mut sim = Simulation::<f64, 2>::from_case(&case("noh_2d.toml", sets), "noh2").unwrap();
+    sim.run_until(0.6, |_| Ok(())).unwrap();
+    let t = sim.time;
+    let p = &sim.particles;
+    let band = |lo: f64, hi: f64| -> f64 {
+        let (mut got, mut n) = (0.0, 0);
+        for i in 0..p.len() {
+            let r = p.x(i).norm();
+            if r > lo && r < hi {
+                got += p.rho[i];
+                n += 1;
+            }
+        }
+        got / n as f64
+    };
+    let pre = band(0.25, 0.35);
+    let mut want = 0.0;
+    let mut n = 0;
+    for i in 0..p.len() {
+        let r = p.x(i).norm();
+        if r > 0.25 && r < 0.35 {
+            want += 1.0 + t / r;
+            n += 1;
+        }
+    }
+    println!(
+        "noh2 pre={:+.2}% plateau={:.3} ({:+.2}%) centre(r<0.04)={:.3}",
+        100.0 * (pre / (want / n as f64) - 1.0),
+        band(0.06, 0.18),
+        100.0 * (band(0.06, 0.18) / 16.0 - 1.0),
+        band(0.0, 0.04)
+    );
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let sets: Vec<String> = args[1..].to_vec();
+    let with = |extra: &[&str]| -> Vec<String> {
+        let mut v: Vec<String> = extra.iter().map(|s| s.to_string()).collect();
+        v.extend(sets.iter().cloned());
+        v
+    };
+    match args[0].as_str() {
+        "sod" => sod(&sets),
+        "sod-coarse" => sod(&with(&[
+            "region.0.spacing=0.0015625",
+            "region.1.spacing=0.0125",
+            "time.dt=2.5e-4",
+        ])),
+        "sod-fine" => sod(&with(&[
+            "region.0.spacing=0.000390625",
+            "region.1.spacing=0.003125",
+            "time.dt=6.25e-5",
+        ])),
+        "sedov2" => sedov::<2>(&sets, 0.1),
+        "sedov3" => sedov::<3>(&sets, 0.05),
+        "sedov3-fine" => sedov::<3>(
+            &with(&[
+                "region.0.spacing=0.020833333333333332",
+                "region.0.min=[-0.42,-0.42,-0.42]",
+                "region.0.max=[0.42,0.42,0.42]",
+                "region.1.radius=0.03125",
+            ]),
+            0.05,
+        ),
+        "noh1" => noh1(&sets),
+        "noh2" => noh2(&sets),
+        t => panic!("unknown test {t}"),
+    }
+}
