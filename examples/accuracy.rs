@@ -27,69 +27,15 @@ fn sod(sets: &[String]) {
         .map(|i| (p.x(i)[0], p.rho[i]))
         .filter(|(x, _)| x.abs() < 0.5)
         .collect();
-    pts.sort_by(|a, b| a.0.partial_cmp(&b.0).unwrap());
     let n = pts.len();
-    let mut l1 = 0.0;
-    let mut mean = 0.0;
-    let edges = [-0.5, -0.2, 0.0, 0.1, 0.2, 0.5];
-    let mut parts = [0.0; 5];
-    for k in 0..n {
-        let w = if k == 0 {
-            pts[1].0 - pts[0].0
-        } else if k == n - 1 {
-            pts[n - 1].0 - pts[n - 2].0
-        } else {
-            0.5 * (pts[k + 1].0 - pts[k - 1].0)
-        };
-        let e = (pts[k].1 - ex.sample(pts[k].0 / sim.time).0).abs();
-        l1 += e * w;
-        mean += e;
-        let b = edges.iter().rposition(|&x| pts[k].0 >= x).unwrap().min(4);
-        parts[b] += e * w;
-    }
-    println!(
-        "sod t={:.4} n={n} L1w={:.4e} mean={:.4e}",
-        sim.time,
-        l1 / (pts[n - 1].0 - pts[0].0),
-        mean / n as f64
-    );
-    let span = pts[n - 1].0 - pts[0].0;
-    println!(
-        "  parts [-.5,-.2] {:.2e} [-.2,0] {:.2e} [0,.1] {:.2e} [.1,.2] {:.2e} [.2,.5] {:.2e}",
-        parts[0] / span,
-        parts[1] / span,
-        parts[2] / span,
-        parts[3] / span,
-        parts[4] / span
-    );
+    let l1 = pdsph::exact::spacing_weighted_l1(&mut pts, |x| ex.sample(x / sim.time).0);
+    println!("sod t={:.4} n={n} L1w={l1:.4e}", sim.time);
 }
 
 fn shock_radius<const D: usize>(sim: &Simulation<f64, D>) -> f64 {
     let p = &sim.particles;
-    let (nb, rmax) = (100, 0.5);
-    let mut s = vec![0.0; nb];
-    let mut c = vec![0.0; nb];
-    for i in 0..p.len() {
-        let b = (p.x(i).norm() / rmax * nb as f64) as usize;
-        if b < nb {
-            s[b] += p.rho[i];
-            c[b] += 1.0;
-        }
-    }
-    let prof: Vec<f64> = (0..nb)
-        .map(|b| if c[b] > 0.0 { s[b] / c[b] } else { 0.0 })
-        .collect();
-    let bp = (1..nb - 1)
-        .max_by(|&a, &b| prof[a].partial_cmp(&prof[b]).unwrap())
-        .unwrap();
-    let (l, m, r) = (prof[bp - 1], prof[bp], prof[bp + 1]);
-    let curv = l - 2.0 * m + r;
-    let off = if curv < 0.0 {
-        0.5 * (l - r) / curv
-    } else {
-        0.0
-    };
-    (bp as f64 + 0.5 + off) * rmax / nb as f64
+    let r: Vec<f64> = (0..p.len()).map(|i| p.x(i).norm()).collect();
+    pdsph::exact::density_peak_radius(&r, &p.rho, 0.5)
 }
 
 fn sedov<const D: usize>(sets: &[String], end: f64) {

@@ -150,3 +150,88 @@ mod tests {
         assert_eq!(r.sample(10.0), (0.125, 0.0, 0.1));
     }
 }
+
+/// The radius of a blast's shock from its particles' radii `r` and densities `rho`: the
+/// radius of the maximum of the density binned in r (100 bins over [0, `r_max`)), refined by
+/// the parabola through the largest bin and its two neighbours (the refinement moves the
+/// estimate by less than a bin and makes it independent of the bin width to about 0.3 %,
+/// where the bin centre alone jumps by ±1.6 %). The measure of the Sedov tests.
+pub fn density_peak_radius(r: &[f64], rho: &[f64], r_max: f64) -> f64 {
+    let nb = 100;
+    let mut s = vec![0.0; nb];
+    let mut c = vec![0.0; nb];
+    for (&ri, &d) in r.iter().zip(rho) {
+        let b = (ri / r_max * nb as f64) as usize;
+        if b < nb {
+            s[b] += d;
+            c[b] += 1.0;
+        }
+    }
+    let prof: Vec<f64> = (0..nb)
+        .map(|b| if c[b] > 0.0 { s[b] / c[b] } else { 0.0 })
+        .collect();
+    let bp = (1..nb - 1)
+        .max_by(|&a, &b| prof[a].total_cmp(&prof[b]))
+        .expect("at least three bins");
+    let (l, m, rr) = (prof[bp - 1], prof[bp], prof[bp + 1]);
+    let curv = l - 2.0 * m + rr;
+    let off = if curv < 0.0 {
+        0.5 * (l - rr) / curv
+    } else {
+        0.0
+    };
+    (bp as f64 + 0.5 + off) * r_max / nb as f64
+}
+
+/// The L1 error of a 1D profile in the measure PySPH's Sod figure uses: over the points
+/// (x, value), sorted by x, Σ |value_i − exact(x_i)| w_i / (x_last − x_first), w_i half the
+/// distance between point i's two neighbours (the whole distance to the one neighbour at the
+/// ends). Needs at least two points.
+pub fn spacing_weighted_l1(points: &mut [(f64, f64)], exact: impl Fn(f64) -> f64) -> f64 {
+    points.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let n = points.len();
+    assert!(n >= 2, "two points at least");
+    let l1: f64 = (0..n)
+        .map(|k| {
+            let w = if k == 0 {
+                points[1].0 - points[0].0
+            } else if k == n - 1 {
+                points[n - 1].0 - points[n - 2].0
+            } else {
+                0.5 * (points[k + 1].0 - points[k - 1].0)
+            };
+            (points[k].1 - exact(points[k].0)).abs() * w
+        })
+        .sum();
+    l1 / (points[n - 1].0 - points[0].0)
+}
+
+#[cfg(test)]
+mod measure_tests {
+    use super::*;
+
+    /// A profile off by a constant ε everywhere has L1 = ε Σw/(x_last − x_first), where Σw
+    /// is the span plus half of each end's spacing (the ends take their whole spacing); a
+    /// density bump at a known radius is found there to within a tenth of a bin.
+    #[test]
+    fn the_measures_return_what_they_are_built_from() {
+        let mut pts: Vec<(f64, f64)> = (0..50)
+            .map(|k| {
+                let x = (k as f64 / 49.0).powi(2);
+                (x, x.sin() + 0.01)
+            })
+            .collect();
+        let x = |k: usize| pts[k].0;
+        let span = x(49) - x(0);
+        let want = 0.01 * (span + 0.5 * (x(1) - x(0)) + 0.5 * (x(49) - x(48))) / span;
+        let l1 = spacing_weighted_l1(&mut pts, f64::sin);
+        assert!((l1 - want).abs() < 1e-14, "{l1} {want}");
+        let r: Vec<f64> = (0..5000).map(|k| k as f64 * 1e-4).collect();
+        let rho: Vec<f64> = r
+            .iter()
+            .map(|&x| (-((x - 0.3) / 0.02).powi(2)).exp())
+            .collect();
+        let peak = density_peak_radius(&r, &rho, 0.5);
+        assert!((peak - 0.3).abs() < 5e-4, "{peak}");
+    }
+}

@@ -57,21 +57,7 @@ fn sod_l1_weighted(sets: &[&str]) -> f64 {
         .map(|i| (p.x(i)[0], p.rho[i]))
         .filter(|(x, _)| x.abs() < 0.5)
         .collect();
-    pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let n = pts.len();
-    let l1: f64 = (0..n)
-        .map(|k| {
-            let w = if k == 0 {
-                pts[1].0 - pts[0].0
-            } else if k == n - 1 {
-                pts[n - 1].0 - pts[n - 2].0
-            } else {
-                0.5 * (pts[k + 1].0 - pts[k - 1].0)
-            };
-            (pts[k].1 - ex.sample(pts[k].0 / sim.time).0).abs() * w
-        })
-        .sum();
-    l1 / (pts[n - 1].0 - pts[0].0)
+    pdsph::exact::spacing_weighted_l1(&mut pts, |x| ex.sample(x / sim.time).0)
 }
 
 /// The Sod tube in PySPH's measure (720 particles in (−0.5, 0.5) at the shipped spacing):
@@ -101,36 +87,11 @@ fn sod_l1_in_the_spacing_weighted_measure_at_t_0_15() {
     assert!(with_conductivity > shipped);
 }
 
-/// The shock radius: the radius of the maximum of the radially binned density (bins of
-/// Δr = 0.005), refined by the parabola through the largest bin and its two neighbours (the
-/// refinement moves the estimate by less than a bin, and makes it independent of the bin
-/// width to about 0.3 %, where the bin centre alone jumps by ±1.6 %).
+/// The shock radius: the density peak's ([`pdsph::exact::density_peak_radius`]).
 fn shock_radius<const D: usize>(sim: &Simulation<f64, D>) -> f64 {
     let p = &sim.particles;
-    let (nb, rmax) = (100, 0.5);
-    let mut s = vec![0.0; nb];
-    let mut c = vec![0.0; nb];
-    for i in 0..p.len() {
-        let b = (p.x(i).norm() / rmax * nb as f64) as usize;
-        if b < nb {
-            s[b] += p.rho[i];
-            c[b] += 1.0;
-        }
-    }
-    let prof: Vec<f64> = (0..nb)
-        .map(|b| if c[b] > 0.0 { s[b] / c[b] } else { 0.0 })
-        .collect();
-    let bp = (1..nb - 1)
-        .max_by(|&a, &b| prof[a].partial_cmp(&prof[b]).unwrap())
-        .unwrap();
-    let (l, m, r) = (prof[bp - 1], prof[bp], prof[bp + 1]);
-    let curv = l - 2.0 * m + r;
-    let off = if curv < 0.0 {
-        0.5 * (l - r) / curv
-    } else {
-        0.0
-    };
-    (bp as f64 + 0.5 + off) * rmax / nb as f64
+    let r: Vec<f64> = (0..p.len()).map(|i| p.x(i).norm()).collect();
+    pdsph::exact::density_peak_radius(&r, &p.rho, 0.5)
 }
 
 fn sedov<const D: usize>(sets: &[&str], end: f64) -> f64 {
