@@ -17,8 +17,10 @@ use vtkio::model::{
 use vtkio::xml::Compressor;
 use vtkio::{IOBuffer, Vtk};
 
-/// zlib level used for `.vtu` arrays (1 = fastest … 9 = smallest).
-const ZLIB_LEVEL: u32 = 6;
+/// zlib level used for `.vtu` arrays (1 = fastest … 9 = smallest): 1, which on a frame of the
+/// running TNT cube writes 6.86 MB in 152 ms against 6.28 MB in 364 ms at level 6
+/// (`examples/frame_write.rs`, BENCHMARKS.md "Frames").
+const ZLIB_LEVEL: u32 = 1;
 
 /// Values of one per-point field, stored in the given precision.
 #[derive(Clone, Debug, PartialEq)]
