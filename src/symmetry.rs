@@ -68,6 +68,25 @@ pub(crate) fn reflect<T: Real, const D: usize>(mask: u8, v: &Vector<T, D>) -> Ve
     Vector::<T, D>::from_fn(|k, _| if sign(mask, k) { -v[k] } else { v[k] })
 }
 
+/// The record of the image `id` of the particle of `r`, reflected in the axes `mask` of
+/// `planes`: X' = R X about the planes, u' = R u, v' = R v, the rest copied.
+pub(crate) fn image_record<T: Real, const D: usize>(
+    planes: &[Plane],
+    mask: u8,
+    mut r: crate::particles::ParticleRecord<T, D>,
+    id: u32,
+) -> crate::particles::ParticleRecord<T, D> {
+    r.id = id;
+    for pl in planes {
+        if mask & (1 << pl.axis) != 0 {
+            r.x0[pl.axis] = T::lit(2.0 * pl.at) - r.x0[pl.axis];
+        }
+    }
+    r.u = reflect(mask, &r.u);
+    r.v = reflect(mask, &r.v);
+    r
+}
+
 /// `R A R` for the reflections `mask`.
 #[inline]
 pub(crate) fn reflect_tensor<T: Real, const D: usize>(mask: u8, a: &Matrix<T, D>) -> Matrix<T, D> {
@@ -141,17 +160,7 @@ impl Mirror {
         }
         for &(s, mask) in &images {
             let s = s as usize;
-            let mut r = p.record(s);
-            r.id = p.len() as u32;
-            let mut x0 = r.x0;
-            for pl in planes {
-                if mask & (1 << pl.axis) != 0 {
-                    x0[pl.axis] = T::lit(2.0 * pl.at) - x0[pl.axis];
-                }
-            }
-            r.x0 = x0;
-            r.u = reflect(mask, &r.u);
-            r.v = reflect(mask, &r.v);
+            let r = image_record(planes, mask, p.record(s), p.len() as u32);
             p.push_record(r);
         }
         log::info!(

@@ -81,16 +81,8 @@ impl<T: Real, const D: usize> Record<T, D> {
     /// bonds, stress and rates are never read, since at every point of the step its u, v,
     /// ρ, e, P K⁻¹, F, J, q, h, p, c and M⁻ᵀ are its source's, reflected.
     pub fn image_of(src: &Self, gidx: u32, mask: u8, planes: &[crate::symmetry::Plane]) -> Self {
-        use crate::symmetry::{reflect, reflect_tensor};
-        let mut particle = src.particle.clone();
-        particle.id = gidx;
-        for pl in planes {
-            if mask & (1 << pl.axis) != 0 {
-                particle.x0[pl.axis] = T::lit(2.0 * pl.at) - particle.x0[pl.axis];
-            }
-        }
-        particle.u = reflect(mask, &particle.u);
-        particle.v = reflect(mask, &particle.v);
+        use crate::symmetry::{image_record, reflect, reflect_tensor};
+        let particle = image_record(planes, mask, src.particle.clone(), gidx);
         Record {
             gidx,
             particle,
