@@ -121,3 +121,98 @@ pub fn scaling_csv(runs: &[ScalingRun]) -> String {
     }
     s
 }
+
+/// One run of the SPH speed benchmark ([`gas_blast`]).
+#[derive(Clone, Debug)]
+pub struct GasBlastRun {
+    /// Threads.
+    pub threads: usize,
+    /// Steps taken.
+    pub steps: u64,
+    /// Particles (all gas).
+    pub particles: usize,
+    /// Σ directed entries inside the support over the rate evaluations.
+    pub inside: u64,
+    /// Rate evaluations (steps + the initial one).
+    pub evaluations: u64,
+    /// The breakdown.
+    pub timings: Timings,
+}
+
+impl GasBlastRun {
+    /// The SPH time: the link list and the rates (s).
+    pub fn sph_time(&self) -> f64 {
+        self.timings.sph_link + self.timings.sph_rates
+    }
+
+    /// SPH time per particle and rate evaluation (µs), the figure LAMMPS's "Loop time" per
+    /// atom-step compares with.
+    pub fn per_particle_step_us(&self) -> f64 {
+        self.sph_time() / (self.particles as f64 * self.evaluations as f64) * 1e6
+    }
+
+    /// SPH time per directed entry inside the support (ns).
+    pub fn per_interaction_ns(&self) -> f64 {
+        self.sph_time() / self.inside as f64 * 1e9
+    }
+}
+
+/// The SPH speed benchmark: `cases/gas_blast_3d.toml` (LAMMPS's `sph/idealgas` blast deck
+/// on the same 31³ lattice; `shared/peers/in.sph_blast`) for `steps` steps at each thread
+/// count, without output, with a cap on the SIMD level (`None`: the default).
+pub fn gas_blast(
+    threads: &[usize],
+    steps: u64,
+    simd: Option<crate::simd::SimdLevel>,
+    mut each: impl FnMut(&GasBlastRun),
+) -> Result<Vec<GasBlastRun>> {
+    let file = "gas_blast_3d.toml (built-in)";
+    let case = Case::from_str_with(file, crate::GAS_BLAST_CASE_TEXT, &[])?;
+    let mut runs = Vec::new();
+    for &t in threads {
+        let opts = RunOptions {
+            threads: Some(t),
+            simd,
+            max_steps: Some(steps),
+            ..RunOptions::default()
+        };
+        let rep = run_case(&case, file, &opts, &mut |_| {})?;
+        let r = GasBlastRun {
+            threads: t,
+            steps: rep.steps,
+            particles: rep.particles.0,
+            inside: rep.neighbours.inside,
+            evaluations: rep.neighbours.evaluations,
+            timings: rep.timings,
+        };
+        each(&r);
+        runs.push(r);
+    }
+    Ok(runs)
+}
+
+/// The SPH benchmark as CSV: one row per run, with the SPH loops' speed-up and efficiency
+/// against the run on the fewest threads.
+pub fn gas_blast_csv(runs: &[GasBlastRun]) -> String {
+    let mut s = String::from(
+        "threads,steps,particles,sph_link,sph_rates,total,us_per_particle_step,ns_per_interaction,sph_speedup,sph_efficiency\n",
+    );
+    let base = runs.iter().min_by_key(|r| r.threads);
+    for r in runs {
+        let sp = base.map_or(1.0, |b| b.sph_time() * b.threads as f64 / r.sph_time());
+        s += &format!(
+            "{},{},{},{:.4},{:.4},{:.4},{:.4},{:.2},{:.3},{:.3}\n",
+            r.threads,
+            r.steps,
+            r.particles,
+            r.timings.sph_link,
+            r.timings.sph_rates,
+            r.timings.total(),
+            r.per_particle_step_us(),
+            r.per_interaction_ns(),
+            sp,
+            sp / r.threads as f64
+        );
+    }
+    s
+}

@@ -96,3 +96,7 @@ pub const DEFAULT_CASE_TEXT: &str = include_str!("../cases/tnt_cube.toml");
 
 /// The text of the TNT cube on a uniform 1 mm lattice (`cases/tnt_cube_uniform.toml`).
 pub const UNIFORM_CASE_TEXT: &str = include_str!("../cases/tnt_cube_uniform.toml");
+
+/// The text of the SPH speed benchmark (`cases/gas_blast_3d.toml`): LAMMPS's `sph/idealgas`
+/// blast set-up, run by `pdsph bench gas-blast`.
+pub const GAS_BLAST_CASE_TEXT: &str = include_str!("../cases/gas_blast_3d.toml");

@@ -153,6 +153,8 @@ pub struct NeighbourStats {
     pub members: u64,
     /// Largest row seen.
     pub max_row: usize,
+    /// Σ directed entries inside the support (F_AB ≠ 0), the pairs the rates evaluate.
+    pub inside: u64,
 }
 
 impl<T: Real, const D: usize> Simulation<T, D> {
@@ -463,6 +465,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         self.guarded = self
             .sph_work
             .prepare(&view, &self.neighbours.list, &self.settings.sph);
+        self.neighbour_stats.inside += self.sph_work.inside_entries() as u64;
         hook.after_prepare(&mut self.sph_work.minv_t);
         self.sph_work.rates(
             &self.neighbours.list,

@@ -119,6 +119,7 @@ fn report_dict<'py>(py: Python<'py>, r: &RunReport) -> PyResult<Bound<'py, PyDic
     n.set_item("entries", r.neighbours.entries)?;
     n.set_item("members", r.neighbours.members)?;
     n.set_item("max_row", r.neighbours.max_row)?;
+    n.set_item("inside", r.neighbours.inside)?;
     d.set_item("neighbours", n)?;
     let gauges = PyList::empty(py);
     for pk in &r.gauges {

@@ -550,6 +550,7 @@ fn run_generic<T: Real, const D: usize>(
         d.sim.neighbour_stats.evaluations as f64,
         d.sim.neighbour_stats.entries as f64,
         d.sim.neighbour_stats.members as f64,
+        d.sim.neighbour_stats.inside as f64,
     ];
     comm.allreduce_max(&mut nb[..1]);
     comm.allreduce_sum(&mut nb[1..]);
@@ -568,6 +569,7 @@ fn run_generic<T: Real, const D: usize>(
             entries: nb[1] as u64,
             members: nb[2] as u64,
             max_row: d.sim.neighbour_stats.max_row,
+            inside: nb[3] as u64,
         },
         gauges: gauges.map(|g| g.peaks()).unwrap_or_default(),
     })

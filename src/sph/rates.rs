@@ -180,6 +180,12 @@ impl<T: Real, const D: usize> Default for SphWork<T, D> {
 }
 
 impl<T: Real, const D: usize> SphWork<T, D> {
+    /// The number of directed entries inside the support after the last [`Self::prepare`]
+    /// (the pairs [`Self::rates`] evaluates, each counted from both ends).
+    pub fn inside_entries(&self) -> usize {
+        self.live.iter().map(|&k| k as usize).sum()
+    }
+
     /// Gathers the particle fields, forms the kernel factor of every entry and the correction
     /// matrices: M_A = Σ_B (x_B − x_A) ⊗ ∇_A W_AB V_B (17) = −Σ_B F_AB V_B x_AB ⊗ x_AB is
     /// symmetric, so only its upper triangle is summed; ∇̃ = M⁻ᵀ∇W (docs/method.md §4.3: the printed

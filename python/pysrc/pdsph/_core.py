@@ -166,6 +166,7 @@ class NeighbourStats:
     entries: int
     members: int
     max_row: int
+    inside: int
 
 
 @dataclass(frozen=True)

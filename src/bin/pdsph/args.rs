@@ -76,6 +76,10 @@ pub enum BenchWhat {
     TntCube,
     /// The same study on the uniform 1 mm lattice (`cases/tnt_cube_uniform.toml`).
     TntCubeUniform,
+    /// The SPH speed benchmark (`cases/gas_blast_3d.toml`): an ideal-gas blast on a 31³
+    /// lattice, the set-up of LAMMPS's `sph/idealgas` deck; prints the SPH time per
+    /// particle-step and per interaction, writes DIR/gas_blast.csv.
+    GasBlast,
 }
 
 /// The fields `pdsph render` can colour by (vectors by their magnitude).

@@ -169,6 +169,60 @@ fn cmd_render(a: RenderArgs) -> ExitCode {
     }
 }
 
+/// `pdsph bench gas-blast`: the SPH speed benchmark at each thread count.
+fn bench_gas_blast(
+    threads: &[usize],
+    steps: u64,
+    out: &std::path::Path,
+    simd: Option<pdsph::simd::SimdLevel>,
+) -> ExitCode {
+    let r = pdsph::bench::gas_blast(threads, steps, simd, |r| {
+        println!(
+            "gas_blast_3d.toml (built-in), {} particles, {} thread(s), {} steps:\n{}",
+            r.particles,
+            r.threads,
+            r.steps,
+            r.timings.table()
+        );
+    });
+    let runs = match r {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    println!("threads  SPH link + rates (s)  µs per particle-step  ns per interaction  Sp     Ep");
+    let base = runs
+        .iter()
+        .min_by_key(|r| r.threads)
+        .map(|b| b.sph_time() * b.threads as f64);
+    for r in &runs {
+        let sp = base.map_or(1.0, |b| b / r.sph_time());
+        println!(
+            "{:>7}  {:>20.3}  {:>20.3}  {:>18.2}  {sp:>5.2}  {:>5.2}",
+            r.threads,
+            r.sph_time(),
+            r.per_particle_step_us(),
+            r.per_interaction_ns(),
+            sp / r.threads as f64
+        );
+    }
+    if let Err(e) = std::fs::create_dir_all(out) {
+        eprintln!("error: cannot create {}: {e}", out.display());
+        return ExitCode::FAILURE;
+    }
+    let csv = pdsph::bench::gas_blast_csv(&runs);
+    if let Err(e) =
+        pdsph::io::write_atomic(&out.join("gas_blast.csv"), |w| w.write_all(csv.as_bytes()))
+    {
+        eprintln!("error: {e}");
+        return ExitCode::FAILURE;
+    }
+    println!("wrote {}", out.join("gas_blast.csv").display());
+    ExitCode::SUCCESS
+}
+
 fn cmd_bench(a: BenchArgs) -> ExitCode {
     let BenchArgs {
         what,
@@ -185,6 +239,7 @@ fn cmd_bench(a: BenchArgs) -> ExitCode {
     let lattice = match what {
         BenchWhat::TntCube => pdsph::bench::TntLattice::Graded,
         BenchWhat::TntCubeUniform => pdsph::bench::TntLattice::Uniform,
+        BenchWhat::GasBlast => return bench_gas_blast(&threads, steps, &out, simd),
     };
     let (case_name, _) = lattice.case();
     let r = pdsph::bench::tnt_cube_scaling_on(lattice, &threads, steps, simd, |r| {
@@ -493,8 +548,9 @@ fn print_report(rep: &pdsph::run::RunReport, name: &str, ranks: usize, out: &std
     if nb.evaluations > 0 {
         let ev = nb.evaluations as f64;
         println!(
-            "SPH neighbours: {:.0} directed entries per step (largest row {}), {:.0} search members per step, {} evaluations",
+            "SPH neighbours: {:.0} directed entries per step ({:.0} inside the support; largest row {}), {:.0} search members per step, {} evaluations",
             nb.entries as f64 / ev,
+            nb.inside as f64 / ev,
             nb.max_row,
             nb.members as f64 / ev,
             nb.evaluations
