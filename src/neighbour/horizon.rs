@@ -427,5 +427,5 @@ pub fn horizon_rows<const D: usize>(
             }
         });
     }
-    (NeighbourList { offsets, index }, used)
+    (NeighbourList::new(offsets, index), used)
 }

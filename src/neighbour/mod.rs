@@ -31,11 +31,90 @@ use crate::real::Real;
 pub struct NeighbourList {
     /// Row `i` is `index[offsets[i]..offsets[i + 1]]`.
     pub offsets: Vec<usize>,
-    /// Neighbour indices, each row sorted ascending.
+    /// Neighbour indices, each row sorted ascending. Changing `offsets` or `index` after
+    /// [`Self::fill_mirror`] requires filling (or clearing) the mirror again.
     pub index: Vec<u32>,
+    /// For each entry (A, B) the position of (B, A) in row B, or [`NO_MIRROR`]; empty until
+    /// [`Self::fill_mirror`] (see [`Self::mirror`]).
+    mirror: Vec<u32>,
 }
 
+/// The mirror of an entry whose reverse pair is not in the list.
+pub const NO_MIRROR: u32 = u32::MAX;
+
+/// A raw pointer to the mirror buffer, written row by row from the parallel loop.
+struct MirrorPtr(*mut u32);
+// SAFETY: each row writes only its own range of entries, and the ranges are disjoint.
+unsafe impl Sync for MirrorPtr {}
+unsafe impl Send for MirrorPtr {}
+
 impl NeighbourList {
+    /// A list of the given rows (no mirror).
+    pub fn new(offsets: Vec<usize>, index: Vec<u32>) -> Self {
+        Self {
+            offsets,
+            index,
+            mirror: Vec::new(),
+        }
+    }
+
+    /// Drops the mirror (after the rows were changed in place).
+    pub fn clear_mirror(&mut self) {
+        self.mirror.clear();
+    }
+
+    /// Fills the mirror of every entry: the position of (B, A) in row B (a binary search of
+    /// the sorted row), or [`NO_MIRROR`]. It lets a pair's symmetric values (the kernel factor
+    /// F_AB = F_BA) be computed once, by the row of the smaller index. Called by
+    /// [`VerletList::update`] at each build; a list changed afterwards must call it again.
+    pub fn fill_mirror(&mut self) {
+        let (offsets, index) = (&self.offsets, &self.index);
+        let rows = offsets.len().saturating_sub(1);
+        self.mirror.resize(index.len(), NO_MIRROR);
+        let mirror = MirrorPtr(self.mirror.as_mut_ptr());
+        let mirror = &mirror;
+        // a zero-sized item per row (no allocation): the parallel loop over the rows
+        let mut each_row = vec![(); rows];
+        crate::exec::for_each_mut(&mut each_row, |i, _| {
+            let (a, b) = (offsets[i], offsets[i + 1]);
+            for e in a..b {
+                let j = index[e] as usize;
+                // j listed once in row i, and i once in row j: then the mirror of the mirror
+                // is e (rows are sorted, so a repeat would be adjacent)
+                let once_here = (e == a || index[e - 1] as usize != j)
+                    && (e + 1 == b || index[e + 1] as usize != j);
+                let m = if j < rows && j != i && once_here {
+                    let (ja, jb) = (offsets[j], offsets[j + 1]);
+                    match index[ja..jb].binary_search(&(i as u32)) {
+                        Ok(k)
+                            if (k == 0 || index[ja + k - 1] as usize != i)
+                                && (ja + k + 1 == jb || index[ja + k + 1] as usize != i) =>
+                        {
+                            (ja + k) as u32
+                        }
+                        _ => NO_MIRROR,
+                    }
+                } else {
+                    NO_MIRROR
+                };
+                // SAFETY: e < index.len() = mirror.len() lies in row i's own range a..b,
+                // and the rows' ranges are disjoint
+                unsafe { *mirror.0.add(e) = m };
+            }
+        });
+    }
+
+    /// The mirror of every entry after [`Self::fill_mirror`], if it was filled for the
+    /// present rows (else `None`): for an entry e = (A, B), `mirror[e]` is the position of
+    /// (B, A) in row B, and `mirror[mirror[e]] = e` (a pair listed more than once in a row has
+    /// no mirror). Parallel loops rely on this to let one row write a pair's values into both
+    /// entries, so a list whose `offsets` or `index` are changed after the fill must be filled
+    /// again (or cleared with [`Self::clear_mirror`]).
+    pub fn mirror(&self) -> Option<&[u32]> {
+        (self.mirror.len() == self.index.len() && !self.index.is_empty())
+            .then_some(&self.mirror[..])
+    }
+
     /// The neighbours of particle `i`.
     #[inline]
     pub fn row(&self, i: usize) -> &[u32] {
@@ -306,6 +385,7 @@ impl<T: Real, const D: usize> VerletList<T, D> {
             self.search
                 .build(x, &self.reach_skin, query, &self.active, &mut self.list);
             complete_transpose(query, &mut self.list, &mut self.scratch);
+            self.list.fill_mirror();
             self.builds += 1;
         }
         need

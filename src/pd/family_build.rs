@@ -61,6 +61,7 @@ pub fn build_families_with<T: Real, const D: usize>(
     let NeighbourList {
         offsets,
         index: neighbour,
+        ..
     } = rows;
     let nb = offsets[n];
     let t_rows = t0.elapsed();

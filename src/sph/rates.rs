@@ -255,6 +255,21 @@ impl<T: Real, const D: usize> SphWork<T, D> {
         let fac = RowsPtr(self.fac.as_mut_ptr());
         let nbr = RowsPtr(self.nbr.as_mut_ptr());
         let (fac, nbr) = (&fac, &nbr);
+        // the kernel factor of every entry, each pair's once (its mirror is the reverse entry)
+        let mirror = list.mirror();
+        crate::exec::for_each_mut(&mut self.live, |i, _| {
+            // SAFETY: fac has the list's length, every index was checked < n above, and by
+            // kernel_row's rule no two rows write the same entry
+            unsafe {
+                kernel_row(
+                    xh,
+                    &list.index,
+                    mirror,
+                    (i, list.offsets[i], list.offsets[i + 1]),
+                    fac.0,
+                )
+            };
+        });
         let lists = (&mut self.minv_t, &mut self.live, &mut self.guarded);
         crate::exec::for_each_mut3(lists.0, lists.1, lists.2, |i, m_out, live, guarded| {
             *m_out = Matrix::<T, D>::identity();
@@ -265,7 +280,8 @@ impl<T: Real, const D: usize> SphWork<T, D> {
                 return;
             }
             let row = &list.index[a..b];
-            // SAFETY: a..b is row i's own range of the entry buffers (length list.len()).
+            // SAFETY: a..b is row i's own range of the entry buffers (length list.len()); the
+            // kernel pass above has finished writing them.
             let (f_row, n_row) = unsafe {
                 (
                     std::slice::from_raw_parts_mut(fac.0.add(a), b - a),
@@ -411,7 +427,7 @@ mod rows;
 #[cfg(test)]
 mod tests;
 
-use prepare::{prep_level, PrepRow};
+use prepare::{kernel_row, prep_level, PrepRow};
 use rows::{row_level, Consts, Row};
 
 /// Below this mean eigenvalue tr(M)/D of a guarded M (an almost isolated particle) the plain

@@ -1,12 +1,65 @@
-//! The kernel-factor and correction-matrix pass of [`super::SphWork::prepare`]: per row, the
-//! in-support entries with their factors F_AB = (∂W/∂r)/r and the upper triangle of M_A (17),
-//! in a scalar loop or in SIMD lanes.
+//! The two passes of [`super::SphWork::prepare`]: the kernel factors F_AB = (∂W/∂r)/r of
+//! every list entry, each pair's once ([`kernel_row`]), then per row the in-support entries
+//! compacted with the upper triangle of M_A (17), in a scalar loop or in SIMD lanes.
 
 use super::Packed;
 use crate::linalg::{Matrix, Vector};
+#[cfg(doc)]
+use crate::neighbour::NeighbourList;
+use crate::neighbour::NO_MIRROR;
 use crate::real::Real;
 use crate::simd::SimdLevel;
 use crate::sph::kernel;
+
+/// The kernel factor F_AB of every entry of row `i` that this row owns, into `fac` at the
+/// entry's position (zero outside the support 2 h_AB = h_A + h_B and at r = 0), and into the
+/// mirror entry (B, A) when B > A. F_AB = F_BA bitwise (r² and h_A + h_B are formed
+/// symmetrically), so a pair's factor is computed once, by the row of its smaller index; an
+/// entry (A, B) with B < A whose mirror is listed is left to row B, an entry without a mirror
+/// is computed by its own row. Since `mirror[m] = e` for every listed mirror, the owner
+/// writes exactly the entries the other row leaves.
+///
+/// # Safety
+/// `fac` points to a buffer of the list's length; every index of the row indexes `xh`;
+/// `mirror` is [`crate::neighbour::NeighbourList::mirror`] of the list (its entries are in
+/// range and consistent), so that no two rows write the same entry when they run
+/// concurrently.
+#[inline(always)]
+pub(super) unsafe fn kernel_row<T: Real, const D: usize>(
+    xh: &[(Vector<T, D>, T)],
+    index: &[u32],
+    mirror: Option<&[u32]>,
+    (i, a, b): (usize, usize, usize),
+    fac: *mut T,
+) {
+    let two = T::lit(2.0);
+    let (xi, hi) = *xh.get_unchecked(i);
+    for e in a..b {
+        let j = *index.get_unchecked(e) as usize;
+        // the mirror (B, A), if listed: [`NeighbourList::mirror`] guarantees mirror[m] = e
+        let m = match mirror {
+            Some(mr) => *mr.get_unchecked(e) as usize,
+            None => NO_MIRROR as usize,
+        };
+        if j < i && m != NO_MIRROR as usize {
+            continue;
+        }
+        let (xj, hj) = *xh.get_unchecked(j);
+        let xij = xi - xj;
+        let r2 = xij.norm_squared();
+        let hsum = hi + hj;
+        // q < 2 ⇔ r < 2 h_AB = h_A + h_B
+        let f = if r2 > T::zero() && r2 < hsum * hsum {
+            kernel::grad_factor::<T, D>(r2, two / hsum)
+        } else {
+            T::zero()
+        };
+        *fac.add(e) = f;
+        if j > i && m != NO_MIRROR as usize {
+            *fac.add(m) = f;
+        }
+    }
+}
 
 /// One row of the kernel-factor and correction-matrix pass of [`super::SphWork::prepare`].
 pub(super) struct PrepRow<'a, T: Real, const D: usize> {
@@ -16,10 +69,10 @@ pub(super) struct PrepRow<'a, T: Real, const D: usize> {
     pub(super) i: usize,
 }
 
-/// The in-support entries of a row compacted into (`f_row`, `n_row`) with their kernel
-/// factors F_AB = (∂W/∂r)/r, and (when `corr`) the upper triangle of M_A = −Σ_B F_AB V_B
-/// x_AB ⊗ x_AB (17); returns the number of entries kept and M. The scalar loop, or the lane
-/// loop of [`prep_lanes`] at the SIMD levels.
+/// The in-support entries of a row (F_AB ≠ 0; `f_row` holds the factors of [`kernel_row`] for
+/// the whole row) compacted in place to the front of (`f_row`, `n_row`), and (when `corr`)
+/// the upper triangle of M_A = −Σ_B F_AB V_B x_AB ⊗ x_AB (17); returns the number of entries
+/// kept and M. The scalar loop, or the lane loop of [`prep_lanes`] at the SIMD levels.
 ///
 /// # Safety
 /// Every index of the row and `pr.i` index `pr.xh` and `pr.part`; `f_row` and `n_row` have
@@ -53,29 +106,22 @@ unsafe fn prep_scalar<T: Real, const D: usize>(
     f_row: &mut [T],
     n_row: &mut [u32],
 ) -> (usize, Matrix<T, D>) {
-    let two = T::lit(2.0);
     let (xh, part) = (pr.xh, pr.part);
-    let (xi, hi) = *xh.get_unchecked(pr.i);
+    let (xi, _) = *xh.get_unchecked(pr.i);
     let mut m = Matrix::<T, D>::zeros();
     let mut k = 0;
-    for &j in pr.row {
-        let (xj, hj) = *xh.get_unchecked(j as usize);
-        let xij = xi - xj;
-        let r2 = xij.norm_squared();
-        let hsum = hi + hj;
-        // q < 2 ⇔ r < 2 h_AB = h_A + h_B
-        if !(r2 > T::zero() && r2 < hsum * hsum) {
-            continue;
-        }
-        let f = kernel::grad_factor::<T, D>(r2, two / hsum);
+    for (t, &j) in pr.row.iter().enumerate() {
+        let f = *f_row.get_unchecked(t);
         if f == T::zero() {
             continue;
         }
-        // k ≤ the number of entries read so far < the row length
+        // k ≤ t < the row length
         *f_row.get_unchecked_mut(k) = f;
         *n_row.get_unchecked_mut(k) = j;
         k += 1;
         if corr {
+            let (xj, _) = *xh.get_unchecked(j as usize);
+            let xij = xi - xj;
             let w = f * part.get_unchecked(j as usize).vol;
             for a in 0..D {
                 let wa = w * xij[a];
@@ -133,12 +179,10 @@ unsafe fn prep_widths<T: Real, const D: usize, const W64: usize, const W32: usiz
     }
 }
 
-/// The lane loop of [`prep_level`]: chunks of `W` entries, the support test and the kernel
-/// factor as selects (the same unfused arithmetic as [`kernel::grad_factor`], so the factors
-/// and the entries kept are bitwise those of the scalar loop), a branch-free compaction (the
-/// last chunk is padded with the particle itself, r = 0, F = 0), then per-lane partial sums
-/// of M over the compacted entries (fused, added in lane order at the end), so that M does
-/// not depend on the skin entries of the list.
+/// The lane loop of [`prep_level`]: a branch-free compaction of the row's factors, then
+/// per-lane partial sums of M over the compacted entries in chunks of `W` (fused, added in
+/// lane order at the end; the last chunk is padded with the particle itself, r = 0, F = 0),
+/// so that M does not depend on the skin entries of the list.
 ///
 /// # Safety
 /// As [`prep_level`], and the CPU has FMA.
@@ -151,46 +195,15 @@ unsafe fn prep_lanes<T: Real, const D: usize, const W: usize, const CORR: bool>(
 ) -> (usize, Matrix<T, D>) {
     let zero = T::zero();
     let (xh, part) = (pr.xh, pr.part);
-    let (xi, hi) = *xh.get_unchecked(pr.i);
+    let (xi, _) = *xh.get_unchecked(pr.i);
     let mut ms = [[[zero; W]; D]; D];
     let mut k = 0usize;
-    let n = pr.row.len();
-    let mut s = 0;
-    while s < n {
-        // the padding lanes of the last chunk are the particle itself: r = 0, so F = 0
-        let cnt = (n - s).min(W);
-        let mut jl = [pr.i as u32; W];
-        if cnt == W {
-            jl = *(pr.row.as_ptr().add(s) as *const [u32; W]);
-        } else {
-            for l in 0..cnt {
-                jl[l] = *pr.row.get_unchecked(s + l);
-            }
-        }
-        let mut xl = [[zero; W]; D];
-        let mut hl = [zero; W];
-        for l in 0..W {
-            let (xj, hj) = *xh.get_unchecked(jl[l] as usize);
-            for c in 0..D {
-                xl[c][l] = xi[c] - xj[c];
-            }
-            hl[l] = hi + hj;
-        }
-        let mut fl = [zero; W];
-        for l in 0..W {
-            let mut r2 = zero;
-            for c in 0..D {
-                r2 += xl[c][l] * xl[c][l];
-            }
-            fl[l] = grad_factor_lane::<T, D>(r2, hl[l]);
-        }
-        for l in 0..cnt {
-            // branch-free compaction: write at k, advance past the entries kept; k ≤ s + l < n
-            *f_row.get_unchecked_mut(k) = fl[l];
-            *n_row.get_unchecked_mut(k) = jl[l];
-            k += (fl[l] != zero) as usize;
-        }
-        s += W;
+    for t in 0..pr.row.len() {
+        // branch-free compaction in place: write at k ≤ t, advance past the entries kept
+        let f = *f_row.get_unchecked(t);
+        *f_row.get_unchecked_mut(k) = f;
+        *n_row.get_unchecked_mut(k) = *pr.row.get_unchecked(t);
+        k += (f != zero) as usize;
     }
     if CORR {
         // M over the kept entries only, in chunks of the compacted row, so that its lanes
@@ -237,36 +250,4 @@ unsafe fn prep_lanes<T: Real, const D: usize, const W: usize, const CORR: bool>(
         }
     }
     (k, m)
-}
-
-/// [`kernel::grad_factor`] at r² = `r2` for h_A + h_B = `hsum`, zero outside the support
-/// and at r = 0; both branches of the spline are formed and one is selected, with the scalar
-/// function's unfused arithmetic (bitwise the same factor).
-#[cfg(all(feature = "simd", target_arch = "x86_64"))]
-#[inline(always)]
-fn grad_factor_lane<T: Real, const D: usize>(r2: T, hsum: T) -> T {
-    let (zero, one, two) = (T::zero(), T::one(), T::lit(2.0));
-    let inside = (r2 > zero) & (r2 < hsum * hsum);
-    let inv_h = two / hsum;
-    let q = r2.sqrt() * inv_h;
-    let inner = T::lit(-3.0) + T::lit(2.25) * q;
-    let t = two - q;
-    let outer = T::lit(-0.75) * t * t / q;
-    let g = if q < one { inner } else { outer };
-    let sd = match D {
-        1 => 2.0 / 3.0,
-        2 => 10.0 / (7.0 * std::f64::consts::PI),
-        _ => 1.0 / std::f64::consts::PI,
-    };
-    let ih2 = inv_h * inv_h;
-    let mut p = ih2;
-    for _ in 0..D {
-        p *= inv_h;
-    }
-    let f = T::lit(sd) * p * g;
-    if inside & (q < two) {
-        f
-    } else {
-        zero
-    }
 }

@@ -77,7 +77,7 @@ fn set<T: Real, const D: usize>(n: usize, skin: f64) -> Set<T, D> {
         h,
         e,
         kind,
-        list: NeighbourList { offsets, index },
+        list: NeighbourList::new(offsets, index),
     }
 }
 
@@ -278,4 +278,59 @@ fn artificial_conductivity_conserves_energy_and_flows_down_the_gradient() {
     check::<1>(60);
     check::<2>(24);
     check::<3>(9);
+}
+
+/// Each pair's kernel factor computed once, by the row of its smaller index, and written into
+/// both entries (through the list's mirror) gives bitwise the rates, M⁻ᵀ and kept entries of
+/// every row computing its own factors, at every SIMD level and on 1 and 2 threads; the
+/// mirror is consistent (the entry (B, A) in row B, its own mirror the entry (A, B)).
+#[test]
+fn pair_once_kernel_factors_are_bitwise_the_per_row_ones() {
+    fn check<T: Real, const D: usize>(n: usize) {
+        let plain = set::<T, D>(n, 1.15);
+        assert!(plain.list.mirror().is_none());
+        let mut mirrored = set::<T, D>(n, 1.15);
+        mirrored.list.fill_mirror();
+        let mirror = mirrored.list.mirror().expect("filled").to_vec();
+        let l = &mirrored.list;
+        let mut listed = 0;
+        for i in 0..l.rows() {
+            for e in l.offsets[i]..l.offsets[i + 1] {
+                let j = l.index[e] as usize;
+                let m = mirror[e];
+                assert_ne!(m, crate::neighbour::NO_MIRROR, "a symmetric list");
+                let m = m as usize;
+                assert!(l.offsets[j] <= m && m < l.offsets[j + 1], "in row B");
+                assert_eq!(l.index[m] as usize, i);
+                assert_eq!(mirror[m] as usize, e);
+                listed += 1;
+            }
+        }
+        assert_eq!(listed, l.len());
+        for level in levels() {
+            for threads in [1, 2] {
+                for cond in [None, Some(ConductivitySignal::Velocity)] {
+                    let a = eval(&plain, level, threads, false, cond);
+                    let b = eval(&mirrored, level, threads, false, cond);
+                    assert_eq!(bits(&a), bits(&b), "{} D={D} {level:?}", T::NAME);
+                    assert!(a.4 == b.4, "kernel factors");
+                }
+            }
+        }
+        // a row listing its neighbour twice has no mirror for that pair
+        let mut twice = set::<T, D>(n, 1.15);
+        let j = twice.list.index[0];
+        twice.list.index.insert(1, j);
+        for o in &mut twice.list.offsets[1..] {
+            *o += 1;
+        }
+        twice.list.fill_mirror();
+        let m = twice.list.mirror().expect("filled");
+        assert_eq!(m[0], crate::neighbour::NO_MIRROR);
+        assert_eq!(m[1], crate::neighbour::NO_MIRROR);
+    }
+    check::<f64, 3>(7);
+    check::<f32, 3>(7);
+    check::<f64, 2>(16);
+    check::<f64, 1>(40);
 }
