@@ -133,7 +133,7 @@ pub struct GasBlastRun {
     pub particles: usize,
     /// Σ directed entries inside the support over the rate evaluations.
     pub inside: u64,
-    /// Rate evaluations (steps + the initial one).
+    /// Rate evaluations counted (one per step).
     pub evaluations: u64,
     /// The breakdown.
     pub timings: Timings,

@@ -541,3 +541,36 @@ fn cylindrical_noh_converging_flow_and_its_pre_shock_and_plateau_densities() {
     eprintln!("cylindrical Noh with conductivity: plateau {plateau:.3} against 16");
     assert!((plateau / 16.0 - 1.0).abs() < 0.02, "{plateau}");
 }
+
+/// The SPH speed benchmark counts exactly the pairs inside the support: on the 31³ lattice of
+/// `cases/gas_blast_3d.toml` (h = 1.3 Δx, support 2.6 Δx) the pairs inside are the lattice
+/// offsets n with 0 < |n|² ≤ 6 (|n|² = 7 is no sum of three squares, 8 lies outside), so each
+/// evaluation has Σ_n Π_k (31 − |n_k|) directed entries inside while h stays within
+/// (√6/2, √8/2) Δx, as it does over the first steps. Energy and momentum hold as for the other
+/// gas cases.
+#[test]
+fn gas_blast_benchmark_counts_the_lattice_pairs_inside_the_support() {
+    let runs = pdsph::bench::gas_blast(&[1], 3, None, |_| {}).unwrap();
+    let r = &runs[0];
+    assert_eq!(r.particles, 31 * 31 * 31);
+    assert_eq!(r.evaluations, 3, "one per step");
+    let mut per_eval: u64 = 0;
+    for a in -2i64..=2 {
+        for b in -2i64..=2 {
+            for c in -2i64..=2 {
+                let n2 = a * a + b * b + c * c;
+                if n2 > 0 && n2 <= 6 {
+                    per_eval += [a, b, c]
+                        .iter()
+                        .map(|k| (31 - k.abs()) as u64)
+                        .product::<u64>();
+                }
+            }
+        }
+    }
+    assert_eq!(r.inside, 3 * per_eval);
+    assert!(r.per_interaction_ns() > 0.0 && r.per_particle_step_us() > 0.0);
+    let csv = pdsph::bench::gas_blast_csv(&runs);
+    assert_eq!(csv.lines().count(), 2);
+    assert!(csv.lines().nth(1).unwrap().starts_with("1,3,29791,"));
+}
