@@ -64,12 +64,14 @@ impl NeighbourList {
     }
 
     /// Fills the mirror of every entry: the position of (B, A) in row B (a binary search of
-    /// the sorted row), or [`NO_MIRROR`]. It lets a pair's symmetric values (the kernel factor
+    /// the sorted row, from the row of the smaller index, which writes both entries), or
+    /// [`NO_MIRROR`]. It lets a pair's symmetric values (the kernel factor
     /// F_AB = F_BA) be computed once, by the row of the smaller index. Called by
     /// [`VerletList::update`] at each build; a list changed afterwards must call it again.
     pub fn fill_mirror(&mut self) {
         let (offsets, index) = (&self.offsets, &self.index);
         let rows = offsets.len().saturating_sub(1);
+        self.mirror.clear();
         self.mirror.resize(index.len(), NO_MIRROR);
         let mirror = MirrorPtr(self.mirror.as_mut_ptr());
         let mirror = &mirror;
@@ -79,27 +81,33 @@ impl NeighbourList {
             let (a, b) = (offsets[i], offsets[i + 1]);
             for e in a..b {
                 let j = index[e] as usize;
+                // each pair from its smaller index, which writes both entries
+                if j <= i || j >= rows {
+                    continue;
+                }
                 // j listed once in row i, and i once in row j: then the mirror of the mirror
                 // is e (rows are sorted, so a repeat would be adjacent)
                 let once_here = (e == a || index[e - 1] as usize != j)
                     && (e + 1 == b || index[e + 1] as usize != j);
-                let m = if j < rows && j != i && once_here {
-                    let (ja, jb) = (offsets[j], offsets[j + 1]);
-                    match index[ja..jb].binary_search(&(i as u32)) {
-                        Ok(k)
-                            if (k == 0 || index[ja + k - 1] as usize != i)
-                                && (ja + k + 1 == jb || index[ja + k + 1] as usize != i) =>
-                        {
-                            (ja + k) as u32
+                if !once_here {
+                    continue;
+                }
+                let (ja, jb) = (offsets[j], offsets[j + 1]);
+                if let Ok(k) = index[ja..jb].binary_search(&(i as u32)) {
+                    let m = ja + k;
+                    let once_there = (k == 0 || index[m - 1] as usize != i)
+                        && (m + 1 == jb || index[m + 1] as usize != i);
+                    if once_there {
+                        // SAFETY: e < index.len() = mirror.len() lies in row i's range, m in
+                        // row j's with index[m] = i < j: row i is the only row that writes
+                        // an entry of another row whose value is i, and row j writes only
+                        // its entries of values above j
+                        unsafe {
+                            *mirror.0.add(e) = m as u32;
+                            *mirror.0.add(m) = e as u32;
                         }
-                        _ => NO_MIRROR,
                     }
-                } else {
-                    NO_MIRROR
-                };
-                // SAFETY: e < index.len() = mirror.len() lies in row i's own range a..b,
-                // and the rows' ranges are disjoint
-                unsafe { *mirror.0.add(e) = m };
+                }
             }
         });
     }
@@ -262,6 +270,10 @@ pub fn make_search<T: Real, const D: usize>(m: SearchMethod) -> Box<dyn Neighbou
     }
 }
 
+/// The number of updates a list must have lasted for the next build to fill its mirror
+/// ([`NeighbourList::fill_mirror`]).
+pub const MIRROR_MIN_AGE: usize = 4;
+
 /// A neighbour list with an optional Verlet skin: the list is built with reach r + skin and
 /// rebuilt only when some particle has moved, or grown its reach, by more than half the
 /// skin since the last build (docs/method.md §2.4).
@@ -277,6 +289,8 @@ pub struct VerletList<T: Real, const D: usize> {
     active: Vec<bool>,
     /// Number of builds so far.
     pub builds: usize,
+    /// Updates since the last build (the age of the list).
+    since_build: usize,
     /// Members entered in the search structure at the last build (see [`Self::update`]).
     pub active_members: usize,
 }
@@ -294,6 +308,7 @@ impl<T: Real, const D: usize> VerletList<T, D> {
             scratch: TransposeBuffers::default(),
             active: Vec::new(),
             builds: 0,
+            since_build: 0,
             active_members: 0,
         }
     }
@@ -385,9 +400,19 @@ impl<T: Real, const D: usize> VerletList<T, D> {
             self.search
                 .build(x, &self.reach_skin, query, &self.active, &mut self.list);
             complete_transpose(query, &mut self.list, &mut self.scratch);
-            self.list.fill_mirror();
+            // the mirror pays for itself when the list is used for a few steps (its fill
+            // costs about what two steps of the pair-once kernel factors save), so a list
+            // rebuilt within MIRROR_MIN_AGE updates of the last build goes without one (the
+            // rates are bitwise the same either way)
+            if self.builds == 0 || self.since_build >= MIRROR_MIN_AGE {
+                self.list.fill_mirror();
+            } else {
+                self.list.clear_mirror();
+            }
             self.builds += 1;
+            self.since_build = 0;
         }
+        self.since_build += 1;
         need
     }
 }
@@ -491,5 +516,50 @@ mod tests {
             }
         }
         assert!(rebuilds > 0 && rebuilds < 40, "rebuilds = {rebuilds}");
+    }
+
+    /// The mirror of a built list is consistent (the entry (B, A) in row B, whose mirror is
+    /// the entry (A, B)); the first build fills it, a rebuild within MIRROR_MIN_AGE updates
+    /// of the last one leaves it empty, a rebuild after a longer-lived list fills it again.
+    #[test]
+    fn verlet_builds_fill_a_consistent_mirror_when_the_list_lasts() {
+        let (mut x, r, q) = cloud::<3>(400);
+        let member = vec![true; x.len()];
+        let consistent = |l: &NeighbourList| {
+            let m = l.mirror().expect("a mirror");
+            let mut listed = 0;
+            for i in 0..l.rows() {
+                for e in l.offsets[i]..l.offsets[i + 1] {
+                    if m[e] == NO_MIRROR {
+                        continue;
+                    }
+                    let k = m[e] as usize;
+                    let j = l.index[e] as usize;
+                    assert!(l.offsets[j] <= k && k < l.offsets[j + 1]);
+                    assert_eq!(l.index[k] as usize, i);
+                    assert_eq!(m[k] as usize, e);
+                    listed += 1;
+                }
+            }
+            // the criterion is symmetric: every entry has its mirror
+            assert_eq!(listed, l.len());
+        };
+        // no skin: a build at every update
+        let mut v = VerletList::new(make_search::<f64, 3>(SearchMethod::Grid), 0.0);
+        assert!(v.update(&x, &r, &q, &member));
+        consistent(&v.list);
+        assert!(v.update(&x, &r, &q, &member));
+        assert!(v.list.mirror().is_none(), "rebuilt after one update");
+        // a skin: the list lasts, the next build fills the mirror
+        let mut v = VerletList::new(make_search::<f64, 3>(SearchMethod::Grid), 0.02);
+        assert!(v.update(&x, &r, &q, &member));
+        for _ in 0..MIRROR_MIN_AGE {
+            assert!(!v.update(&x, &r, &q, &member));
+        }
+        for p in x.iter_mut() {
+            p[0] += 0.02;
+        }
+        assert!(v.update(&x, &r, &q, &member));
+        consistent(&v.list);
     }
 }
