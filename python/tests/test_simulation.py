@@ -212,8 +212,11 @@ def test_ctrl_c_stops_a_run_with_a_checkpoint(tmp_path):
     import time
 
     out = tmp_path / "o"
+    # the child takes Ctrl-C as an interactive session does, even when this test runs as a
+    # background job (whose shell leaves SIGINT ignored, and children inherit that)
     script = (
-        "import pdsph, sys\n"
+        "import pdsph, signal, sys\n"
+        "signal.signal(signal.SIGINT, signal.default_int_handler)\n"
         "try:\n"
         f"    pdsph.run({str(CASES / 'sedov_2d.toml')!r}, out={str(out)!r}, threads=1)\n"
         "except KeyboardInterrupt:\n"
