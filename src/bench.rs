@@ -63,13 +63,7 @@ pub fn tnt_cube_scaling_on(
         let sets = vec![format!("charge={charge}"), "output.vtk=false".to_string()];
         let case = Case::from_str_with(file, text, &sets)?;
         for &t in threads {
-            let opts = RunOptions {
-                threads: Some(t),
-                simd,
-                max_steps: Some(steps),
-                ..RunOptions::default()
-            };
-            let rep = run_case(&case, file, &opts, &mut |_| {})?;
+            let rep = run_without_output(&case, file, t, steps, simd)?;
             let r = ScalingRun {
                 charge,
                 threads: t,
@@ -80,6 +74,24 @@ pub fn tnt_cube_scaling_on(
         }
     }
     Ok(runs)
+}
+
+/// One benchmark run of `case`: `steps` steps on `threads` threads at the SIMD cap `simd`,
+/// with no output directory.
+fn run_without_output(
+    case: &Case,
+    file: &str,
+    threads: usize,
+    steps: u64,
+    simd: Option<crate::simd::SimdLevel>,
+) -> Result<crate::run::RunReport> {
+    let opts = RunOptions {
+        threads: Some(threads),
+        simd,
+        max_steps: Some(steps),
+        ..RunOptions::default()
+    };
+    run_case(case, file, &opts, &mut |_| {})
 }
 
 /// Speed-up Sp = T₁/T_N (53) and efficiency Ep = Sp/N (54) of each run against the
@@ -170,13 +182,7 @@ pub fn gas_blast(
     let case = Case::from_str_with(file, crate::GAS_BLAST_CASE_TEXT, &[])?;
     let mut runs = Vec::new();
     for &t in threads {
-        let opts = RunOptions {
-            threads: Some(t),
-            simd,
-            max_steps: Some(steps),
-            ..RunOptions::default()
-        };
-        let rep = run_case(&case, file, &opts, &mut |_| {})?;
+        let rep = run_without_output(&case, file, t, steps, simd)?;
         let r = GasBlastRun {
             threads: t,
             steps: rep.steps,
@@ -191,15 +197,25 @@ pub fn gas_blast(
     Ok(runs)
 }
 
+/// The SPH loops' speed-up Sp (53) and efficiency Ep (54) of each run against the run on the
+/// fewest threads, from the SPH time (link and rates).
+pub fn gas_blast_speedups(runs: &[GasBlastRun]) -> Vec<(f64, f64)> {
+    let base = runs.iter().min_by_key(|r| r.threads);
+    runs.iter()
+        .map(|r| {
+            let sp = base.map_or(1.0, |b| b.sph_time() * b.threads as f64 / r.sph_time());
+            (sp, sp / r.threads as f64)
+        })
+        .collect()
+}
+
 /// The SPH benchmark as CSV: one row per run, with the SPH loops' speed-up and efficiency
 /// against the run on the fewest threads.
 pub fn gas_blast_csv(runs: &[GasBlastRun]) -> String {
     let mut s = String::from(
         "threads,steps,particles,sph_link,sph_rates,total,us_per_particle_step,ns_per_interaction,sph_speedup,sph_efficiency\n",
     );
-    let base = runs.iter().min_by_key(|r| r.threads);
-    for r in runs {
-        let sp = base.map_or(1.0, |b| b.sph_time() * b.threads as f64 / r.sph_time());
+    for (r, (sp, ep)) in runs.iter().zip(gas_blast_speedups(runs)) {
         s += &format!(
             "{},{},{},{:.4},{:.4},{:.4},{:.4},{:.2},{:.3},{:.3}\n",
             r.threads,
@@ -211,7 +227,7 @@ pub fn gas_blast_csv(runs: &[GasBlastRun]) -> String {
             r.per_particle_step_us(),
             r.per_interaction_ns(),
             sp,
-            sp / r.threads as f64
+            ep
         );
     }
     s

@@ -270,6 +270,28 @@ pub fn make_search<T: Real, const D: usize>(m: SearchMethod) -> Box<dyn Neighbou
     }
 }
 
+/// Checks the mirror of a list (every listed mirror of an entry (A, B) is the entry (B, A) in
+/// row B, whose own mirror is the entry (A, B)) and returns how many entries have one.
+#[cfg(test)]
+pub(crate) fn assert_mirror_consistent(l: &NeighbourList) -> usize {
+    let m = l.mirror().expect("a mirror");
+    let mut listed = 0;
+    for i in 0..l.rows() {
+        for e in l.offsets[i]..l.offsets[i + 1] {
+            if m[e] == NO_MIRROR {
+                continue;
+            }
+            let k = m[e] as usize;
+            let j = l.index[e] as usize;
+            assert!(l.offsets[j] <= k && k < l.offsets[j + 1], "in row B");
+            assert_eq!(l.index[k] as usize, i);
+            assert_eq!(m[k] as usize, e);
+            listed += 1;
+        }
+    }
+    listed
+}
+
 /// The number of updates a list must have lasted for the next build to fill its mirror
 /// ([`NeighbourList::fill_mirror`]).
 pub const MIRROR_MIN_AGE: usize = 4;
@@ -526,23 +548,8 @@ mod tests {
         let (mut x, r, q) = cloud::<3>(400);
         let member = vec![true; x.len()];
         let consistent = |l: &NeighbourList| {
-            let m = l.mirror().expect("a mirror");
-            let mut listed = 0;
-            for i in 0..l.rows() {
-                for e in l.offsets[i]..l.offsets[i + 1] {
-                    if m[e] == NO_MIRROR {
-                        continue;
-                    }
-                    let k = m[e] as usize;
-                    let j = l.index[e] as usize;
-                    assert!(l.offsets[j] <= k && k < l.offsets[j + 1]);
-                    assert_eq!(l.index[k] as usize, i);
-                    assert_eq!(m[k] as usize, e);
-                    listed += 1;
-                }
-            }
             // the criterion is symmetric: every entry has its mirror
-            assert_eq!(listed, l.len());
+            assert_eq!(assert_mirror_consistent(l), l.len());
         };
         // no skin: a build at every update
         let mut v = VerletList::new(make_search::<f64, 3>(SearchMethod::Grid), 0.0);

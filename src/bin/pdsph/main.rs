@@ -193,34 +193,35 @@ fn bench_gas_blast(
         }
     };
     println!("threads  SPH link + rates (s)  µs per particle-step  ns per interaction  Sp     Ep");
-    let base = runs
-        .iter()
-        .min_by_key(|r| r.threads)
-        .map(|b| b.sph_time() * b.threads as f64);
-    for r in &runs {
-        let sp = base.map_or(1.0, |b| b / r.sph_time());
+    for (r, (sp, ep)) in runs.iter().zip(pdsph::bench::gas_blast_speedups(&runs)) {
         println!(
-            "{:>7}  {:>20.3}  {:>20.3}  {:>18.2}  {sp:>5.2}  {:>5.2}",
+            "{:>7}  {:>20.3}  {:>20.3}  {:>18.2}  {sp:>5.2}  {ep:>5.2}",
             r.threads,
             r.sph_time(),
             r.per_particle_step_us(),
             r.per_interaction_ns(),
-            sp / r.threads as f64
         );
     }
-    if let Err(e) = std::fs::create_dir_all(out) {
-        eprintln!("error: cannot create {}: {e}", out.display());
-        return ExitCode::FAILURE;
-    }
     let csv = pdsph::bench::gas_blast_csv(&runs);
-    if let Err(e) =
-        pdsph::io::write_atomic(&out.join("gas_blast.csv"), |w| w.write_all(csv.as_bytes()))
-    {
-        eprintln!("error: {e}");
-        return ExitCode::FAILURE;
+    if let Err(code) = write_bench_file(out, "gas_blast.csv", &csv) {
+        return code;
     }
     println!("wrote {}", out.join("gas_blast.csv").display());
     ExitCode::SUCCESS
+}
+
+/// Writes `text` to DIR/`name` atomically, creating DIR; on failure prints the error and
+/// gives the exit code.
+fn write_bench_file(out: &std::path::Path, name: &str, text: &str) -> Result<(), ExitCode> {
+    if let Err(e) = std::fs::create_dir_all(out) {
+        eprintln!("error: cannot create {}: {e}", out.display());
+        return Err(ExitCode::FAILURE);
+    }
+    if let Err(e) = pdsph::io::write_atomic(&out.join(name), |w| w.write_all(text.as_bytes())) {
+        eprintln!("error: {e}");
+        return Err(ExitCode::FAILURE);
+    }
+    Ok(())
 }
 
 fn cmd_bench(a: BenchArgs) -> ExitCode {
@@ -264,16 +265,9 @@ fn cmd_bench(a: BenchArgs) -> ExitCode {
             r.timings.total()
         );
     }
-    if let Err(e) = std::fs::create_dir_all(&out) {
-        eprintln!("error: cannot create {}: {e}", out.display());
-        return ExitCode::FAILURE;
-    }
     let csv = pdsph::bench::scaling_csv(&runs);
-    if let Err(e) =
-        pdsph::io::write_atomic(&out.join("scaling.csv"), |w| w.write_all(csv.as_bytes()))
-    {
-        eprintln!("error: {e}");
-        return ExitCode::FAILURE;
+    if let Err(code) = write_bench_file(&out, "scaling.csv", &csv) {
+        return code;
     }
     let sp = pdsph::bench::speedups(&runs);
     let mut series: Vec<(String, Vec<(f64, f64)>)> = Vec::new();

@@ -291,22 +291,9 @@ fn pair_once_kernel_factors_are_bitwise_the_per_row_ones() {
         assert!(plain.list.mirror().is_none());
         let mut mirrored = set::<T, D>(n, 1.15);
         mirrored.list.fill_mirror();
-        let mirror = mirrored.list.mirror().expect("filled").to_vec();
-        let l = &mirrored.list;
-        let mut listed = 0;
-        for i in 0..l.rows() {
-            for e in l.offsets[i]..l.offsets[i + 1] {
-                let j = l.index[e] as usize;
-                let m = mirror[e];
-                assert_ne!(m, crate::neighbour::NO_MIRROR, "a symmetric list");
-                let m = m as usize;
-                assert!(l.offsets[j] <= m && m < l.offsets[j + 1], "in row B");
-                assert_eq!(l.index[m] as usize, i);
-                assert_eq!(mirror[m] as usize, e);
-                listed += 1;
-            }
-        }
-        assert_eq!(listed, l.len());
+        // a symmetric list: every entry has its mirror
+        let listed = crate::neighbour::assert_mirror_consistent(&mirrored.list);
+        assert_eq!(listed, mirrored.list.len());
         for level in levels() {
             for threads in [1, 2] {
                 for cond in [None, Some(ConductivitySignal::Velocity)] {
