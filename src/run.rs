@@ -258,12 +258,23 @@ impl<T: Real, const D: usize> Single<T, D> {
     /// The end of the driven run: on an error, the last good frame (and checkpoint, if any)
     /// is already on disk; the failed state is added for diagnosis with the checkpoint of
     /// the last good frame and the timing breakdown, and the error returned.
-    fn finish(&self, result: Result<bool>) -> Result<bool> {
-        let e = match result {
-            Ok(interrupted) => return Ok(interrupted),
-            Err(e) => e,
-        };
+    /// Waits for the frames still being written first (their time counts as Solve —
+    /// Others).
+    fn finish(&mut self, result: Result<bool>) -> Result<bool> {
+        let mut sw = Stopwatch::start();
+        let written = self.out.as_mut().map_or(Ok(()), |o| o.wait());
+        sw.lap(&mut self.sim.timings.solve_others);
         if let Some(o) = self.out.as_ref() {
+            log::debug!(
+                "frames: {:.3} s encoding and writing on the writer thread",
+                o.writer_seconds()
+            );
+        }
+        let e = match (result, written) {
+            (Ok(interrupted), Ok(())) => return Ok(interrupted),
+            (Err(e), _) | (Ok(_), Err(e)) => e,
+        };
+        if let Some(o) = self.out.as_mut() {
             if matches!(e, Error::Unstable(_)) {
                 let _ = o.write_failed(&self.sim);
                 let path = o.path().join("checkpoint.ckpt");
@@ -324,6 +335,10 @@ impl<T: Real, const D: usize> Stepper for Single<T, D> {
         self.last_good = Some(self.sim.checkpoint_bytes(&st));
     }
     fn write_checkpoint(&mut self, path: &std::path::Path, st: &OutputState) -> Result<()> {
+        // the checkpoint names the frames written so far: they are on disk first
+        if let Some(o) = self.out.as_mut() {
+            o.wait()?;
+        }
         self.sim.write_checkpoint(path, st)
     }
     fn stop_seen(&self, set: bool) -> bool {

@@ -372,6 +372,8 @@ impl Session {
         let out = self.out.as_mut().expect("set above");
         let name = format!("frames/frame_{:06}.vtu", out.frames);
         self.sim.write_frame_to(out)?;
+        // the caller may read the file at once: wait for the writer thread
+        out.wait()?;
         self.last_frame_step = self.sim.steps();
         Ok(dir.join(name))
     }

@@ -151,10 +151,12 @@ pub struct OutputDir {
     vtk: bool,
     series: PvdSeries,
     summary: Vec<String>,
-    /// Frames written.
+    /// Frames written (or handed to the writer thread).
     pub frames: usize,
     /// The run's resolved case, carried into its checkpoints.
     pub case: Option<crate::provenance::CaseRecord>,
+    /// Encodes and writes the frames off the solver's thread.
+    writer: io::writer::BackgroundWriter,
 }
 
 impl OutputDir {
@@ -171,6 +173,7 @@ impl OutputDir {
             summary: Vec::new(),
             frames: 0,
             case: None,
+            writer: io::writer::BackgroundWriter::new(),
         })
     }
 
@@ -195,8 +198,10 @@ impl OutputDir {
         remove_frames_from(&self.dir, self.frames);
     }
 
-    /// Writes the state of a failed step as `frames/failed.vtu` (not added to the series).
-    pub fn write_failed<T: Real, const D: usize>(&self, sim: &Simulation<T, D>) -> Result<()> {
+    /// Writes the state of a failed step as `frames/failed.vtu` (not added to the series),
+    /// after the frame in flight.
+    pub fn write_failed<T: Real, const D: usize>(&mut self, sim: &Simulation<T, D>) -> Result<()> {
+        self.wait()?;
         if !self.vtk {
             return Ok(());
         }
@@ -213,20 +218,43 @@ impl OutputDir {
         &self.dir
     }
 
-    /// Writes a frame of the current state and rewrites `series.pvd` and `summary.csv`.
+    /// Copies out a frame of the current state and its summary row; the writer thread then
+    /// writes the frame and rewrites `series.pvd` and `summary.csv`, in that order, while
+    /// the solver steps on. Waits first for the previous frame, and returns its error if
+    /// its writing failed.
     pub fn write_frame<T: Real, const D: usize>(&mut self, sim: &Simulation<T, D>) -> Result<()> {
-        if self.vtk {
-            let name = format!("frames/frame_{:06}.vtu", self.frames);
-            io::write_vtu(&self.dir.join(&name), &frame(sim), T::NAME == "f32").map_err(out_err)?;
-            self.series.push(sim.time, name);
-            self.series
-                .write(&self.dir.join("series.pvd"))
-                .map_err(out_err)?;
-        }
+        self.writer.wait()?;
         self.summary.push(summary_row(&sim.summary()));
-        write_summary_csv(&self.dir.join("summary.csv"), &self.summary)?;
+        let dir = self.dir.clone();
+        let summary = self.summary.clone();
+        let frame = if self.vtk {
+            let name = format!("frames/frame_{:06}.vtu", self.frames);
+            let data = frame(sim);
+            self.series.push(sim.time, name.clone());
+            Some((name, data, self.series.clone()))
+        } else {
+            None
+        };
         self.frames += 1;
-        Ok(())
+        self.writer.submit(Box::new(move || {
+            if let Some((name, data, series)) = frame {
+                io::write_vtu(&dir.join(&name), &data, T::NAME == "f32").map_err(out_err)?;
+                series.write(&dir.join("series.pvd")).map_err(out_err)?;
+            }
+            write_summary_csv(&dir.join("summary.csv"), &summary)
+        }))
+    }
+
+    /// Waits until the frames handed to the writer thread are on disk; returns the error of
+    /// one that could not be written.
+    pub fn wait(&mut self) -> Result<()> {
+        self.writer.wait()
+    }
+
+    /// Seconds the writer thread spent encoding and writing frames so far (overlapping the
+    /// steps).
+    pub fn writer_seconds(&self) -> f64 {
+        self.writer.seconds()
     }
 
     /// Writes `timings.csv`.
@@ -471,4 +499,73 @@ pub fn record_restart_changes(
         text.push_str(&format!("  {c}\n"));
     }
     io::write_atomic(&path, |w| w.write_all(text.as_bytes())).map_err(out_err)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::io::test_util::TempDir;
+
+    fn sod() -> Simulation<f64, 1> {
+        let case = crate::Case::from_str_with("sod", include_str!("../../cases/sod_1d.toml"), &[])
+            .unwrap();
+        Simulation::from_case(&case, "sod").unwrap()
+    }
+
+    /// Frames handed to the writer thread while the run steps on: each file, once waited
+    /// for, reads back as the state copied out at its time, the series names every frame in
+    /// order and the summary has one row per frame.
+    #[test]
+    fn frames_written_in_the_background_read_back_as_their_states() {
+        let dir = TempDir::new("bg-frames");
+        let mut o = OutputDir::create(&dir.0, true).unwrap();
+        let mut sim = sod();
+        let mut copies = Vec::new();
+        for _ in 0..3 {
+            copies.push(frame(&sim));
+            o.write_frame(&sim).unwrap();
+            for _ in 0..5 {
+                sim.step().unwrap();
+            }
+        }
+        o.wait().unwrap();
+        for (k, want) in copies.iter().enumerate() {
+            let got = io::read_vtu(&dir.0.join(format!("frames/frame_{k:06}.vtu"))).unwrap();
+            assert_eq!(got.points, want.points, "frame {k}");
+            assert_eq!(got.fields, want.fields, "frame {k}");
+            assert!(
+                (got.time - want.time).abs() <= 1e-12 * want.time.abs(),
+                "frame {k}"
+            );
+        }
+        let pvd = std::fs::read_to_string(dir.0.join("series.pvd")).unwrap();
+        let named: Vec<usize> = (0..3)
+            .map(|k| pvd.find(&format!("frames/frame_{k:06}.vtu")).unwrap())
+            .collect();
+        assert!(named.windows(2).all(|w| w[0] < w[1]), "in order: {pvd}");
+        let csv = std::fs::read_to_string(dir.0.join("summary.csv")).unwrap();
+        assert_eq!(csv.lines().count(), 1 + 3);
+    }
+
+    /// A frame that cannot be written: its error reaches the next call, naming the file, and
+    /// the series and summary stay those of the last frame written.
+    #[test]
+    fn a_frame_that_cannot_be_written_stops_at_the_next_call_and_the_series_keeps_the_last_good_one(
+    ) {
+        let dir = TempDir::new("bg-fail");
+        let mut o = OutputDir::create(&dir.0, true).unwrap();
+        // a directory where frame 1 goes: the rename onto it fails, also for root
+        std::fs::create_dir_all(dir.0.join("frames/frame_000001.vtu/x")).unwrap();
+        let mut sim = sod();
+        o.write_frame(&sim).unwrap();
+        sim.step().unwrap();
+        o.write_frame(&sim).unwrap();
+        sim.step().unwrap();
+        let e = o.write_frame(&sim).unwrap_err().to_string();
+        assert!(e.contains("frame_000001.vtu"), "{e}");
+        let pvd = std::fs::read_to_string(dir.0.join("series.pvd")).unwrap();
+        assert!(pvd.contains("frame_000000.vtu") && !pvd.contains("frame_000001.vtu"));
+        let csv = std::fs::read_to_string(dir.0.join("summary.csv")).unwrap();
+        assert_eq!(csv.lines().count(), 1 + 1);
+    }
 }

@@ -11,6 +11,7 @@ pub mod codec;
 pub mod frames;
 pub mod gauges;
 pub mod vtk;
+pub mod writer;
 
 pub use atomic::{check_writable_dir, write_atomic};
 pub use vtk::{pvtu_xml, read_vtu, write_vtu, Field, FieldData, Frame, PvdSeries};
