@@ -1,5 +1,6 @@
 //! Distributed runs under a real MPI launcher: `mpirun -np 2` and `-np 3` of the binary
-//! built with the `mpi` feature (built here, into `target/mpi`, on first use).
+//! built with the `mpi` feature (built here, into `target/test-bins`, on first use, beside the Python extension of
+//! tests/suite/python.rs, so that the two builds share their dependencies).
 //!
 //! Where `mpirun` or the MPI development files are missing the tests say so and pass,
 //! unless `PDSPH_REQUIRE_MPI` is set (CI sets it after installing OpenMPI), so the default
@@ -30,12 +31,12 @@ fn mpi_bin() -> Option<PathBuf> {
         let target = Path::new(env!("CARGO_TARGET_TMPDIR"))
             .parent()
             .expect("target dir")
-            .join("mpi");
+            .join("test-bins");
         let out = Command::new(env!("CARGO"))
             .args([
                 "build",
                 "--profile",
-                "mpi-test",
+                "test-bins",
                 "--features",
                 "mpi",
                 "--bin",
@@ -54,7 +55,7 @@ fn mpi_bin() -> Option<PathBuf> {
             );
             return None;
         }
-        Some(target.join("mpi-test/pdsph"))
+        Some(target.join("test-bins/pdsph"))
     })
     .clone()
 }

@@ -6,7 +6,8 @@
 //! Where Python 3, its `venv` module or the packages are missing the test says so and
 //! passes, unless `PDSPH_REQUIRE_PYTHON` is set (CI sets it), so the default `cargo test`
 //! works on a machine without Python and CI runs the Python tests for real. The extension is
-//! built in release mode into `target/python`, so a second run is incremental.
+//! built with the `test-bins` profile into `target/test-bins`, where the MPI tests build their
+//! binary: the two builds share their dependencies, and a second run is incremental.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -22,6 +23,15 @@ fn python_dir() -> PathBuf {
         .parent()
         .expect("target dir")
         .join("python")
+}
+
+/// `target/test-bins`, where the MPI tests build their binary too (tests/suite/mpi.rs), with
+/// the same profile: the extension's build reuses the dependencies built there.
+fn test_bins_dir() -> PathBuf {
+    Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .parent()
+        .expect("target dir")
+        .join("test-bins")
 }
 
 fn run(cmd: &mut Command) -> Result<Output, String> {
@@ -97,13 +107,19 @@ fn build_and_install(py: &Path) -> Result<(), String> {
     let wheels = dir.join("wheels");
     let _ = std::fs::remove_dir_all(&wheels);
     run(Command::new(dir.join("venv/bin/maturin"))
-        .args(["build", "--release", "--quiet", "--manifest-path"])
+        .args([
+            "build",
+            "--profile",
+            "test-bins",
+            "--quiet",
+            "--manifest-path",
+        ])
         .arg(repo().join("python/Cargo.toml"))
         .arg("--interpreter")
         .arg(py)
         .arg("--out")
         .arg(&wheels)
-        .env("CARGO_TARGET_DIR", &dir)
+        .env("CARGO_TARGET_DIR", test_bins_dir())
         .env("PATH", path_with_cargo()))?;
     let wheel = std::fs::read_dir(&wheels)
         .map_err(|e| format!("{}: {e}", wheels.display()))?
