@@ -38,7 +38,7 @@ fn front_speed<const D: usize>(mut sim: Simulation<f64, D>, xs: &[f64], end: f64
     let station: Vec<usize> = xs
         .iter()
         .map(|&x| {
-            (0..p.len())
+            (0..sim.n_real())
                 .min_by(|&a, &b| dist(a, x).total_cmp(&dist(b, x)))
                 .unwrap()
         })
@@ -662,4 +662,109 @@ fn rigid_spin_case_conserves_angular_momentum() {
     assert_eq!(sim.step, 1000);
     assert!(worst < 1e-10, "angular momentum drift {worst:e}");
     assert!(worst_p < 1e-12, "linear momentum drift {worst_p:e}");
+}
+
+/// The long-wave speed from the fundamental longitudinal mode of a free–free bar of length L:
+/// the two halves start at ±v₀ (towards each other), the mean x-displacement of the left half
+/// rises and returns to zero at t = L/c (every odd mode vanishes there in a non-dispersive
+/// bar; the fundamental carries all but 1/27 of the third harmonic's share).
+fn mode_speed<const D: usize>(mut sim: Simulation<f64, D>, dx: f64, end: f64) -> (f64, f64) {
+    let n = sim.n_real();
+    let p = &sim.particles;
+    let (lo, hi) = (0..n).fold((f64::MAX, f64::MIN), |(a, b), i| {
+        (a.min(p.x0[i][0]), b.max(p.x0[i][0]))
+    });
+    let mid = 0.5 * (lo + hi);
+    let left: Vec<usize> = (0..n).filter(|&i| p.x0[i][0] < mid - 0.25 * dx).collect();
+    let len = hi - lo + dx;
+    let mut hist = vec![(0.0, 0.0)];
+    sim.run_until(end, |s| {
+        let u: f64 = left.iter().map(|&i| s.particles.u[i][0]).sum::<f64>() / left.len() as f64;
+        hist.push((s.time, u));
+        Ok(())
+    })
+    .unwrap();
+    let k = hist
+        .iter()
+        .skip(2)
+        .position(|&(_, u)| u <= 0.0)
+        .expect("the half returns")
+        + 2;
+    let ((t0, u0), (t1, u1)) = (hist[k - 1], hist[k]);
+    let t = t0 + (t1 - t0) * u0 / (u0 - u1);
+    (len / t, len)
+}
+
+/// A free–free elastic bar in 1D, x ∈ [0, 40] mm, the halves x < 20 mm and x > 20 mm given
+/// v_x = ±0.05 m/s towards each other (the middle particle at rest).
+fn bar_1d_halves(dx: f64) -> String {
+    format!(
+        r#"
+version = 1
+dimension = 1
+[time]
+dt = {dt:e}
+end = 1.6e-4
+cfl = 0.5
+[[material]]
+name = "soil"
+model = "elastic"
+density = 1900.0
+youngs_modulus = 150e6
+poisson_ratio = 0.3
+compaction_exponent = 0.0
+viscosity_quadratic = 0.0
+viscosity_linear = 0.0
+[[region]]
+material = "soil"
+shape = "box"
+min = [0.0]
+max = [0.04]
+spacing = {dx:e}
+[[region]]
+material = "soil"
+shape = "box"
+mode = "modify"
+min = [-1.0]
+max = [0.0199]
+velocity = [0.05]
+[[region]]
+material = "soil"
+shape = "box"
+mode = "modify"
+min = [0.0201]
+max = [1.0]
+velocity = [-0.05]
+"#,
+        dt = dx * 1e-3
+    )
+}
+
+/// The long-wave P-wave speed, free of the front's dispersion: the fundamental mode of a
+/// free–free 1D bar ([`mode_speed`]) at Δx = 2, 1 and 0.5 mm (δ = 3.015 Δx) against
+/// √((K + 4G/3)/ρ) = 326.0 m/s, L the lattice's length plus one spacing. Measured: −4.96 %,
+/// −1.56 %, −0.52 %: within 2 % at 1 mm and falling about as Δx^1.6.
+#[test]
+fn p_wave_long_wave_speed_1d_mode_within_2_percent_at_1_mm_and_converging() {
+    let c = p_wave_speed();
+    let mut errs = Vec::new();
+    for dx in [0.002, 0.001, 0.0005] {
+        let sim = sim_of::<1>(&bar_1d_halves(dx), "bar_1d");
+        let (speed, len) = mode_speed(sim, dx, 1.6e-4);
+        let err = speed / c - 1.0;
+        eprintln!(
+            "1D mode: Δx = {dx}, L = {len:.4} m: speed {speed:.2} m/s vs {c:.2} m/s: error {:+.2} %",
+            100.0 * err
+        );
+        errs.push(err.abs());
+    }
+    assert!(
+        errs[1] < 0.02,
+        "1D long-wave speed error {:.4} at Δx = 1 mm",
+        errs[1]
+    );
+    assert!(
+        errs[2] < 0.5 * errs[1] && errs[1] < 0.5 * errs[0],
+        "1D long-wave speed error does not halve with Δx: {errs:?}"
+    );
 }
