@@ -3,8 +3,49 @@
 //! [KEY=VALUE ...]`, TEST one of sod, sod-coarse, sod-fine, sedov2, sedov3, noh1, noh2.
 
 use pdsph::exact::{sedov_radius, Riemann};
-use pdsph::{Case, Simulation};
+use pdsph::session::{Column, DynSimulation};
+use pdsph::Case;
 use std::path::Path;
+
+/// The positions and densities of a state (the final CSV's columns, in particle-id order).
+struct State {
+    x: Vec<[f64; 3]>,
+    rho: Vec<f64>,
+    time: f64,
+}
+
+impl State {
+    fn of(sim: &DynSimulation) -> Self {
+        let cols = sim.columns();
+        let real = |name: &str| match cols.iter().find(|c| c.0 == name) {
+            Some((_, Column::Real(v))) => v.clone(),
+            _ => unreachable!("the final CSV has a real column {name}"),
+        };
+        let (x, y, z) = (real("x"), real("y"), real("z"));
+        State {
+            x: (0..x.len()).map(|i| [x[i], y[i], z[i]]).collect(),
+            rho: real("rho"),
+            time: sim.time(),
+        }
+    }
+
+    fn len(&self) -> usize {
+        self.rho.len()
+    }
+
+    /// |x| of particle i.
+    fn r(&self, i: usize) -> f64 {
+        self.x[i].iter().map(|c| c * c).sum::<f64>().sqrt()
+    }
+}
+
+/// Runs a shipped case (with overrides) to `end` and returns its state.
+fn run(name: &str, sets: &[String], end: f64) -> (DynSimulation, State) {
+    let mut sim = DynSimulation::from_case(&case(name, sets), name).unwrap();
+    sim.run_until(end).unwrap();
+    let st = State::of(&sim);
+    (sim, st)
+}
 
 fn case(name: &str, sets: &[String]) -> Case {
     Case::load(
@@ -18,43 +59,40 @@ fn case(name: &str, sets: &[String]) -> Case {
 
 /// L1 of ρ over |x| < 0.5 weighted by half the neighbour distance, over x_last − x_first.
 fn sod(sets: &[String]) {
-    let c = case("sod_1d.toml", sets);
-    let mut sim = Simulation::<f64, 1>::from_case(&c, "sod").unwrap();
-    sim.run_until(0.15, |_| Ok(())).unwrap();
+    let (_, p) = run("sod_1d.toml", sets, 0.15);
     let ex = Riemann::new((1.0, 0.0, 1.0), (0.125, 0.0, 0.1), 1.4);
-    let p = &sim.particles;
     let mut pts: Vec<(f64, f64)> = (0..p.len())
-        .map(|i| (p.x(i)[0], p.rho[i]))
+        .map(|i| (p.x[i][0], p.rho[i]))
         .filter(|(x, _)| x.abs() < 0.5)
         .collect();
     let n = pts.len();
-    let l1 = pdsph::exact::spacing_weighted_l1(&mut pts, |x| ex.sample(x / sim.time).0);
-    println!("sod t={:.4} n={n} L1w={l1:.4e}", sim.time);
+    let l1 = pdsph::exact::spacing_weighted_l1(&mut pts, |x| ex.sample(x / p.time).0);
+    println!("sod t={:.4} n={n} L1w={l1:.4e}", p.time);
 }
 
-fn shock_radius<const D: usize>(sim: &Simulation<f64, D>) -> f64 {
-    let p = &sim.particles;
-    let r: Vec<f64> = (0..p.len()).map(|i| p.x(i).norm()).collect();
+fn shock_radius(p: &State) -> f64 {
+    let r: Vec<f64> = (0..p.len()).map(|i| p.r(i)).collect();
     pdsph::exact::density_peak_radius(&r, &p.rho, 0.5)
 }
 
-fn sedov<const D: usize>(sets: &[String], end: f64) {
-    let name = if D == 2 {
+fn sedov(d: usize, sets: &[String], end: f64) {
+    let name = if d == 2 {
         "sedov_2d.toml"
     } else {
         "sedov_3d.toml"
     };
-    let mut sim = Simulation::<f64, D>::from_case(&case(name, sets), name).unwrap();
+    let mut sim = DynSimulation::from_case(&case(name, sets), name).unwrap();
     let e0 = sim.summary();
-    sim.run_until(end, |_| Ok(())).unwrap();
-    let r = shock_radius(&sim);
-    let exact = sedov_radius(D, 1.0, 1.0, sim.time);
+    sim.run_until(end).unwrap();
+    let p = State::of(&sim);
+    let r = shock_radius(&p);
+    let exact = sedov_radius(d, 1.0, 1.0, p.time);
     let e1 = sim.summary();
     let t0 = e0.kinetic + e0.internal;
     let t1 = e1.kinetic + e1.internal;
     println!(
-        "sedov{D} t={:.4} R={r:.4} exact={exact:.4} err={:+.3}% energy {:+.2e}",
-        sim.time,
+        "sedov{d} t={:.4} R={r:.4} exact={exact:.4} err={:+.3}% energy {:+.2e}",
+        p.time,
         100.0 * (r / exact - 1.0),
         (t1 - t0) / t0
     );
@@ -62,14 +100,10 @@ fn sedov<const D: usize>(sets: &[String], end: f64) {
 
 /// Planar Noh: ρ = 1, v = ∓1 towards x = 0, γ = 5/3, to t = 0.6: plateau 4 inside |x| < 0.2.
 fn noh1(sets: &[String]) {
-    let c = case("noh_1d.toml", sets);
-    let mut sim = Simulation::<f64, 1>::from_case(&c, "noh1").unwrap();
-    sim.run_until(0.6, |_| Ok(())).unwrap();
-    let p = &sim.particles;
-    let t = sim.time;
+    let (_, p) = run("noh_1d.toml", sets, 0.6);
     let (mut s, mut n, mut cmin, mut cs, mut cn) = (0.0, 0, f64::INFINITY, 0.0, 0);
     for i in 0..p.len() {
-        let x = p.x(i)[0].abs();
+        let x = p.x[i][0].abs();
         if x > 0.05 && x < 0.15 {
             s += p.rho[i];
             n += 1;
@@ -82,7 +116,6 @@ fn noh1(sets: &[String]) {
             cn += 1;
         }
     }
-    let _ = t;
     println!(
         "noh1 plateau(0.05<|x|<0.15)={:.4} ({:+.2}%) centre(|x|<0.005)={:.4} ({:+.2}%) min(|x|<0.02)={cmin:.4}",
         s / n as f64,
@@ -93,14 +126,12 @@ fn noh1(sets: &[String]) {
 }
 
 fn noh2(sets: &[String]) {
-    let mut sim = Simulation::<f64, 2>::from_case(&case("noh_2d.toml", sets), "noh2").unwrap();
-    sim.run_until(0.6, |_| Ok(())).unwrap();
-    let t = sim.time;
-    let p = &sim.particles;
+    let (_, p) = run("noh_2d.toml", sets, 0.6);
+    let t = p.time;
     let band = |lo: f64, hi: f64| -> f64 {
         let (mut got, mut n) = (0.0, 0);
         for i in 0..p.len() {
-            let r = p.x(i).norm();
+            let r = p.r(i);
             if r > lo && r < hi {
                 got += p.rho[i];
                 n += 1;
@@ -112,7 +143,7 @@ fn noh2(sets: &[String]) {
     let mut want = 0.0;
     let mut n = 0;
     for i in 0..p.len() {
-        let r = p.x(i).norm();
+        let r = p.r(i);
         if r > 0.25 && r < 0.35 {
             want += 1.0 + t / r;
             n += 1;
@@ -147,9 +178,10 @@ fn main() {
             "region.1.spacing=0.003125",
             "time.dt=6.25e-5",
         ])),
-        "sedov2" => sedov::<2>(&sets, 0.1),
-        "sedov3" => sedov::<3>(&sets, 0.05),
-        "sedov3-fine" => sedov::<3>(
+        "sedov2" => sedov(2, &sets, 0.1),
+        "sedov3" => sedov(3, &sets, 0.05),
+        "sedov3-fine" => sedov(
+            3,
             &with(&[
                 "region.0.spacing=0.020833333333333332",
                 "region.0.min=[-0.42,-0.42,-0.42]",

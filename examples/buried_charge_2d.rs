@@ -8,7 +8,7 @@
 
 use pdsph::case::{Case, MaterialSpec, RegionSpec};
 use pdsph::output::OutputDir;
-use pdsph::Simulation;
+use pdsph::session::{Column, DynSimulation};
 
 fn main() -> Result<(), pdsph::Error> {
     let mut case = Case::new(2, 5e-8, 1e-4);
@@ -25,24 +25,33 @@ fn main() -> Result<(), pdsph::Error> {
     case.regions
         .push(RegionSpec::centred_cube("tnt", &[0.0, -0.015], 7, 0.001));
 
-    let mut sim = Simulation::<f64, 2>::from_case(&case, "buried_charge_2d example")?;
+    let mut sim = DynSimulation::from_case(&case, "buried_charge_2d example")?;
     let mut out = OutputDir::create(std::path::Path::new("out/example_buried_charge"), true)?;
-    out.write_frame(&sim)?;
-    while sim.time < 1e-4 - 2.5e-8 {
+    sim.write_frame_to(&mut out)?;
+    while sim.time() < 1e-4 - 2.5e-8 {
         sim.step()?;
-        if sim.step % 200 == 0 {
-            out.write_frame(&sim)?; // every 10 µs
+        if sim.steps() % 200 == 0 {
+            sim.write_frame_to(&mut out)?; // every 10 µs
         }
     }
+    out.wait()?; // the last frame is on disk
     let s = sim.summary();
-    // the mound above the charge: highest soil particle
-    let top = (0..sim.len())
-        .filter(|&i| sim.particles.kind[i] == pdsph::Kind::Soil)
-        .map(|i| sim.particles.x(i)[1])
+    // the mound above the charge: the highest soil particle (the final CSV's columns)
+    let cols = sim.columns();
+    let col = |name: &str| cols.iter().find(|c| c.0 == name).map(|c| &c.1);
+    let (Some(Column::Int(kind)), Some(Column::Real(y))) = (col("kind"), col("y")) else {
+        unreachable!("the final CSV has kind and y columns")
+    };
+    let soil = pdsph::Kind::Soil.code() as i64;
+    let top = kind
+        .iter()
+        .zip(y)
+        .filter(|(&k, _)| k == soil)
+        .map(|(_, &y)| y)
         .fold(f64::NEG_INFINITY, f64::max);
     println!(
         "t = {:.0} µs: soil surface raised to {:.1} mm, {} bonds broken, kinetic energy {:.3e} J/m",
-        sim.time * 1e6,
+        sim.time() * 1e6,
         top * 1e3,
         s.broken_bonds,
         s.kinetic

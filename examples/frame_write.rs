@@ -6,7 +6,7 @@ fn main() {
         &[],
     )
     .unwrap();
-    let mut sim = pdsph::Simulation::<f64, 3>::from_case(&c, "tnt").unwrap();
+    let mut sim = pdsph::session::DynSimulation::from_case(&c, "tnt").unwrap();
     // a frame of the running blast (its fields compress less than the initial state's)
     let steps: u64 = std::env::args().nth(1).map_or(0, |s| s.parse().unwrap());
     for _ in 0..steps {
@@ -18,7 +18,7 @@ fn main() {
     let mut t = Vec::new();
     for _ in 0..7 {
         let s = std::time::Instant::now();
-        let fr = pdsph::output::frame(&sim);
+        let fr = sim.frame();
         let copy = s.elapsed().as_secs_f64();
         pdsph::io::write_vtu(&path, &fr, false).unwrap();
         t.push((copy, s.elapsed().as_secs_f64()));

@@ -5,10 +5,14 @@
 //! cargo run --release --no-default-features --example tnt_cube_3d   # the serial baseline
 //! ```
 //! Writes `out/example_tnt_cube/series.pvd` for ParaView.
+//!
+//! It steps a [`DynSimulation`], the simulation of whatever dimension and precision the case
+//! names; `pdsph::Simulation::<f64, 3>` is the same solver with its type fixed, and gives
+//! direct access to the particle arrays.
 
 use pdsph::case::{Case, MaterialSpec, RegionSpec};
 use pdsph::output::OutputDir;
-use pdsph::Simulation;
+use pdsph::session::DynSimulation;
 
 fn main() -> Result<(), pdsph::Error> {
     // 5e-8 s steps to 60 µs (the paper's Fig. 8 run)
@@ -22,30 +26,31 @@ fn main() -> Result<(), pdsph::Error> {
     case.regions
         .push(RegionSpec::centred_cube("tnt", &[0.0; 3], 7, 0.001));
 
-    let mut sim = Simulation::<f64, 3>::from_case(&case, "tnt_cube_3d example")?;
+    let mut sim = DynSimulation::from_case(&case, "tnt_cube_3d example")?;
     let mut out = OutputDir::create(std::path::Path::new("out/example_tnt_cube"), true)?;
-    out.write_frame(&sim)?;
+    sim.write_frame_to(&mut out)?;
     let start = std::time::Instant::now();
-    while sim.time < 6e-5 - 2.5e-8 {
+    while sim.time() < 6e-5 - 2.5e-8 {
         sim.step()?; // velocity–Verlet step of Fig. 3 (stops with a diagnostic if unstable)
-        if sim.step % 100 == 0 {
-            out.write_frame(&sim)?; // a frame every 5 µs
+        if sim.steps() % 100 == 0 {
+            sim.write_frame_to(&mut out)?; // a frame every 5 µs
             let s = sim.summary();
             println!(
                 "t = {:5.1} µs  kinetic {:.3e} J  internal {:.3e} J  broken bonds {}",
-                sim.time * 1e6,
+                sim.time() * 1e6,
                 s.kinetic,
                 s.internal,
                 s.broken_bonds
             );
         }
     }
-    out.write_timings(&sim.timings)?;
+    out.wait()?; // the last frame is on disk
+    out.write_timings(&sim.timings())?;
     println!(
         "{} steps in {:.1} s\n{}",
-        sim.step,
+        sim.steps(),
         start.elapsed().as_secs_f64(),
-        sim.timings.table()
+        sim.timings().table()
     );
     println!(
         "ParaView series: {}",

@@ -171,6 +171,11 @@ impl DynSimulation {
         each!(self, s => s.summary())
     }
 
+    /// The time spent so far, in the paper's Table 1 categories.
+    pub fn timings(&self) -> crate::timing::Timings {
+        each!(self, s => s.timings)
+    }
+
     /// The columns of the final CSV ([`crate::output::FINAL_CSV_HEADER`]), in particle-id
     /// order, with exactly the values `--final-csv` prints.
     pub fn columns(&self) -> Vec<(&'static str, Column)> {
