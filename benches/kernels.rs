@@ -210,7 +210,7 @@ fn vtk_frame_write<T: Real>(bencher: Bencher) {
     let path = dir.join(format!("frame_{}.vtu", T::NAME));
     bencher.counter(ItemsCount::new(sim.len())).bench_local(|| {
         let f = pdsph::output::frame(&sim);
-        pdsph::io::write_vtu(&path, &f, T::NAME == "f32").unwrap();
+        pdsph::io::write_vtu(&path, &f, T::NAME == "f32", pdsph::io::Compression::Zlib).unwrap();
     });
     let _ = std::fs::remove_dir_all(&dir);
 }

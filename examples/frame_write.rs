@@ -1,5 +1,5 @@
-//! Times the VTK frame write of the uniform TNT cube after N steps (`cargo run --release
-//! --example frame_write -- N`).
+//! Times the VTK frame write of the uniform TNT cube after N steps with each compression
+//! (`cargo run --release --example frame_write -- N`).
 fn main() {
     let c = pdsph::Case::load(
         &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/tnt_cube_uniform.toml"),
@@ -14,22 +14,28 @@ fn main() {
     }
     let dir = std::env::temp_dir().join("pdsph-frame-write");
     std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join("f.vtu");
-    let mut t = Vec::new();
-    for _ in 0..7 {
-        let s = std::time::Instant::now();
-        let fr = sim.frame();
-        let copy = s.elapsed().as_secs_f64();
-        pdsph::io::write_vtu(&path, &fr, false).unwrap();
-        t.push((copy, s.elapsed().as_secs_f64()));
+    use pdsph::io::Compression;
+    for compression in [Compression::Zlib, Compression::Lz4, Compression::None] {
+        let path = dir.join(format!("f_{compression:?}.vtu"));
+        let mut t = Vec::new();
+        for _ in 0..7 {
+            let s = std::time::Instant::now();
+            let fr = sim.frame();
+            let copy = s.elapsed().as_secs_f64();
+            pdsph::io::write_vtu(&path, &fr, false, compression).unwrap();
+            t.push((copy, s.elapsed().as_secs_f64()));
+        }
+        t.sort_by(|a, b| a.1.total_cmp(&b.1));
+        let size = std::fs::metadata(&path).unwrap().len();
+        println!(
+            "{compression:?}: {} particles: frame copy {:.1} ms, copy + encode + write {:.1} ms \
+             (median of 7, range {:.1}-{:.1}), {:.2} MB",
+            sim.len(),
+            1e3 * t[3].0,
+            1e3 * t[3].1,
+            1e3 * t[0].1,
+            1e3 * t[6].1,
+            size as f64 / 1e6
+        );
     }
-    t.sort_by(|a, b| a.1.total_cmp(&b.1));
-    let size = std::fs::metadata(&path).unwrap().len();
-    println!(
-        "{} particles: frame copy {:.1} ms, copy + encode + write {:.1} ms (median of 7), {:.2} MB",
-        sim.len(),
-        1e3 * t[3].0,
-        1e3 * t[3].1,
-        size as f64 / 1e6
-    );
 }

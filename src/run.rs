@@ -120,6 +120,7 @@ fn run_generic<T: Real, const D: usize>(
             crate::output::prepare_dir(d, opts.overwrite, opts.restart.as_deref())?;
             let mut o = OutputDir::create(d, case.output.vtk)?;
             o.case = Some(record.clone());
+            o.compression = case.output.compression;
             Some(o)
         }
         None => None,

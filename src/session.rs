@@ -372,7 +372,9 @@ impl Session {
     /// frames into the same directory form one series; another directory starts a new one.
     pub fn write_frame(&mut self, dir: &Path) -> Result<PathBuf> {
         if self.out.as_ref().is_none_or(|o| o.path() != dir) {
-            self.out = Some(OutputDir::create(dir, true)?);
+            let mut o = OutputDir::create(dir, true)?;
+            o.compression = self.case.output.compression;
+            self.out = Some(o);
         }
         let out = self.out.as_mut().expect("set above");
         let name = format!("frames/frame_{:06}.vtu", out.frames);

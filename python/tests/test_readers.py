@@ -158,3 +158,18 @@ def test_read_gauges_reads_a_run_s_gauges_and_the_report_holds_their_peaks(tmp_p
     assert peaks["pressure"]["value"] == g["g.pressure"][k]
     assert peaks["pressure"]["time"] == g["time"][k]
     assert peaks["pressure"]["step"] == g["step"][k]
+
+
+@pytest.mark.parametrize("compression", ["zlib", "lz4", "none"])
+def test_frames_read_back_in_each_compression(tmp_path, compression):
+    # LZ4 blocks are decoded in Python where the lz4 package is missing
+    sim = pdsph.Simulation(BURIED, overrides={**SMALL_BURIED, "output.compression": compression})
+    sim.step(3)
+    path = sim.write_frame(tmp_path)
+    frame = pdsph.read_vtu(path)
+    f = sim.fields()
+    o = by_id(frame)
+    for name, col in [("density", "rho"), ("pressure", "p"), ("damage", "damage")]:
+        assert np.array_equal(frame[name][o], f[col]), name
+    assert np.array_equal(frame["stress"][o][:, 4], f["syy"])
+    assert np.array_equal(frame.points[o, 1], f["y"])

@@ -167,6 +167,9 @@ pub struct OutputControl {
     /// Steps between gauge samples (default [`gauge::DEFAULT_GAUGE_EVERY`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub gauge_every: Option<u64>,
+    /// How the frames' arrays are compressed (zlib by default).
+    #[serde(default)]
+    pub compression: crate::io::Compression,
 }
 
 impl Default for OutputControl {
@@ -175,6 +178,7 @@ impl Default for OutputControl {
             interval: 0.0,
             vtk: true,
             gauge_every: None,
+            compression: crate::io::Compression::default(),
         }
     }
 }

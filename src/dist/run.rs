@@ -1,6 +1,7 @@
 //! A case run end to end on several ranks: the distributed counterpart of
-//! [`crate::run::run_case`], with parallel VTK output (one `.vtu` piece per rank and a
-//! `.pvtu` per frame, referenced from `series.pvd`), `summary.csv` of the global sums,
+//! [`crate::run::run_case`], with parallel VTK output (one `.vtu` piece per rank, written on
+//! that rank's writer thread, and a `.pvtu` per frame, referenced from `series.pvd` once
+//! every piece is on disk), `summary.csv` of the global sums,
 //! `timings.csv` (the largest time over the ranks per category; Solve — Others includes the
 //! ghost exchange and the redistributions) with `timings_ranks.csv`
 //! (every rank, with its exchange and redistribution times), the final CSV and checkpoints
@@ -77,6 +78,36 @@ struct Output {
     summary: Vec<String>,
     frames: usize,
     case: Option<crate::provenance::CaseRecord>,
+    compression: io::Compression,
+    /// Encodes and writes this rank's pieces off the solver's thread.
+    writer: io::writer::BackgroundWriter,
+    /// The frame whose pieces are in flight, settled at the next frame, checkpoint or end.
+    pending: Option<Pending>,
+    /// An error of handing a piece to the writer, reported when the frame is settled.
+    deferred: Option<Error>,
+}
+
+/// What rank 0 writes of a frame once every rank's piece of it is on disk: its `.pvtu`,
+/// then `series.pvd` naming it and `summary.csv` with its row (other ranks hold `None`s).
+struct Pending {
+    pvtu: Option<(String, String)>,
+    series: Option<io::PvdSeries>,
+    summary: Option<Vec<String>>,
+}
+
+impl Pending {
+    fn write(self, dir: &Path) -> Result<()> {
+        if let Some((file, xml)) = &self.pvtu {
+            io::write_atomic(&dir.join(file), |w| w.write_all(xml.as_bytes())).map_err(out_err)?;
+        }
+        if let Some(series) = &self.series {
+            series.write(&dir.join("series.pvd")).map_err(out_err)?;
+        }
+        match &self.summary {
+            Some(rows) => crate::output::write_summary_csv(&dir.join("summary.csv"), rows),
+            None => Ok(()),
+        }
+    }
 }
 
 impl Output {
@@ -104,6 +135,7 @@ impl Output {
             &self.dir.join("frames").join(&piece),
             &fr.select(&d.owned[..d.sim.n_real()]),
             f32s,
+            self.compression,
         )
         .map_err(out_err)?;
         if comm.rank() == 0 {
@@ -119,46 +151,65 @@ impl Output {
         Ok(())
     }
 
+    /// Copies out this rank's piece of a frame and hands it to the writer thread, after
+    /// settling the previous frame. Collective.
     fn write_frame<T: Real, const D: usize>(&mut self, d: &DistSim<'_, T, D>) -> Result<()> {
         let comm = d.comm();
-        let sum = d.summary();
+        self.settle(comm)?;
+        let root = comm.rank() == 0;
+        self.summary.push(summary_row(&d.summary()));
         let f32s = T::NAME == "f32";
+        let mut pvtu = None;
         if self.vtk {
             let name = format!("frame_{:06}", self.frames);
-            let piece = format!("{name}_r{}.vtu", comm.rank());
             let fr = frame(&d.sim);
-            let mine = fr.select(&d.owned[..d.sim.n_real()]);
-            let r =
-                io::write_vtu(&self.dir.join("frames").join(&piece), &mine, f32s).map_err(out_err);
-            collective(comm, r)?;
-            if comm.rank() == 0 {
+            if root {
                 let pieces: Vec<String> = (0..comm.size())
                     .map(|r| format!("{name}_r{r}.vtu"))
                     .collect();
-                let xml = io::pvtu_xml(&fr, &pieces, f32s);
                 let file = format!("frames/{name}.pvtu");
-                let r = io::write_atomic(&self.dir.join(&file), |w| w.write_all(xml.as_bytes()))
-                    .map_err(out_err);
+                pvtu = Some((file.clone(), io::pvtu_xml(&fr, &pieces, f32s)));
                 self.series.push(d.sim.time, file);
-                let r = r.and_then(|_| {
-                    self.series
-                        .write(&self.dir.join("series.pvd"))
-                        .map_err(out_err)
-                });
-                collective(comm, r)?;
-            } else {
-                collective(comm, Ok(()))?;
+            }
+            let mine = fr.select(&d.owned[..d.sim.n_real()]);
+            let path = self
+                .dir
+                .join("frames")
+                .join(format!("{name}_r{}.vtu", comm.rank()));
+            let compression = self.compression;
+            let job = move || io::write_vtu(&path, &mine, f32s, compression).map_err(out_err);
+            if let Err(e) = self.writer.submit(Box::new(job)) {
+                self.deferred = Some(e);
             }
         }
-        self.summary.push(summary_row(&sum));
+        self.pending = Some(Pending {
+            pvtu,
+            series: (root && self.vtk).then(|| self.series.clone()),
+            summary: root.then(|| self.summary.clone()),
+        });
+        self.frames += 1;
+        Ok(())
+    }
+
+    /// Waits for this rank's piece in flight; once every rank's piece is on disk (a
+    /// collective check, so that the series never names a frame with a piece missing),
+    /// rank 0 writes the frame's `.pvtu`, `series.pvd` and `summary.csv`. Collective; does
+    /// nothing when no frame is pending (on every rank alike).
+    fn settle(&mut self, comm: &dyn Comm) -> Result<()> {
+        let Some(p) = self.pending.take() else {
+            return Ok(());
+        };
+        let r = match self.deferred.take() {
+            Some(e) => Err(e),
+            None => self.writer.wait(),
+        };
+        collective(comm, r)?;
         let r = if comm.rank() == 0 {
-            crate::output::write_summary_csv(&self.dir.join("summary.csv"), &self.summary)
+            p.write(&self.dir)
         } else {
             Ok(())
         };
-        collective(comm, r)?;
-        self.frames += 1;
-        Ok(())
+        collective(comm, r)
     }
 }
 
@@ -277,10 +328,19 @@ impl<T: Real, const D: usize> Ranked<'_, T, D> {
     /// rank is here with it: the last good frame is on disk; each rank's piece of the failed
     /// state, the checkpoint of the last good frame and the timings are added, and the
     /// error returned.
-    fn finish(&self, result: Result<bool>) -> Result<bool> {
-        let e = match result {
-            Ok(interrupted) => return Ok(interrupted),
-            Err(e) => e,
+    fn finish(&mut self, result: Result<bool>) -> Result<bool> {
+        let d = &mut self.d;
+        // the run's end and an instability are collective: settle the frame in flight (on
+        // any other error each rank only waits for its own piece, as the writer drops)
+        let mut sw = Stopwatch::start();
+        let settled = match (self.out.as_mut(), &result) {
+            (Some(o), Ok(_) | Err(Error::Unstable(_))) => o.settle(d.comm()),
+            _ => Ok(()),
+        };
+        sw.lap(&mut d.sim.timings.solve_others);
+        let e = match (result, settled) {
+            (Ok(interrupted), Ok(())) => return Ok(interrupted),
+            (Err(e), _) | (Ok(_), Err(e)) => e,
         };
         let d = &self.d;
         if let (Some(o), Error::Unstable(_)) = (self.out.as_ref(), &e) {
@@ -344,6 +404,10 @@ impl<T: Real, const D: usize> Stepper for Ranked<'_, T, D> {
         self.last_good_state = Some(st);
     }
     fn write_checkpoint(&mut self, path: &Path, st: &OutputState) -> Result<()> {
+        // the checkpoint names the frames so far: they are on disk first
+        if let Some(o) = self.out.as_mut() {
+            o.settle(self.d.comm())?;
+        }
         let r = self.d.write_checkpoint(path, st);
         collective(self.d.comm(), r)
     }
@@ -395,6 +459,10 @@ fn run_generic<T: Real, const D: usize>(
                 summary: Vec::new(),
                 frames: 0,
                 case: Some(record.clone()),
+                compression: case.output.compression,
+                writer: io::writer::BackgroundWriter::new(),
+                pending: None,
+                deferred: None,
             })
         }
         None => None,

@@ -155,6 +155,8 @@ pub struct OutputDir {
     pub frames: usize,
     /// The run's resolved case, carried into its checkpoints.
     pub case: Option<crate::provenance::CaseRecord>,
+    /// How the frames' arrays are compressed (`[output] compression`).
+    pub compression: io::Compression,
     /// Encodes and writes the frames off the solver's thread.
     writer: io::writer::BackgroundWriter,
 }
@@ -173,6 +175,7 @@ impl OutputDir {
             summary: Vec::new(),
             frames: 0,
             case: None,
+            compression: io::Compression::default(),
             writer: io::writer::BackgroundWriter::new(),
         })
     }
@@ -209,6 +212,7 @@ impl OutputDir {
             &self.dir.join("frames/failed.vtu"),
             &frame(sim),
             T::NAME == "f32",
+            self.compression,
         )
         .map_err(out_err)
     }
@@ -236,9 +240,11 @@ impl OutputDir {
             None
         };
         self.frames += 1;
+        let compression = self.compression;
         self.writer.submit(Box::new(move || {
             if let Some((name, data, series)) = frame {
-                io::write_vtu(&dir.join(&name), &data, T::NAME == "f32").map_err(out_err)?;
+                io::write_vtu(&dir.join(&name), &data, T::NAME == "f32", compression)
+                    .map_err(out_err)?;
                 series.write(&dir.join("series.pvd")).map_err(out_err)?;
             }
             write_summary_csv(&dir.join("summary.csv"), &summary)

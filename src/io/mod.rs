@@ -14,7 +14,7 @@ pub mod vtk;
 pub mod writer;
 
 pub use atomic::{check_writable_dir, write_atomic};
-pub use vtk::{pvtu_xml, read_vtu, write_vtu, Field, FieldData, Frame, PvdSeries};
+pub use vtk::{pvtu_xml, read_vtu, write_vtu, Compression, Field, FieldData, Frame, PvdSeries};
 
 use std::path::{Path, PathBuf};
 

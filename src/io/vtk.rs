@@ -2,8 +2,10 @@
 //! time series.
 //!
 //! Each particle is a `VTK_VERTEX` cell; every field is point data. Arrays are written inline
-//! as base64 binary, zlib-compressed in 32 KiB blocks with a `UInt64` header
-//! (`compressor="vtkZLibDataCompressor"`), which ParaView's "XML Unstructured Grid Reader" reads.
+//! as base64 binary with a `UInt64` header, compressed in 32 KiB blocks by zlib
+//! (`compressor="vtkZLibDataCompressor"`, the default) or LZ4 (`vtkLZ4DataCompressor`), or
+//! not compressed ([`Compression`]); ParaView's "XML Unstructured Grid Reader" and VTK's
+//! `vtkXMLUnstructuredGridReader` read all three (checked by the Python package's tests).
 //! The frame time is stored as the VTK field-data array `TimeValue`, which ParaView shows as
 //! the dataset time when a single file is opened.
 
@@ -21,6 +23,29 @@ use vtkio::{IOBuffer, Vtk};
 /// running TNT cube writes 6.86 MB in 152 ms against 6.28 MB in 364 ms at level 6
 /// (`examples/frame_write.rs`, BENCHMARKS.md "Frames").
 const ZLIB_LEVEL: u32 = 1;
+
+/// How the arrays of a `.vtu` file are compressed (`[output] compression`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Compression {
+    /// zlib at level 1 (`vtkZLibDataCompressor`), the default.
+    #[default]
+    Zlib,
+    /// LZ4 block compression (`vtkLZ4DataCompressor`; VTK 8.0 and ParaView 5.4 or later).
+    Lz4,
+    /// Uncompressed: the base64 of the raw bytes.
+    None,
+}
+
+impl Compression {
+    fn compressor(self) -> Compressor {
+        match self {
+            Compression::Zlib => Compressor::ZLib,
+            Compression::Lz4 => Compressor::LZ4,
+            Compression::None => Compressor::None,
+        }
+    }
+}
 
 /// Values of one per-point field, stored in the given precision.
 #[derive(Clone, Debug, PartialEq)]
@@ -179,10 +204,14 @@ fn to_model(frame: &Frame, f32_points: bool) -> Vtk {
 }
 
 /// Serializes `frame` to the bytes of a `.vtu` file.
-fn encode_vtu(frame: &Frame, f32_points: bool) -> Result<Vec<u8>, String> {
+fn encode_vtu(
+    frame: &Frame,
+    f32_points: bool,
+    compression: Compression,
+) -> Result<Vec<u8>, String> {
     frame.validate()?;
     let xml = to_model(frame, f32_points)
-        .try_into_xml_format(Compressor::ZLib, ZLIB_LEVEL)
+        .try_into_xml_format(compression.compressor(), ZLIB_LEVEL)
         .map_err(|e| e.to_string())?;
     let mut bytes = Vec::new();
     xml.write(&mut bytes).map_err(|e| e.to_string())?;
@@ -240,13 +269,20 @@ fn extract_time_value(text: &str) -> Option<f64> {
         .ok()
 }
 
-/// Writes `frame` as a zlib-compressed VTK XML UnstructuredGrid (`.vtu`) file, atomically.
+/// Writes `frame` as a VTK XML UnstructuredGrid (`.vtu`) file, atomically, its arrays
+/// compressed as `compression` says.
 ///
 /// Points are stored as `Float32` when `f32_points` is set (half the size, ~7 digits), else
 /// `Float64`. Fails when a field's length is not `components * npoints`, when a name is empty
 /// or repeated, or when the file cannot be written.
-pub fn write_vtu(path: &Path, frame: &Frame, f32_points: bool) -> Result<(), OutputError> {
-    let bytes = encode_vtu(frame, f32_points).map_err(|m| OutputError::format("write", path, m))?;
+pub fn write_vtu(
+    path: &Path,
+    frame: &Frame,
+    f32_points: bool,
+    compression: Compression,
+) -> Result<(), OutputError> {
+    let bytes = encode_vtu(frame, f32_points, compression)
+        .map_err(|m| OutputError::format("write", path, m))?;
     write_atomic(path, |w| w.write_all(&bytes))
 }
 
@@ -513,7 +549,7 @@ mod tests {
         let dir = TempDir::new("vtu-roundtrip");
         let frame = test_frame(1000);
         let path = dir.0.join("frame_000000.vtu");
-        write_vtu(&path, &frame, false).unwrap();
+        write_vtu(&path, &frame, false, Compression::Zlib).unwrap();
         let back = read_vtu(&path).unwrap();
         assert_eq!(back.points.len(), 1000);
         assert_eq!(back.points, frame.points);
@@ -532,7 +568,7 @@ mod tests {
         let dir = TempDir::new("vtu-f32");
         let frame = test_frame(50);
         let path = dir.0.join("f.vtu");
-        write_vtu(&path, &frame, true).unwrap();
+        write_vtu(&path, &frame, true, Compression::Zlib).unwrap();
         let back = read_vtu(&path).unwrap();
         let expected: Vec<[f64; 3]> = frame
             .points
@@ -547,7 +583,7 @@ mod tests {
     fn vtu_header_is_zlib_compressed_vertices() {
         let dir = TempDir::new("vtu-header");
         let path = dir.0.join("f.vtu");
-        write_vtu(&path, &test_frame(1000), false).unwrap();
+        write_vtu(&path, &test_frame(1000), false, Compression::Zlib).unwrap();
         let text = std::fs::read_to_string(&path).unwrap();
         assert!(text.contains("compressor=\"vtkZLibDataCompressor\""));
         assert!(text.contains("header_type=\"UInt64\""));
@@ -565,9 +601,13 @@ mod tests {
 
     #[test]
     fn vtu_sizes_at_compression_block_boundaries() {
-        // 4096 f64 = 32768 bytes = exactly one 32 KiB block; also 0 and 1 points.
+        // 4096 f64 = 32768 bytes = exactly one 32 KiB block; also 0 and 1 points; each
+        // compression
         let dir = TempDir::new("vtu-blocks");
-        for n in [0usize, 1, 4095, 4096, 4097, 8192] {
+        let cases = [0usize, 1, 4095, 4096, 4097, 8192]
+            .into_iter()
+            .flat_map(|n| [Compression::Zlib, Compression::Lz4, Compression::None].map(|c| (n, c)));
+        for (n, compression) in cases {
             let frame = Frame {
                 points: (0..n).map(|i| [i as f64, 0.5, -1.0]).collect(),
                 fields: vec![
@@ -576,11 +616,16 @@ mod tests {
                 ],
                 time: 1.5,
             };
-            let path = dir.0.join(format!("n{n}.vtu"));
-            write_vtu(&path, &frame, false).unwrap();
-            assert_eq!(read_vtu(&path).unwrap(), frame, "n = {n}");
+            let path = dir.0.join(format!("n{n}_{compression:?}.vtu"));
+            write_vtu(&path, &frame, false, compression).unwrap();
+            assert_eq!(read_vtu(&path).unwrap(), frame, "n = {n}, {compression:?}");
             let text = std::fs::read_to_string(&path).unwrap();
             assert!(text.contains(&format!("NumberOfPoints=\"{n}\" NumberOfCells=\"{n}\"")));
+            match compression {
+                Compression::Zlib => assert!(text.contains("compressor=\"vtkZLibDataCompressor\"")),
+                Compression::Lz4 => assert!(text.contains("compressor=\"vtkLZ4DataCompressor\"")),
+                Compression::None => assert!(!text.contains("compressor="), "{text}"),
+            }
         }
     }
 
@@ -590,13 +635,15 @@ mod tests {
         let path = dir.0.join("bad.vtu");
         let mut frame = test_frame(10);
         frame.fields[1].components = 2;
-        let msg = write_vtu(&path, &frame, false).unwrap_err().to_string();
+        let msg = write_vtu(&path, &frame, false, Compression::Zlib)
+            .unwrap_err()
+            .to_string();
         assert!(msg.contains("bad.vtu"), "{msg}");
         assert!(msg.contains("f64_1"), "{msg}");
         assert!(!path.exists());
         let mut frame = test_frame(10);
         frame.fields[2].name = "f32_1".into();
-        assert!(write_vtu(&path, &frame, false).is_err());
+        assert!(write_vtu(&path, &frame, false, Compression::Zlib).is_err());
     }
 
     #[test]

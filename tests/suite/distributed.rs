@@ -317,3 +317,109 @@ fn interrupted_distributed_run_checkpoints_and_the_restart_finishes_identically(
         "the restarted run ends where the uninterrupted one does"
     );
 }
+
+/// The frames of a distributed run, its pieces written on each rank's writer thread (here
+/// LZ4-compressed, with checkpoints in between): `series.pvd` names every frame's `.pvtu`,
+/// each names one piece per rank, and the pieces together hold the single-process frame of
+/// the same time, bitwise, particle by particle; `summary.csv` has a row per frame.
+#[test]
+fn distributed_frames_written_in_the_background_are_the_single_process_frames() {
+    use pdsph::io::{read_vtu, Frame};
+    use pdsph::run::{run_case, RunOptions};
+    let name = "buried_charge_2d.toml";
+    let c = case(
+        name,
+        &["output.interval=5e-7", "output.compression=\"lz4\""],
+    );
+    let dir = crate::common::scratch("dist-frames");
+    let opts = |sub: &str| RunOptions {
+        out: Some(dir.join(sub)),
+        threads: Some(1),
+        max_steps: Some(34),
+        checkpoint_every: Some(15),
+        ..Default::default()
+    };
+    run_case(&c, name, &opts("single"), &mut |_| {}).unwrap();
+    let reports = LocalComm::run(2, |comm| {
+        pdsph::dist::run_distributed(&c, name, &opts("ranks"), comm, &mut |_| {})
+            .unwrap()
+            .frames
+    });
+    // the frames at steps 0, 10, 20, 30 and the last one, 34
+    assert_eq!(reports, vec![5, 5]);
+    let listed = |sub: &str| -> Vec<String> {
+        let pvd = std::fs::read_to_string(dir.join(sub).join("series.pvd")).unwrap();
+        pvd.split("file=\"")
+            .skip(1)
+            .map(|x| x.split('"').next().unwrap().to_string())
+            .collect()
+    };
+    let single = listed("single");
+    let ranked = listed("ranks");
+    assert_eq!(single.len(), 5);
+    assert_eq!(ranked.len(), 5);
+    // a frame's rows sorted by particle id
+    let by_id = |f: &Frame| -> Vec<String> {
+        let ids = match &f.fields.iter().find(|x| x.name == "id").unwrap().data {
+            pdsph::io::FieldData::I32(v) => v.clone(),
+            _ => panic!("id is Int32"),
+        };
+        let mut rows: Vec<(i32, String)> = (0..f.points.len())
+            .map(|i| {
+                let mut row = format!("{:?}", f.points[i]);
+                for x in &f.fields {
+                    let c = x.components;
+                    let v = match &x.data {
+                        pdsph::io::FieldData::F64(v) => format!("{:?}", &v[i * c..(i + 1) * c]),
+                        pdsph::io::FieldData::F32(v) => format!("{:?}", &v[i * c..(i + 1) * c]),
+                        pdsph::io::FieldData::I32(v) => format!("{:?}", &v[i * c..(i + 1) * c]),
+                    };
+                    row.push_str(&format!(" {}={v}", x.name));
+                }
+                (ids[i], row)
+            })
+            .collect();
+        rows.sort_by_key(|r| r.0);
+        rows.into_iter().map(|r| r.1).collect()
+    };
+    for (k, (s, r)) in single.iter().zip(&ranked).enumerate() {
+        assert_eq!(*r, format!("frames/frame_{k:06}.pvtu"));
+        let whole = read_vtu(&dir.join("single").join(s)).unwrap();
+        let pvtu = std::fs::read_to_string(dir.join("ranks").join(r)).unwrap();
+        let mut merged = Frame {
+            time: whole.time,
+            ..Default::default()
+        };
+        for rank in 0..2 {
+            let piece = format!("frame_{k:06}_r{rank}.vtu");
+            assert!(pvtu.contains(&format!("Source=\"{piece}\"")), "{pvtu}");
+            let path = dir.join("ranks/frames").join(&piece);
+            let text = std::fs::read_to_string(&path).unwrap();
+            assert!(text.contains("vtkLZ4DataCompressor"), "{piece}");
+            let p = read_vtu(&path).unwrap();
+            assert_eq!(p.time, whole.time, "{piece}");
+            merged.points.extend(&p.points);
+            if merged.fields.is_empty() {
+                merged.fields = p.fields;
+            } else {
+                for (m, x) in merged.fields.iter_mut().zip(p.fields) {
+                    match (&mut m.data, x.data) {
+                        (pdsph::io::FieldData::F64(a), pdsph::io::FieldData::F64(b)) => a.extend(b),
+                        (pdsph::io::FieldData::F32(a), pdsph::io::FieldData::F32(b)) => a.extend(b),
+                        (pdsph::io::FieldData::I32(a), pdsph::io::FieldData::I32(b)) => a.extend(b),
+                        _ => panic!("the pieces' arrays differ in type"),
+                    }
+                }
+            }
+        }
+        assert_eq!(merged.points.len(), whole.points.len(), "frame {k}");
+        assert!(by_id(&merged) == by_id(&whole), "frame {k} differs");
+    }
+    for sub in ["single", "ranks"] {
+        let rows = std::fs::read_to_string(dir.join(sub).join("summary.csv"))
+            .unwrap()
+            .lines()
+            .count();
+        assert_eq!(rows, 1 + 5, "{sub}");
+    }
+}

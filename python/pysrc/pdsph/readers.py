@@ -1,8 +1,9 @@
 """Readers of pdsph output: the CSV files, ``series.pvd`` and the ``.vtu``/``.pvtu`` frames.
 
 Pure Python with NumPy (no VTK library needed). ``.vtu`` arrays are read as pdsph writes
-them (inline base64 binary, zlib-compressed blocks, ``UInt64`` headers), and also
-uncompressed, with ``UInt32`` headers, or as ASCII. Numbers in the CSV files are read with
+them (inline base64 binary in zlib- or LZ4-compressed blocks, or uncompressed, with
+``UInt64`` headers), and also with ``UInt32`` headers, or as ASCII. LZ4 blocks are decoded
+by the ``lz4`` package where it is installed, else in Python (slower). Numbers in the CSV files are read with
 Python's correctly rounded ``float``, so a value reads back to exactly the double pdsph
 printed.
 """
@@ -159,10 +160,13 @@ class _Decoder:
         self.order = "<" if root.get("byte_order", "LittleEndian") == "LittleEndian" else ">"
         self.header = self.order + ("Q" if root.get("header_type", "UInt32") == "UInt64" else "I")
         self.hsize = struct.calcsize(self.header)
-        compressor = root.get("compressor")
-        if compressor not in (None, "", "vtkZLibDataCompressor"):
-            raise ValueError(f"{path}: compressor {compressor} is not supported (zlib only)")
-        self.zlib = bool(compressor)
+        compressor = root.get("compressor") or None
+        if compressor not in (None, "vtkZLibDataCompressor", "vtkLZ4DataCompressor"):
+            raise ValueError(
+                f"{path}: compressor {compressor} is not supported (zlib, LZ4 or none)"
+            )
+        self.compressor = compressor
+        self.zlib = compressor is not None  # blocks with a block header (either compressor)
 
     def bad(self, what: str) -> ValueError:
         return ValueError(f"{self.path}: {what}")
@@ -193,8 +197,13 @@ class _Decoder:
         if not self.zlib:
             return data[:total]
         out, at = [], 0
-        for s in sizes:
-            out.append(zlib.decompress(data[at : at + s]))
+        nblocks, block, last = words[0], words[1], words[2]
+        for i, s in enumerate(sizes):
+            if self.compressor == "vtkZLibDataCompressor":
+                out.append(zlib.decompress(data[at : at + s]))
+            else:
+                most = last if i == nblocks - 1 and last else block
+                out.append(_lz4_block(data[at : at + s], most, self))
             at += s
         return b"".join(out)
 
@@ -210,6 +219,59 @@ class _Decoder:
         if fmt == "binary":
             return np.frombuffer(self.binary(text), dtype=dtype).astype(dtype.newbyteorder("="))
         raise self.bad(f"array {el.get('Name')!r}: format {fmt!r} is not supported")
+
+
+def _lz4_block(src: bytes, most: int, dec: "_Decoder") -> bytes:
+    """One LZ4 block (the block format: sequences of a token, literals, a 2-byte offset
+    and a match length) decompressed, at most ``most`` bytes."""
+    try:
+        import lz4.block  # type: ignore[import-not-found]
+
+        return lz4.block.decompress(src, uncompressed_size=most) if src else b""
+    except ImportError:
+        pass
+    dst = bytearray()
+    i, n = 0, len(src)
+
+    def length(base: int) -> int:
+        nonlocal i
+        while True:
+            b = src[i]
+            i += 1
+            base += b
+            if b != 255:
+                return base
+
+    try:
+        while i < n:
+            token = src[i]
+            i += 1
+            lit = token >> 4
+            if lit == 15:
+                lit = length(lit)
+            dst += src[i : i + lit]
+            i += lit
+            if i >= n:
+                break
+            off = src[i] | (src[i + 1] << 8)
+            i += 2
+            ml = token & 15
+            if ml == 15:
+                ml = length(ml)
+            ml += 4
+            if off == 0 or off > len(dst):
+                raise dec.bad("corrupt LZ4 block (offset outside the output)")
+            start = len(dst) - off
+            if off >= ml:
+                dst += dst[start : start + ml]
+            else:  # an overlapping match repeats the last `off` bytes
+                pattern = bytes(dst[start:])
+                dst += (pattern * (ml // off + 1))[:ml]
+    except IndexError:
+        raise dec.bad("truncated LZ4 block") from None
+    if len(dst) > most:
+        raise dec.bad("an LZ4 block is longer than its header says")
+    return bytes(dst)
 
 
 def _shape(a: np.ndarray, components: int, n: int, name: str, path: Path) -> np.ndarray:
