@@ -5,6 +5,7 @@
 pub use crate::neighbour::horizon::{
     FamilySearch, GRID_CELLS_PER_MEMBER, GRID_REACH, HORIZON_TOLERANCE,
 };
+pub use crate::pd::bond_geometry::BondTable;
 pub use crate::pd::family::Families;
 pub use crate::pd::family_build::{build_families, build_families_with};
 

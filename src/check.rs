@@ -84,12 +84,20 @@ fn check_generic<T: Real, const D: usize>(case: &Case, file: &str) -> Result<Che
         Some(pd) => {
             let f = &pd.families;
             let directed = f.neighbour.len() as u64;
-            let per_bond = 4 + 4 + 1 + if f.geo.is_empty() { (d + 1) * real } else { 2 };
+            let per_bond = 4
+                + 4
+                + 1
+                + match f.geo {
+                    crate::pd::family::GeoIds::None => (d + 1) * real,
+                    crate::pd::family::GeoIds::Narrow(_) => 2,
+                    crate::pd::family::GeoIds::Wide(_) => 4,
+                };
             // per soil point: the state (14 f64), F (D×D), J, the viscous pressure, K⁻¹
             let per_point = 14 * 8 + (2 * d * d + 2) * real;
             (
                 (directed / 2) as usize,
-                directed * per_bond,
+                // the table's (ξ, ω V_B) and the bond loops' 8-real entry of each
+                directed * per_bond + f.geo_table.len() as u64 * (d + 9) * real,
                 soil as u64 * per_point,
             )
         }

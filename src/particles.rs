@@ -233,6 +233,11 @@ macro_rules! particle_fields {
                 $( self.$name[i] = r.$name; )*
             }
 
+            /// Bytes held by the fields' buffers.
+            pub fn heap_bytes(&self) -> usize {
+                0 $( + crate::sim::vec_bytes(&self.$name) )*
+            }
+
             /// Keeps only the particles for which `keep[i]` is true (ids are kept).
             pub fn retain(&mut self, keep: &[bool]) {
                 fn filt<X>(v: &mut Vec<X>, keep: &[bool]) {

@@ -18,6 +18,7 @@ pub const NON_PHYSICS_KEYS: &[&str] = &[
     "parallel",
     "neighbour.skin",
     "neighbour.families",
+    "neighbour.bond_table",
     "aliases",
 ];
 

@@ -94,6 +94,8 @@ pub struct RunReport {
     pub neighbours: crate::sim::NeighbourStats,
     /// Each gauge's peak of every field it records (empty without gauges).
     pub gauges: Vec<crate::gauge::GaugePeak>,
+    /// What the solver's structures held at the end (single-process runs; `None` on ranks).
+    pub memory: Option<crate::sim::Footprint>,
 }
 
 /// Runs a case (`file` names it in messages).
@@ -228,6 +230,8 @@ fn run_generic<T: Real, const D: usize>(
     if let Some(o) = out.as_ref() {
         o.write_timings(&sim.timings)?;
     }
+    let memory = sim.footprint();
+    log::debug!("memory: {}", memory.line());
     let p = &sim.particles;
     let own = |k: crate::Kind| p.kind[..sim.n_real()].iter().filter(|&&x| x == k).count();
     Ok(RunReport {
@@ -242,6 +246,7 @@ fn run_generic<T: Real, const D: usize>(
         interrupted,
         neighbours: sim.neighbour_stats,
         gauges: gauges.map(|g| g.peaks()).unwrap_or_default(),
+        memory: Some(memory),
     })
 }
 

@@ -14,8 +14,10 @@ use crate::sph::rates::{SphView, SphWork};
 use crate::sph::{kernel, SphParams, SphRate};
 use crate::timing::{Stopwatch, Timings};
 
+mod footprint;
 mod hook;
 mod summary;
+pub use footprint::{vec_bytes, Footprint};
 pub use hook::{NoHook, StepHook, Then};
 pub use summary::Summary;
 
@@ -64,6 +66,8 @@ pub struct Settings<T: Real> {
     pub search: SearchMethod,
     /// Candidate search of the PD family build.
     pub family_search: crate::bonds::FamilySearch,
+    /// When the PD families keep a table of their distinct bond geometries.
+    pub bond_table: crate::bonds::BondTable,
     /// The peridynamic–SPH coupling (`coupling`, docs/method.md §5).
     pub coupling: Coupling,
     /// Gravity, geostatic stress and boundaries ([`crate::boundary`]; none by default).
@@ -249,6 +253,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                 &soils,
                 settings.coupling,
                 settings.family_search,
+                settings.bond_table,
             );
             crate::boundary::set_geostatic(&settings.boundaries, &particles, &mut pd);
             sw.lap(&mut linklist);

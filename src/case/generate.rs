@@ -426,6 +426,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             skin: case.neighbour.skin,
             search: case.neighbour.method,
             family_search: case.neighbour.families,
+            bond_table: case.neighbour.bond_table,
             coupling: case.coupling,
             boundaries: case.resolve_boundaries(file, &p, &materials)?,
             burn: case.resolve_burn(file, &p, &materials)?,

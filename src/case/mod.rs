@@ -270,6 +270,10 @@ pub struct NeighbourControl {
     /// R-tree for a sparse cloud), `"grid"` or `"rtree"`. The families do not depend on it.
     #[serde(default)]
     pub families: crate::bonds::FamilySearch,
+    /// When the PD families keep a table of their distinct bond geometries: `"lattice"`
+    /// (default) or `"compact"`. The results do not depend on it.
+    #[serde(default)]
+    pub bond_table: crate::bonds::BondTable,
 }
 
 fn default_method() -> SearchMethod {
@@ -289,6 +293,7 @@ impl Default for NeighbourControl {
             skin: default_skin(),
             reorder: crate::particles::Reorder::default(),
             families: crate::bonds::FamilySearch::default(),
+            bond_table: crate::bonds::BondTable::default(),
         }
     }
 }

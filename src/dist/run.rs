@@ -640,5 +640,6 @@ fn run_generic<T: Real, const D: usize>(
             inside: nb[3] as u64,
         },
         gauges: gauges.map(|g| g.peaks()).unwrap_or_default(),
+        memory: None,
     })
 }

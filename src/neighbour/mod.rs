@@ -49,6 +49,12 @@ unsafe impl Sync for MirrorPtr {}
 unsafe impl Send for MirrorPtr {}
 
 impl NeighbourList {
+    /// Bytes held by the list's arrays.
+    pub fn heap_bytes(&self) -> usize {
+        use crate::sim::vec_bytes;
+        vec_bytes(&self.offsets) + vec_bytes(&self.index) + vec_bytes(&self.mirror)
+    }
+
     /// A list of the given rows (no mirror).
     pub fn new(offsets: Vec<usize>, index: Vec<u32>) -> Self {
         Self {
@@ -318,6 +324,21 @@ pub struct VerletList<T: Real, const D: usize> {
 }
 
 impl<T: Real, const D: usize> VerletList<T, D> {
+    /// Bytes held by the list and its build state (the search structure's cells not
+    /// counted).
+    pub fn heap_bytes(&self) -> usize {
+        use crate::sim::vec_bytes;
+        let t = &self.scratch;
+        self.list.heap_bytes()
+            + vec_bytes(&self.x_built)
+            + vec_bytes(&self.reach_built)
+            + vec_bytes(&self.reach_skin)
+            + vec_bytes(&self.active)
+            + vec_bytes(&t.counts)
+            + vec_bytes(&t.offsets)
+            + vec_bytes(&t.index)
+    }
+
     /// A list using `search` with Verlet skin `skin` (0 rebuilds every step).
     pub fn new(search: Box<dyn NeighbourSearch<T, D>>, skin: T) -> Self {
         Self {

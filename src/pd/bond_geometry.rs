@@ -1,12 +1,13 @@
 //! The bond geometry of the PD families: (ξ, ω(|ξ|) V_B) of each bond (Eqs. (1), (4)), and
-//! the table of its distinct values (bitwise) with a 2-byte id per bond that the bond loops
-//! stream instead of the per-bond values ([`crate::pd::family::Families::geo_table`]).
+//! the table of its distinct values (bitwise) with a 2- or 4-byte id per bond that the bond
+//! loops stream instead of the per-bond values ([`crate::pd::family::Families::geo_table`]).
 
 use crate::bonds::Influence;
 use crate::exec::for_each_task_mut;
 use crate::linalg::Vector;
 use crate::neighbour::horizon::dist2;
 use crate::neighbour::split_rows;
+use crate::pd::family::GeoIds;
 use crate::real::Real;
 
 /// The inputs of the per-bond geometry.
@@ -125,16 +126,36 @@ impl KeyIds {
     }
 }
 
-/// Largest number of distinct (ξ, ω V_B) the table holds (the ids are `u16`).
-const GEO_TABLE_MAX: usize = u16::MAX as usize + 1;
+/// Largest number of distinct (ξ, ω V_B) with 2-byte ids.
+const GEO_NARROW_MAX: usize = u16::MAX as usize + 1;
+
+/// With [`BondTable::Compact`], the table is used when it has at most one entry per this
+/// many bonds: a bond then takes a 4-byte id instead of its D + 1 reals, and each entry
+/// D + 1 reals and the bond loops' entry of 8.
+const GEO_BONDS_PER_ENTRY: usize = 4;
+
+/// When the families keep a table of their distinct bond geometries (`[neighbour]
+/// bond_table`). Results are bitwise the same either way.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BondTable {
+    /// A table of at most 65,536 entries with 2-byte ids (a lattice); else ξ and ω V_B per
+    /// bond: the fastest bond loops.
+    #[default]
+    Lattice,
+    /// Also a larger table, with 4-byte ids, when it has at most one entry per 4 bonds (the
+    /// paper's graded cube: one per 12): 28 bytes less per bond for a slower bond loop.
+    Compact,
+}
 
 /// Particles per block of the parallel table build (fixed, so the result does not depend on
 /// the thread count).
 const GEO_BLOCK: usize = 1024;
 
 /// Builds the bond geometry table: the distinct (ξ, ω V_B) (bitwise) in order of first
-/// appearance in bond order, and one `u16` id per bond; `None` when there are more than
-/// [`GEO_TABLE_MAX`]. Each block of [`GEO_BLOCK`] particles dedups its bonds into its own
+/// appearance in bond order, and one id per bond (`u16` for a table of at most
+/// [`GEO_NARROW_MAX`] entries, else `u32`); `None` when there are more than `choice` allows
+/// ([`BondTable`]). Each block of [`GEO_BLOCK`] particles dedups its bonds into its own
 /// table in parallel; the block tables are then merged in block order (so the global order is
 /// the first appearance in bond order, as a serial pass would give), and the bond ids are
 /// remapped in parallel.
@@ -143,16 +164,21 @@ pub(crate) fn geo_table<T: Real, const D: usize>(
     geom: &BondGeometry<'_, T, D>,
     offsets: &[usize],
     neighbour: &[u32],
-) -> Option<(Vec<(Vector<T, D>, T)>, Vec<u16>)> {
+    choice: BondTable,
+) -> Option<(Vec<(Vector<T, D>, T)>, GeoIds)> {
     let n = offsets.len() - 1;
     let nb = neighbour.len();
+    let most = match choice {
+        BondTable::Lattice => GEO_NARROW_MAX,
+        BondTable::Compact => (nb / GEO_BONDS_PER_ENTRY).max(GEO_NARROW_MAX),
+    };
     let nblk = n.div_ceil(GEO_BLOCK);
     let blk_off: Vec<usize> = (0..=nblk)
         .map(|c| offsets[(c * GEO_BLOCK).min(n)])
         .collect();
-    let mut geo = vec![0u16; nb];
+    let mut geo = vec![0u32; nb];
     struct Block<'a, T: Real, const D: usize> {
-        geo: &'a mut [u16],
+        geo: &'a mut [u32],
         ids: Option<KeyIds>,
         values: Vec<(Vector<T, D>, T)>,
     }
@@ -164,49 +190,58 @@ pub(crate) fn geo_table<T: Real, const D: usize>(
             values: Vec::new(),
         })
         .collect();
-    for_each_task_mut(&mut blocks, |c, blk| {
-        let mut ids = KeyIds::new();
-        let (a0, a1) = (c * GEO_BLOCK, ((c + 1) * GEO_BLOCK).min(n));
-        let base = offsets[a0];
-        for a in a0..a1 {
-            let (r0, r1) = (offsets[a], offsets[a + 1]);
-            let out = &mut blk.geo[r0 - base..r1 - base];
-            let xa = geom.x0[a];
-            for (g, &b) in out.iter_mut().zip(&neighbour[r0..r1]) {
-                let (x, w) = geom.bond_from(a, &xa, b as usize);
-                let (id, new) = ids.id(geo_key(&x, w));
-                if new {
-                    if ids.keys.len() > GEO_TABLE_MAX {
-                        return; // the merge sees the overflow
-                    }
-                    blk.values.push((x, w));
-                }
-                *g = id as u16;
-            }
-        }
-        blk.ids = Some(ids);
-    });
-    // merge in block order
+    // The blocks build their tables in waves of a few per thread, each wave merged into the
+    // global table (in block order) and its block tables freed before the next, so that at
+    // most a wave's tables are held at once. The global order is that of first appearance
+    // in bond order whatever the wave size.
+    let wave = (2 * crate::exec::num_threads()).max(2);
     let mut global = KeyIds::new();
     let mut table: Vec<(Vector<T, D>, T)> = Vec::new();
-    let mut maps: Vec<Vec<u16>> = Vec::with_capacity(nblk);
-    for blk in &blocks {
-        let ids = blk.ids.as_ref()?;
-        if ids.keys.len() > GEO_TABLE_MAX {
-            return None;
-        }
-        let mut map = Vec::with_capacity(ids.keys.len());
-        for (key, v) in ids.keys.iter().zip(&blk.values) {
-            let (id, new) = global.id(*key);
-            if new {
-                if table.len() == GEO_TABLE_MAX {
-                    return None;
+    let mut maps: Vec<Vec<u32>> = Vec::with_capacity(nblk);
+    for (w, blks) in blocks.chunks_mut(wave).enumerate() {
+        for_each_task_mut(blks, |k, blk| {
+            let c = w * wave + k;
+            let mut ids = KeyIds::new();
+            let (a0, a1) = (c * GEO_BLOCK, ((c + 1) * GEO_BLOCK).min(n));
+            let base = offsets[a0];
+            for a in a0..a1 {
+                let (r0, r1) = (offsets[a], offsets[a + 1]);
+                let out = &mut blk.geo[r0 - base..r1 - base];
+                let xa = geom.x0[a];
+                for (g, &b) in out.iter_mut().zip(&neighbour[r0..r1]) {
+                    let (x, w) = geom.bond_from(a, &xa, b as usize);
+                    let (id, new) = ids.id(geo_key(&x, w));
+                    if new {
+                        if ids.keys.len() > most {
+                            return; // the merge sees the overflow
+                        }
+                        blk.values.push((x, w));
+                    }
+                    *g = id;
                 }
-                table.push(*v);
             }
-            map.push(id as u16);
+            blk.ids = Some(ids);
+        });
+        // merge in block order
+        for blk in blks.iter_mut() {
+            let ids = blk.ids.take()?;
+            let values = std::mem::take(&mut blk.values);
+            if ids.keys.len() > most {
+                return None;
+            }
+            let mut map = Vec::with_capacity(ids.keys.len());
+            for (key, v) in ids.keys.iter().zip(&values) {
+                let (id, new) = global.id(*key);
+                if new {
+                    if table.len() == most {
+                        return None;
+                    }
+                    table.push(*v);
+                }
+                map.push(id);
+            }
+            maps.push(map);
         }
-        maps.push(map);
     }
     let maps = &maps;
     for_each_task_mut(&mut blocks, |c, blk| {
@@ -221,5 +256,12 @@ pub(crate) fn geo_table<T: Real, const D: usize>(
         table.len(),
         nb
     );
-    Some((table, geo))
+    let ids = if table.len() <= GEO_NARROW_MAX {
+        let mut narrow = vec![0u16; nb];
+        crate::exec::for_each_mut(&mut narrow, |b, g| *g = geo[b] as u16);
+        GeoIds::Narrow(narrow)
+    } else {
+        GeoIds::Wide(geo)
+    };
+    Some((table, ids))
 }

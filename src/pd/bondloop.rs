@@ -139,8 +139,16 @@ pub enum Geo<'a, T: Real, const D: usize> {
     Table {
         /// Entry per distinct (ξ, ω V_B), in the order of `Families::geo_table`.
         table: &'a [GeoEntry<T>],
-        /// Entry index per bond (`Families::geo`).
+        /// Entry index per bond (`Families::geo`, 2-byte ids).
         id: &'a [u16],
+    },
+    /// The same with 4-byte ids, for a table of more than 65,536 entries (`bond_table =
+    /// "compact"`).
+    WideTable {
+        /// Entry per distinct (ξ, ω V_B), in the order of `Families::geo_table`.
+        table: &'a [GeoEntry<T>],
+        /// Entry index per bond.
+        id: &'a [u32],
     },
     /// Per bond (no table): (ξ, ω V_B) from `Families::xi` and `Families::weight`.
     PerBond {
@@ -193,6 +201,9 @@ pub fn kin_row<T: Real, const D: usize>(
         Geo::Table { table, id } => {
             kin_level(level, rows, &|b| table_entry(table, id, b), flags, i)
         }
+        Geo::WideTable { table, id } => {
+            kin_level(level, rows, &|b| wide_entry(table, id, b), flags, i)
+        }
         Geo::PerBond { xi, weight } => {
             kin_level(level, rows, &|b| per_bond_entry(xi, weight, b), flags, i)
         }
@@ -220,6 +231,9 @@ pub fn force_row<T: Real, const D: usize>(
         Geo::Table { table, id } => {
             force_level(level, rows, &|b| table_entry(table, id, b), broken, i)
         }
+        Geo::WideTable { table, id } => {
+            force_level(level, rows, &|b| wide_entry(table, id, b), broken, i)
+        }
         Geo::PerBond { xi, weight } => {
             force_level(level, rows, &|b| per_bond_entry(xi, weight, b), broken, i)
         }
@@ -241,6 +255,7 @@ fn check<T: Real, const D: usize>(
     assert!(i < rows.rec.len());
     match *geo {
         Geo::Table { id, .. } => assert!(hi <= id.len()),
+        Geo::WideTable { id, .. } => assert!(hi <= id.len()),
         Geo::PerBond { xi, weight } => assert!(hi <= xi.len() && hi <= weight.len()),
     }
 }
@@ -250,6 +265,30 @@ fn check<T: Real, const D: usize>(
 fn table_entry<T: Copy>(table: &[GeoEntry<T>], id: &[u16], b: usize) -> GeoEntry<T> {
     // SAFETY: b < id.len() by `check`
     table[unsafe { *id.get_unchecked(b) } as usize]
+}
+
+/// `table[id[b]]` with 4-byte ids, `b` in range (checked by [`check`]).
+#[inline(always)]
+fn wide_entry<T: Copy>(table: &[GeoEntry<T>], id: &[u32], b: usize) -> GeoEntry<T> {
+    // SAFETY: b < id.len() by `check`
+    table[unsafe { *id.get_unchecked(b) } as usize]
+}
+
+impl<'a, T: Real, const D: usize> Geo<'a, T, D> {
+    /// Where the bond loops find the geometry of `fam`'s bonds: its table (whose entries the
+    /// caller made into `table`, [`GeoEntry::new`] of each in order), else its per-bond
+    /// arrays.
+    pub fn of(fam: &'a crate::bonds::Families<T, D>, table: &'a [GeoEntry<T>]) -> Self {
+        use crate::pd::family::GeoIds;
+        match &fam.geo {
+            GeoIds::None => Geo::PerBond {
+                xi: &fam.xi,
+                weight: &fam.weight,
+            },
+            GeoIds::Narrow(id) => Geo::Table { table, id },
+            GeoIds::Wide(id) => Geo::WideTable { table, id },
+        }
+    }
 }
 
 /// The entry of bond `b` from (ξ, ω V_B), `b` in range (checked by [`check`]).
@@ -543,10 +582,7 @@ mod tests {
         let sc = T::lit(0.012);
         let rec: Vec<Rec<T>> = (0..n).map(|i| Rec::kin(&u[i], &v[i], &du[i], sc)).collect();
         let tab = table(fam0);
-        let geo = Geo::Table {
-            table: &tab,
-            id: &fam0.geo,
-        };
+        let geo = Geo::of(fam0, &tab);
         let mut fam = fam0.clone();
         let mut out = vec![
             (

@@ -35,14 +35,78 @@ pub struct Families<T: Real, const D: usize> {
     /// Family size at construction, per particle (for the damage).
     pub initial_count: Vec<u32>,
     /// The distinct (ξ, ω V_B) pairs of the bonds (bitwise), in order of first appearance,
-    /// when there are at most 65,536 of them (a lattice: a few per lattice offset); empty
-    /// otherwise. The bond loops then stream a 2-byte index per bond instead of 4–8 values.
+    /// when there are at most a quarter as many as bonds (a lattice: a few per lattice
+    /// offset; the paper's graded cube: one per 12 bonds); empty otherwise. The bond loops
+    /// then stream a 2- or 4-byte index per bond instead of 4–8 values.
     pub geo_table: Vec<(Vector<T, D>, T)>,
-    /// Per bond, the index of its (ξ, ω V_B) in `geo_table` (empty when the table is unused).
-    pub geo: Vec<u16>,
+    /// Per bond, the index of its (ξ, ω V_B) in `geo_table` ([`GeoIds::None`] when the table
+    /// is unused).
+    pub geo: GeoIds,
+}
+
+/// Per bond, the index of its (ξ, ω V_B) in [`Families::geo_table`].
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub enum GeoIds {
+    /// No table: the bonds store ξ and ω V_B ([`Families::xi`], [`Families::weight`]).
+    #[default]
+    None,
+    /// 2-byte ids, for a table of at most 65,536 entries (a lattice).
+    Narrow(Vec<u16>),
+    /// 4-byte ids, for a larger table (a graded mesh).
+    Wide(Vec<u32>),
+}
+
+impl GeoIds {
+    /// `true` when there is no table.
+    #[inline]
+    pub fn is_empty(&self) -> bool {
+        matches!(self, GeoIds::None)
+    }
+
+    /// The table index of bond `b`.
+    ///
+    /// # Panics
+    /// Without a table, or when `b` is out of range.
+    #[inline(always)]
+    pub fn id(&self, b: usize) -> usize {
+        match self {
+            GeoIds::Narrow(g) => g[b] as usize,
+            GeoIds::Wide(g) => g[b] as usize,
+            GeoIds::None => panic!("the families have no geometry table"),
+        }
+    }
+
+    /// Bytes held by the ids.
+    pub fn heap_bytes(&self) -> usize {
+        match self {
+            GeoIds::None => 0,
+            GeoIds::Narrow(g) => crate::sim::vec_bytes(g),
+            GeoIds::Wide(g) => crate::sim::vec_bytes(g),
+        }
+    }
 }
 
 impl<T: Real, const D: usize> Families<T, D> {
+    /// Bytes held by the arrays with one entry per directed bond.
+    pub fn bond_bytes(&self) -> usize {
+        use crate::sim::vec_bytes;
+        vec_bytes(&self.neighbour)
+            + vec_bytes(&self.reverse)
+            + vec_bytes(&self.xi)
+            + vec_bytes(&self.weight)
+            + vec_bytes(&self.broken)
+            + self.geo.heap_bytes()
+    }
+
+    /// Bytes held by all the families' arrays.
+    pub fn heap_bytes(&self) -> usize {
+        use crate::sim::vec_bytes;
+        self.bond_bytes()
+            + vec_bytes(&self.offsets)
+            + vec_bytes(&self.initial_count)
+            + vec_bytes(&self.geo_table)
+    }
+
     /// Number of particles (rows).
     #[inline]
     pub fn len(&self) -> usize {
@@ -67,7 +131,7 @@ impl<T: Real, const D: usize> Families<T, D> {
         if self.geo.is_empty() {
             (self.xi[b], self.weight[b])
         } else {
-            self.geo_table[self.geo[b] as usize]
+            self.geo_table[self.geo.id(b)]
         }
     }
 
@@ -98,8 +162,8 @@ impl<T: Real, const D: usize> Families<T, D> {
                     s += (x * w) * x.transpose();
                 }
             } else {
-                for &g in &self.geo[bonds] {
-                    s += terms[g as usize];
+                for b in bonds {
+                    s += terms[self.geo.id(b)];
                 }
             }
             *ki = s;

@@ -2,7 +2,7 @@
 //! horizon search ([`crate::neighbour::horizon`]), the bond geometry
 //! ([`super::bond_geometry`]) and the reverse-bond index.
 
-use super::bond_geometry::{geo_table, BondGeometry};
+use super::bond_geometry::{geo_table, BondGeometry, BondTable};
 use super::family::Families;
 use crate::bonds::Influence;
 use crate::exec::{for_each_mut, for_each_task_mut};
@@ -23,7 +23,15 @@ pub fn build_families<T: Real, const D: usize>(
     member: &[bool],
     influence: Influence,
 ) -> Families<T, D> {
-    build_families_with(x0, volume, horizon, member, influence, FamilySearch::Auto)
+    build_families_with(
+        x0,
+        volume,
+        horizon,
+        member,
+        influence,
+        FamilySearch::Auto,
+        BondTable::Lattice,
+    )
 }
 
 /// Builds the PD families as [`build_families`] defines them, finding the candidates with
@@ -42,6 +50,7 @@ pub fn build_families_with<T: Real, const D: usize>(
     member: &[bool],
     influence: Influence,
     search: FamilySearch,
+    table: BondTable,
 ) -> Families<T, D> {
     let n = x0.len();
     assert_eq!(volume.len(), n, "volume: one entry per particle");
@@ -75,7 +84,7 @@ pub fn build_families_with<T: Real, const D: usize>(
         h: &h,
         influence,
     };
-    let (geo_table, geo, xi, weight) = match geo_table(&geom, &offsets, &neighbour) {
+    let (geo_table, geo, xi, weight) = match geo_table(&geom, &offsets, &neighbour, table) {
         Some((table, geo)) => (table, geo, Vec::new(), Vec::new()),
         None => {
             let mut xi = vec![Vector::<T, D>::zeros(); nb];
@@ -90,7 +99,7 @@ pub fn build_families_with<T: Real, const D: usize>(
                     (xir[k], wr[k]) = geom.bond(a, b as usize);
                 }
             });
-            (Vec::new(), Vec::new(), xi, weight)
+            (Vec::new(), super::family::GeoIds::None, xi, weight)
         }
     };
     let t_geo = t0.elapsed();

@@ -175,7 +175,7 @@ fn check_geometry<T: Real, const D: usize>(
             assert!((0..D).all(|d| bits(x[d]) == bits(rx[d])), "ξ of bond {b}");
             assert_eq!(bits(w), bits(rw), "ω V of bond {b}");
             if table {
-                let g = f.geo[b] as usize;
+                let g = f.geo.id(b);
                 assert!(g <= next, "ids in order of first appearance");
                 next = next.max(g + 1);
             }
@@ -326,7 +326,7 @@ fn check_searches<const D: usize>(
     let want = brute_rows(x0, h, member);
     let fs: Vec<Families<f64, D>> = [FamilySearch::Grid, FamilySearch::RTree, FamilySearch::Auto]
         .iter()
-        .map(|&s| build_families_with(x0, v, h, member, inf, s))
+        .map(|&s| build_families_with(x0, v, h, member, inf, s, crate::bonds::BondTable::Lattice))
         .collect();
     for f in &fs {
         for a in 0..x0.len() {

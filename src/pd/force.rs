@@ -251,7 +251,7 @@ pub fn break_bonds<T: Real, const D: usize>(
         if geo.is_empty() {
             xi[b]
         } else {
-            geo_table[geo[b] as usize].0
+            geo_table[geo.id(b)].0
         }
     };
     let flags = as_atomic(broken);

@@ -10,6 +10,7 @@ use crate::material::soil::{BondFailure, SoilMaterial};
 use crate::material::{update_stress, ElasticParams, SoilModel, SoilState};
 use crate::particles::{Kind, Particles};
 use crate::pd::bondloop::{force_row, kin_row, Geo, GeoEntry, Rec, Rows};
+use crate::pd::family::GeoIds;
 use crate::pd::influence::Influence;
 use crate::pd::{
     critical_stretch_from_energy_release, kinematics_from_sums, pd_accelerations_stabilised,
@@ -88,6 +89,28 @@ pub struct PdState<T: Real, const D: usize> {
 }
 
 impl<T: Real, const D: usize> PdState<T, D> {
+    /// Bytes held by the per-particle state (everything but the families).
+    pub fn point_bytes(&self) -> usize {
+        use crate::sim::vec_bytes;
+        let sh = &self.shape;
+        vec_bytes(&sh.k_inv)
+            + vec_bytes(&sh.lambda_min_intact)
+            + vec_bytes(&sh.free)
+            + vec_bytes(&self.state)
+            + vec_bytes(&self.point)
+            + vec_bytes(&self.critical_stretch)
+            + vec_bytes(&self.member)
+            + vec_bytes(&self.family_member)
+            + vec_bytes(&self.u_prev)
+            + vec_bytes(&self.stab)
+            + vec_bytes(&self.acc)
+            + vec_bytes(&self.fs)
+            + vec_bytes(&self.fcur)
+            + vec_bytes(&self.rec)
+            + vec_bytes(&self.geo)
+            + self.sum_weights.as_ref().map_or(0, |w| 8 * w.len())
+    }
+
     /// Builds the families (the paper's "Linklist") and the initial shape tensors.
     /// Under the paper's coupling the gas particles join the families (the paper's literal
     /// scheme, docs/method.md §5.4), with the horizon factor of the first soil material. `search` picks
@@ -97,6 +120,7 @@ impl<T: Real, const D: usize> PdState<T, D> {
         soils: &[Option<&SoilMaterial<T>>],
         coupling: Coupling,
         search: FamilySearch,
+        table: crate::bonds::BondTable,
     ) -> Self {
         let n = p.len();
         let member: Vec<bool> = p.kind.iter().map(|&k| k == Kind::Soil).collect();
@@ -128,6 +152,7 @@ impl<T: Real, const D: usize> PdState<T, D> {
             &family_member,
             influence,
             search,
+            table,
         );
         let shape = ShapeState::new(&families, &family_member);
         let models: Vec<Option<SoilModel<T>>> = soils.iter().map(|s| s.map(|s| s.model)).collect();
@@ -283,13 +308,16 @@ impl<T: Real, const D: usize> PdState<T, D> {
         self.geo.clear();
         self.geo
             .extend(geo_table.iter().map(|(x, w)| GeoEntry::new(x, *w)));
-        let geo_src = if geo.is_empty() {
-            Geo::PerBond { xi, weight }
-        } else {
-            Geo::Table {
+        let geo_src = match geo {
+            GeoIds::None => Geo::PerBond { xi, weight },
+            GeoIds::Narrow(id) => Geo::Table {
                 table: &self.geo,
-                id: geo,
-            }
+                id,
+            },
+            GeoIds::Wide(id) => Geo::WideTable {
+                table: &self.geo,
+                id,
+            },
         };
         let rows = Rows {
             offsets,
@@ -301,7 +329,7 @@ impl<T: Real, const D: usize> PdState<T, D> {
             if geo.is_empty() {
                 (xi[b], weight[b])
             } else {
-                geo_table[geo[b] as usize]
+                geo_table[geo.id(b)]
             }
         };
         let flags = exec::as_atomic(broken);
@@ -430,17 +458,7 @@ impl<T: Real, const D: usize> PdState<T, D> {
         } else {
             exec::for_each_mut(&mut self.rec, |i, r| *r = Rec::force(&point[i].pk_inv));
             let fam = &self.families;
-            let geo_src = if fam.geo.is_empty() {
-                Geo::PerBond {
-                    xi: &fam.xi,
-                    weight: &fam.weight,
-                }
-            } else {
-                Geo::Table {
-                    table: &self.geo,
-                    id: &fam.geo,
-                }
-            };
+            let geo_src = Geo::of(fam, &self.geo);
             let rows = Rows {
                 offsets: &fam.offsets,
                 neighbour: &fam.neighbour,

@@ -180,6 +180,18 @@ impl<T: Real, const D: usize> Default for SphWork<T, D> {
 }
 
 impl<T: Real, const D: usize> SphWork<T, D> {
+    /// Bytes held by the work arrays.
+    pub fn heap_bytes(&self) -> usize {
+        use crate::sim::vec_bytes;
+        vec_bytes(&self.minv_t)
+            + vec_bytes(&self.fac)
+            + vec_bytes(&self.nbr)
+            + vec_bytes(&self.live)
+            + vec_bytes(&self.guarded)
+            + vec_bytes(&self.xh)
+            + vec_bytes(&self.part)
+    }
+
     /// The number of directed entries inside the support after the last [`Self::prepare`]
     /// (the pairs [`Self::rates`] evaluates, each counted from both ends).
     pub fn inside_entries(&self) -> usize {

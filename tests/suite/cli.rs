@@ -526,3 +526,82 @@ fn help_lists_the_closed_choices_and_says_what_plain_pdsph_does() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("tnt-cube"), "{}", stderr(&o));
 }
+
+/// `--memory` adds what the solver's structures hold: the directed bonds counted there are
+/// the lattice's (an independent count of the offsets within the horizon that stay inside
+/// the slab), each bond's arrays take at least the 11 bytes of its record (neighbour and
+/// reverse slot, 4 bytes each; broken flag; 2-byte geometry index on a lattice) and at most
+/// twice that (a vector's spare capacity), and the peak resident set is reported.
+#[test]
+fn memory_report_counts_the_lattice_bonds_and_the_peak_resident_set() {
+    let c = case("pd_wave_bar_3d.toml", &[]);
+    let sim = pdsph::Simulation::<f64, 3>::from_case(&c, "pd_wave_bar_3d.toml").unwrap();
+    let fp = sim.footprint();
+    let p = &sim.particles;
+    let dx = 1e-3;
+    let cells: std::collections::HashSet<[i64; 3]> =
+        p.x0.iter()
+            .map(|x| [0, 1, 2].map(|k| (x[k] / dx).round() as i64))
+            .collect();
+    assert_eq!(cells.len(), p.len(), "a lattice: one particle per site");
+    // δ = 3.015 Δx: the offsets with |n|² ≤ 9
+    let mut bonds = 0;
+    for s in &cells {
+        for n in horizon_offsets() {
+            if cells.contains(&[s[0] + n[0], s[1] + n[1], s[2] + n[2]]) {
+                bonds += 1;
+            }
+        }
+    }
+    assert_eq!(fp.bonds, bonds);
+    assert_eq!(fp.particles, p.len());
+    assert_eq!(fp.soil, p.len());
+    assert!(
+        (11.0..=22.0).contains(&fp.per_bond()),
+        "{} B per bond",
+        fp.per_bond()
+    );
+    let total: usize = fp.parts.iter().map(|x| x.1).sum();
+    assert_eq!(fp.total(), total);
+    assert!(fp.total() > fp.bond_bytes && fp.bond_bytes >= 11 * bonds);
+
+    let dir = scratch("cli-memory");
+    let o = run_cli(
+        &[
+            "cases/pd_wave_bar_3d.toml",
+            "--steps",
+            "2",
+            "--threads",
+            "1",
+            "--memory",
+        ],
+        &dir.join("run"),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    assert!(out.contains(&format!("({bonds} directed bonds,")), "{out}");
+    let rss = out
+        .lines()
+        .find_map(|l| l.strip_prefix("peak resident set: "))
+        .and_then(|l| l.split(' ').next())
+        .and_then(|v| v.parse::<f64>().ok())
+        .expect("a peak resident set line");
+    // the process holds at least the structures it reports
+    assert!(rss * 1e6 >= fp.total() as f64, "{out}");
+}
+
+/// The lattice offsets n ≠ 0 with |n|² ≤ 9.
+fn horizon_offsets() -> Vec<[i64; 3]> {
+    let mut v = Vec::new();
+    for i in -3i64..=3 {
+        for j in -3i64..=3 {
+            for k in -3i64..=3 {
+                let r2 = i * i + j * j + k * k;
+                if r2 > 0 && r2 <= 9 {
+                    v.push([i, j, k]);
+                }
+            }
+        }
+    }
+    v
+}

@@ -729,3 +729,67 @@ fn p_wave_crossing_a_geometric_transition() {
 /// Measured reflected-energy fractions of the geometric transitions, rounded up: for
 /// w = 8 mm and 16 mm, ratios 1.02 and 1.05.
 const GEOMETRIC_BOUND: [[f64; 2]; 2] = [[9.4e-3, 1.12e-2], [7.2e-4, 1.95e-3]];
+
+/// `[neighbour] bond_table = "compact"` on the paper's graded cube: the families keep the
+/// table of their 264,785 distinct (ξ, ω V_B) with a 4-byte id per bond instead of ξ and
+/// ω V_B per bond, the table is one entry per more than 4 bonds, each bond's arrays drop
+/// from 41 to 13 bytes, every bond reads back the (ξ, ω V_B) the default build stores, and
+/// the run is bitwise the default one (bond failure included).
+#[test]
+fn compact_bond_table_on_the_graded_cube_is_bitwise_the_per_bond_geometry() {
+    use pdsph::pd::family::GeoIds;
+    let sims: Vec<Simulation<f64, 3>> = ["lattice", "compact"]
+        .iter()
+        .map(|t| {
+            let sets = [format!("neighbour.bond_table=\"{t}\"")];
+            let case = Case::load(
+                &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/tnt_cube.toml"),
+                &sets,
+            )
+            .unwrap();
+            Simulation::from_case(&case, "tnt_cube.toml").unwrap()
+        })
+        .collect();
+    let (per_bond, compact) = (
+        &sims[0].pd.as_ref().unwrap().families,
+        &sims[1].pd.as_ref().unwrap().families,
+    );
+    assert!(per_bond.geo.is_empty() && per_bond.geo_table.is_empty());
+    assert!(
+        matches!(compact.geo, GeoIds::Wide(_)),
+        "{:?}",
+        compact.geo_table.len()
+    );
+    let nb = compact.n_bonds();
+    assert_eq!(nb, per_bond.n_bonds());
+    assert!(compact.geo_table.len() > 65_536 && 4 * compact.geo_table.len() <= nb);
+    assert!(compact.xi.is_empty() && compact.weight.is_empty());
+    for b in 0..nb {
+        let (x, w) = compact.xw(b);
+        let (y, v) = per_bond.xw(b);
+        assert!(x == y && w.to_bits() == v.to_bits(), "bond {b}");
+    }
+    let (f0, f1) = (sims[0].footprint(), sims[1].footprint());
+    assert!(
+        f0.per_bond() >= 41.0 && f1.per_bond() < 14.0,
+        "{} {}",
+        f0.per_bond(),
+        f1.per_bond()
+    );
+    assert!(f1.total() < f0.total());
+    // the runs: 30 steps of the blast, through the first broken bonds
+    let mut sims = sims;
+    for s in sims.iter_mut() {
+        for _ in 0..30 {
+            s.step().unwrap();
+        }
+    }
+    assert!(sims[0].summary().broken_bonds > 0);
+    let rows = |s: &Simulation<f64, 3>| -> Vec<String> {
+        (0..s.n_real())
+            .map(|i| pdsph::output::final_csv_row(s, i))
+            .collect()
+    };
+    assert!(rows(&sims[0]) == rows(&sims[1]), "the runs differ");
+    assert_eq!(sims[0].summary(), sims[1].summary());
+}

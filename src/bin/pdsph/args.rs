@@ -179,6 +179,10 @@ pub struct RunArgs {
     /// it; only with the `simd` feature, otherwise always scalar).
     #[arg(long, value_enum)]
     pub simd: Option<SimdArg>,
+    /// Add to the report what the solver's structures hold in memory (each structure, per
+    /// particle and per directed bond) and the process's peak resident set.
+    #[arg(long)]
+    pub memory: bool,
 }
 
 impl Default for RunArgs {
@@ -197,6 +201,7 @@ impl Default for RunArgs {
             restart: None,
             restart_with_changes: false,
             simd: None,
+            memory: false,
         }
     }
 }

@@ -383,6 +383,7 @@ fn cmd_run(a: RunArgs, quiet: bool) -> ExitCode {
         let _ = ctrlc::set_handler(move || stop.store(true, std::sync::atomic::Ordering::Relaxed));
     }
     let out = a.out.clone();
+    let memory = a.memory;
     let opts = RunOptions {
         out: Some(a.out),
         final_csv: a.final_csv,
@@ -457,6 +458,9 @@ fn cmd_run(a: RunArgs, quiet: bool) -> ExitCode {
     match r {
         Ok((rep, name)) => {
             print_report(&rep, &name, ranks, &out);
+            if memory {
+                print_memory(&rep);
+            }
             ExitCode::SUCCESS
         }
         Err(e) => {
@@ -467,6 +471,30 @@ fn cmd_run(a: RunArgs, quiet: bool) -> ExitCode {
 }
 
 /// Prints the end-of-run report of `pdsph run` (rank 0 of a distributed run).
+/// The `--memory` lines: the solver's structures (single-process runs) and the peak
+/// resident set of this process (Linux `VmHWM`).
+fn print_memory(rep: &pdsph::run::RunReport) {
+    match &rep.memory {
+        Some(f) => println!("memory: {}", f.line()),
+        None => println!("memory: the structures are counted in single-process runs only"),
+    }
+    let hwm = std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find_map(|l| l.strip_prefix("VmHWM:"))
+                .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<f64>().ok())
+        });
+    match hwm {
+        Some(kb) => println!(
+            "peak resident set: {:.1} MB ({:.0} B per particle)",
+            kb * 1024.0 / 1e6,
+            kb * 1024.0 / rep.particles.0.max(1) as f64
+        ),
+        None => println!("peak resident set: not known on this system (no /proc/self/status)"),
+    }
+}
+
 fn print_report(rep: &pdsph::run::RunReport, name: &str, ranks: usize, out: &std::path::Path) {
     if rep.interrupted {
         println!(
