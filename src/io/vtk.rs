@@ -5,7 +5,7 @@
 //! as base64 binary with a `UInt64` header, compressed in 32 KiB blocks by zlib
 //! (`compressor="vtkZLibDataCompressor"`, the default) or LZ4 (`vtkLZ4DataCompressor`), or
 //! not compressed ([`Compression`]); ParaView's "XML Unstructured Grid Reader" and VTK's
-//! `vtkXMLUnstructuredGridReader` read all three (checked by the Python package's tests).
+//! `vtkXMLUnstructuredGridReader` read all three (`python/tests/vtk_reader_check.py`).
 //! The frame time is stored as the VTK field-data array `TimeValue`, which ParaView shows as
 //! the dataset time when a single file is opened.
 

@@ -2,7 +2,11 @@
 (``vtkXMLUnstructuredGridReader``, what ParaView uses) and by pdsph's reader, against the
 values the simulation holds.
 
-Skipped where the ``vtk`` package is not installed (``pip install vtk``).
+A check to run by hand where the ``vtk`` package is installed (about 100 MB, which the
+package's own test run does not download; its name keeps pytest from collecting it)::
+
+    pip install vtk
+    pytest python/tests/vtk_reader_check.py
 """
 
 from __future__ import annotations
