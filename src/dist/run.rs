@@ -87,27 +87,12 @@ struct Output {
     deferred: Option<Error>,
 }
 
-/// What rank 0 writes of a frame once every rank's piece of it is on disk: its `.pvtu`,
-/// then `series.pvd` naming it and `summary.csv` with its row (other ranks hold `None`s).
+/// A frame whose pieces are in flight: on rank 0 its `.pvtu` (file, XML), written once
+/// every rank's piece is on disk, before `series.pvd` and `summary.csv` (whose entries for
+/// the frame are already in [`Output::series`] and [`Output::summary`]: nothing is added to
+/// them until the frame is settled).
 struct Pending {
     pvtu: Option<(String, String)>,
-    series: Option<io::PvdSeries>,
-    summary: Option<Vec<String>>,
-}
-
-impl Pending {
-    fn write(self, dir: &Path) -> Result<()> {
-        if let Some((file, xml)) = &self.pvtu {
-            io::write_atomic(&dir.join(file), |w| w.write_all(xml.as_bytes())).map_err(out_err)?;
-        }
-        if let Some(series) = &self.series {
-            series.write(&dir.join("series.pvd")).map_err(out_err)?;
-        }
-        match &self.summary {
-            Some(rows) => crate::output::write_summary_csv(&dir.join("summary.csv"), rows),
-            None => Ok(()),
-        }
-    }
 }
 
 impl Output {
@@ -182,11 +167,7 @@ impl Output {
                 self.deferred = Some(e);
             }
         }
-        self.pending = Some(Pending {
-            pvtu,
-            series: (root && self.vtk).then(|| self.series.clone()),
-            summary: root.then(|| self.summary.clone()),
-        });
+        self.pending = Some(Pending { pvtu });
         self.frames += 1;
         Ok(())
     }
@@ -205,11 +186,25 @@ impl Output {
         };
         collective(comm, r)?;
         let r = if comm.rank() == 0 {
-            p.write(&self.dir)
+            self.write_index(p)
         } else {
             Ok(())
         };
         collective(comm, r)
+    }
+
+    /// Rank 0's files of a settled frame: its `.pvtu`, then `series.pvd` and `summary.csv`.
+    fn write_index(&self, p: Pending) -> Result<()> {
+        let dir = &self.dir;
+        if let Some((file, xml)) = &p.pvtu {
+            io::write_atomic(&dir.join(file), |w| w.write_all(xml.as_bytes())).map_err(out_err)?;
+        }
+        if self.vtk {
+            self.series
+                .write(&dir.join("series.pvd"))
+                .map_err(out_err)?;
+        }
+        crate::output::write_summary_csv(&dir.join("summary.csv"), &self.summary)
     }
 }
 

@@ -128,10 +128,10 @@ impl<T: Real, const D: usize> Families<T, D> {
     /// (ξ, ω V_B) of bond `b`, bitwise equal to `(xi[b], weight[b])`.
     #[inline(always)]
     pub fn xw(&self, b: usize) -> (Vector<T, D>, T) {
-        if self.geo.is_empty() {
-            (self.xi[b], self.weight[b])
-        } else {
-            self.geo_table[self.geo.id(b)]
+        match &self.geo {
+            GeoIds::None => (self.xi[b], self.weight[b]),
+            GeoIds::Narrow(g) => self.geo_table[g[b] as usize],
+            GeoIds::Wide(g) => self.geo_table[g[b] as usize],
         }
     }
 

@@ -109,6 +109,18 @@ fn p_wave_speed_3d_within_5_percent_and_converging() {
     assert!(errs[1] < errs[0], "3D P-wave error does not fall: {errs:?}");
 }
 
+/// The undamped elastic soil of the wave tests (ρ⁰ = 1900 kg/m³, E = 150 MPa, ν = 0.3, no
+/// compaction, no viscosity), as a `[[material]]` table.
+const ELASTIC_SOIL: &str = r#"[[material]]
+name = "soil"
+model = "elastic"
+density = 1900.0
+youngs_modulus = 150e6
+poisson_ratio = 0.3
+compaction_exponent = 0.0
+viscosity_quadratic = 0.0
+viscosity_linear = 0.0"#;
+
 /// A plane-strain elastic block x ∈ [0, 40] mm, y ∈ [−20, 20] mm, the layer x ≤ 3.5 mm given
 /// v_x = 0.1 m/s.
 fn slab_2d(dx: f64) -> String {
@@ -120,15 +132,7 @@ dimension = 2
 dt = {dt:e}
 end = 9e-5
 cfl = 0.5
-[[material]]
-name = "soil"
-model = "elastic"
-density = 1900.0
-youngs_modulus = 150e6
-poisson_ratio = 0.3
-compaction_exponent = 0.0
-viscosity_quadratic = 0.0
-viscosity_linear = 0.0
+{ELASTIC_SOIL}
 [[region]]
 material = "soil"
 shape = "box"
@@ -706,15 +710,7 @@ dimension = 1
 dt = {dt:e}
 end = 1.6e-4
 cfl = 0.5
-[[material]]
-name = "soil"
-model = "elastic"
-density = 1900.0
-youngs_modulus = 150e6
-poisson_ratio = 0.3
-compaction_exponent = 0.0
-viscosity_quadratic = 0.0
-viscosity_linear = 0.0
+{ELASTIC_SOIL}
 [[region]]
 material = "soil"
 shape = "box"
