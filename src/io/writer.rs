@@ -175,9 +175,15 @@ mod tests {
         // a panicking job becomes an error, and the writer keeps working
         w.submit(Box::new(|| panic!("boom"))).unwrap();
         assert!(w.wait().is_err());
-        w.submit(Box::new(|| Ok(()))).unwrap();
+        // the writer thread's time is summed over the jobs: a job of 30 ms adds at least that
+        let before = w.seconds();
+        w.submit(Box::new(|| {
+            std::thread::sleep(std::time::Duration::from_millis(30));
+            Ok(())
+        }))
+        .unwrap();
         w.wait().unwrap();
-        assert!(w.seconds() >= 0.0);
+        assert!(w.seconds() - before >= 0.03, "{}", w.seconds() - before);
     }
 
     #[test]

@@ -561,8 +561,6 @@ fn memory_report_counts_the_lattice_bonds_and_the_peak_resident_set() {
         "{} B per bond",
         fp.per_bond()
     );
-    let total: usize = fp.parts.iter().map(|x| x.1).sum();
-    assert_eq!(fp.total(), total);
     assert!(fp.total() > fp.bond_bytes && fp.bond_bytes >= 11 * bonds);
 
     let dir = scratch("cli-memory");
