@@ -119,6 +119,11 @@ pub struct KinSums<T: Real, const D: usize> {
     pub newly: u32,
     /// Whether any bond of this particle broke in this pass.
     pub broke: bool,
+    /// Σ ω V_B (u_B − u_A)⊗ξ over the bonds that broke in this pass (zero when none did):
+    /// with `a1` it gives the sum over the family of the step before.
+    pub lost_a1: Matrix<T, D>,
+    /// Σ ω V_B (Δu_B − Δu_A)⊗ξ over the bonds that broke in this pass.
+    pub lost_ad: Matrix<T, D>,
 }
 
 /// The shared inputs of [`kin_row`] and [`force_row`].
@@ -322,7 +327,12 @@ fn kin_level<T: Real, const D: usize, G: Fn(usize) -> GeoEntry<T>>(
             _ => kin_impl::<T, D, false, G>(SimdLevel::Scalar, rows, geo, flags, i),
         }
     };
-    acc.sums::<D>()
+    let mut sums = acc.sums::<D>();
+    if sums.broke {
+        // SAFETY: as above
+        (sums.newly, sums.lost_a1, sums.lost_ad) = unsafe { break_row(rows, geo, flags, i) };
+    }
+    sums
 }
 
 #[inline(always)]
@@ -392,6 +402,8 @@ unsafe fn force_avx512<T: Real, const D: usize, G: Fn(usize) -> GeoEntry<T>>(
 }
 
 /// The kinematics loop; `FMA` fuses the multiply-adds of the sums (never the failure test).
+/// It leaves an overstretched bond out of the sums and reports that it did (`broke`); it
+/// writes no flag, so that [`break_row`] can tell this pass's breaks from earlier ones.
 ///
 /// # Safety
 /// The row of `i` lies within `flags` and `neighbour`, every neighbour indexes `rec`, and
@@ -413,7 +425,6 @@ unsafe fn kin_impl<T: Real, const D: usize, const FMA: bool, G: Fn(usize) -> Geo
     let ri = rows.rec.get_unchecked(i).0;
     let tci = ri[3 * D];
     let mut acc = [[T::zero(); REC]; 3];
-    let mut newly = 0u32;
     let mut broke = false;
     for b in lo..hi {
         let flag = flags.get_unchecked(b);
@@ -423,9 +434,7 @@ unsafe fn kin_impl<T: Real, const D: usize, const FMA: bool, G: Fn(usize) -> Geo
         let j = *rows.neighbour.get_unchecked(b) as usize;
         let g = geo(b).0;
         let rj = &rows.rec[j].0;
-        // failure: du·(2ξ + du) > min(s_c(2 + s_c)) |ξ|², unfused at every level (formed
-        // from the record lanes apart from the vector difference below, so that the compiler
-        // keeps the two separate)
+        // the test of `overstretched`, written out (the compiler keeps the loop tighter)
         let mut num = T::zero();
         for c in 0..D {
             let dc = rj[c] - ri[c];
@@ -434,9 +443,8 @@ unsafe fn kin_impl<T: Real, const D: usize, const FMA: bool, G: Fn(usize) -> Geo
         let tcj = rj[3 * D];
         let tc = if tcj < tci { tcj } else { tci };
         if num > tc * g[D] {
-            flag.store(true, Ordering::Relaxed);
+            // left out here and flagged by `break_row`, which finds it again
             broke = true;
-            newly += (i < j) as u32;
             continue;
         }
         let mut d = [T::zero(); REC];
@@ -456,14 +464,81 @@ unsafe fn kin_impl<T: Real, const D: usize, const FMA: bool, G: Fn(usize) -> Geo
     }
     // all lanes are returned (the unused ones are zero), so that the compiler keeps the
     // record-shaped vectors instead of splitting them by the lanes read later
-    KinAcc { acc, newly, broke }
+    KinAcc { acc, broke }
+}
+
+/// The failure test of [`kin_row`]: du·(2ξ + du) > min(s_c(2 + s_c)) |ξ|², unfused at every
+/// level (formed from the record lanes apart from the vector difference of the sums, so that
+/// the compiler keeps the two separate), so that [`break_row`] decides exactly as the loop.
+#[inline(always)]
+fn overstretched<T: Real, const D: usize>(
+    ri: &[T; REC],
+    rj: &[T; REC],
+    g: &[T; 8],
+    tci: T,
+    two: T,
+) -> bool {
+    let mut num = T::zero();
+    for c in 0..D {
+        let dc = rj[c] - ri[c];
+        num += dc * (g[c] * two + dc);
+    }
+    let tcj = rj[3 * D];
+    let tc = if tcj < tci { tcj } else { tci };
+    num > tc * g[D]
+}
+
+/// The cold part of [`kin_row`], for a row in which [`kin_impl`] left bonds out: flags each
+/// unbroken bond that fails the test (the same test, so the same bonds) and sums over them
+/// what the family before this pass had and this one lacks, (Σ ω V_B (u_B − u_A)⊗ξ,
+/// Σ ω V_B (Δu_B − Δu_A)⊗ξ), with the count of them whose other end has the higher index.
+///
+/// # Safety
+/// As [`kin_impl`].
+#[cold]
+#[inline(never)]
+unsafe fn break_row<T: Real, const D: usize, G: Fn(usize) -> GeoEntry<T>>(
+    rows: &Rows<'_, T>,
+    geo: &G,
+    flags: &[AtomicBool],
+    i: usize,
+) -> (u32, Matrix<T, D>, Matrix<T, D>) {
+    let two = T::lit(2.0);
+    let (lo, hi) = (
+        *rows.offsets.get_unchecked(i),
+        *rows.offsets.get_unchecked(i + 1),
+    );
+    let ri = rows.rec.get_unchecked(i).0;
+    let tci = ri[3 * D];
+    let (mut newly, mut a1, mut ad) = (0u32, Matrix::<T, D>::zeros(), Matrix::<T, D>::zeros());
+    for b in lo..hi {
+        let flag = flags.get_unchecked(b);
+        if flag.load(Ordering::Relaxed) {
+            continue;
+        }
+        let j = *rows.neighbour.get_unchecked(b) as usize;
+        let g = geo(b).0;
+        let rj = &rows.rec[j].0;
+        if !overstretched::<T, D>(&ri, rj, &g, tci, two) {
+            continue;
+        }
+        flag.store(true, Ordering::Relaxed);
+        newly += (i < j) as u32;
+        for c in 0..D {
+            for k in 0..D {
+                let w = g[D + 1 + k];
+                a1[(c, k)] += (rj[c] - ri[c]) * w;
+                ad[(c, k)] += (rj[2 * D + c] - ri[2 * D + c]) * w;
+            }
+        }
+    }
+    (newly, a1, ad)
 }
 
 /// The raw lanes of the kinematic sums: lane l of `acc[k]` is Σ ω V_B ξ_k d_l, d the record
 /// difference.
 struct KinAcc<T> {
     acc: [[T; REC]; 3],
-    newly: u32,
     broke: bool,
 }
 
@@ -475,8 +550,10 @@ impl<T: Real> KinAcc<T> {
             a1: m(0),
             av: m(D),
             ad: m(2 * D),
-            newly: self.newly,
+            newly: 0,
             broke: self.broke,
+            lost_a1: Matrix::zeros(),
+            lost_ad: Matrix::zeros(),
         }
     }
 }
@@ -592,6 +669,8 @@ mod tests {
                     av: Matrix::zeros(),
                     newly: 0,
                     broke: false,
+                    lost_a1: Matrix::zeros(),
+                    lost_ad: Matrix::zeros(),
                 },
                 Vector::zeros(),
                 Vector::zeros(),
@@ -630,7 +709,18 @@ mod tests {
             let mut s_b = Vector::<T, D>::zeros();
             let mut scale = [Matrix::<f64, D>::zeros(); 5];
             let abs = |m: Matrix<T, D>| m.map(|c| c.to_f64().abs());
+            let (mut lost_a1, mut lost_ad) = (Matrix::<T, D>::zeros(), Matrix::<T, D>::zeros());
+            let mut broke = false;
             for b in fam.bonds(i) {
+                if fam.broken[b] && !fam0.broken[b] {
+                    broke = true;
+                    // broken in this pass: the sums of the family before it
+                    let j = fam.neighbour[b] as usize;
+                    let (x, w) = fam.xw(b);
+                    let wxi = (x * w).transpose();
+                    lost_a1 += (u[j] - u[i]) * wxi;
+                    lost_ad += (du[j] - du[i]) * wxi;
+                }
                 if fam.broken[b] {
                     continue;
                 }
@@ -673,6 +763,13 @@ mod tests {
             close(&k.a1, &a1, &scale[0], "a1");
             close(&k.ad, &ad, &scale[1], "ad");
             close(&k.av, &av, &scale[2], "av");
+            // the bonds broken in this pass are summed by the same scalar code at every level
+            assert_eq!(
+                (k.lost_a1, k.lost_ad),
+                (lost_a1, lost_ad),
+                "particle {i} lost"
+            );
+            assert_eq!(k.broke, broke, "particle {i} broke");
             let as_m = |x: &Vector<T, D>| Matrix::<T, D>::from_fn(|r, _| x[r]);
             close(&as_m(&out[i].1), &as_m(&s_wxi), &scale[3], "Σ ωVξ");
             let s4 = Matrix::<f64, D>::from_fn(|r, _| scale[4].row(r).sum());

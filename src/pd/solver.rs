@@ -9,7 +9,7 @@ use crate::linalg::{det, embed3, project, Matrix, Vector};
 use crate::material::soil::{BondFailure, SoilMaterial};
 use crate::material::{update_stress, ElasticParams, SoilModel, SoilState};
 use crate::particles::{Kind, Particles};
-use crate::pd::bondloop::{force_row, kin_row, Geo, GeoEntry, Rec, Rows};
+use crate::pd::bondloop::{force_row, kin_row, Geo, GeoEntry, KinSums, Rec, Rows};
 use crate::pd::family::GeoIds;
 use crate::pd::influence::Influence;
 use crate::pd::{
@@ -348,6 +348,7 @@ impl<T: Real, const D: usize> PdState<T, D> {
         let (mat, rho0, vol0, spacing) = (&p.material, &p.rho0, &p.volume0, &p.spacing);
         let half = T::lit(0.5);
         exec::for_each_mut3(&mut self.point, &mut self.state, k_inv, |i, pt, st, ki| {
+            let q_n = pt.q;
             pt.work = 0.0;
             pt.viscous = 0.0;
             pt.newly = 0;
@@ -359,6 +360,9 @@ impl<T: Real, const D: usize> PdState<T, D> {
             let (a1, ad, av) = (sums.a1, sums.ad, sums.av);
             let (newly, broke) = (sums.newly, sums.broke);
             pt.newly = newly;
+            // the family of the step's first half kick (before this pass's breaks): its K⁻¹,
+            // free flag and kinematics, for the work of that kick (docs/method.md §7)
+            let (k_inv_n, was_free) = (*ki, free[i].load(Ordering::Relaxed));
             if broke {
                 // K over the remaining bonds (this particle's flags only: written above)
                 let mut k = Matrix::<T, D>::zeros();
@@ -376,6 +380,13 @@ impl<T: Real, const D: usize> PdState<T, D> {
                 free[i].store(fr, Ordering::Relaxed);
             }
             if free[i].load(Ordering::Relaxed) {
+                if broke && !was_free && member[i] {
+                    // freed in this pass: the first half kick's force did work on γ_n
+                    let (gamma_n, j_half_n) = strain_before_breaks(&sums, &k_inv_n);
+                    let v = (vol0[i] * j_half_n * half).to_f64();
+                    pt.work = v * st.stress.dot(&gamma_n).to_f64();
+                    pt.viscous = -v * q_n.to_f64() * gamma_n.trace().to_f64();
+                }
                 st.stress = Matrix3::zeros();
                 pt.pk_inv = Matrix::<T, D>::zeros();
                 pt.q = T::zero();
@@ -400,6 +411,7 @@ impl<T: Real, const D: usize> PdState<T, D> {
             let gamma = (g3 + g3.transpose()) * half;
             let sbar = (sigma_n + st.stress) * half;
             pt.work = (vol0[i] * j_half).to_f64() * sbar.dot(&gamma).to_f64();
+            let broke_n = (broke && !was_free).then(|| strain_before_breaks(&sums, &k_inv_n));
             // artificial bulk viscosity (docs/method.md §3.7): q = ρ (C_q² l² trD² − C_l l c trD), trD < 0
             let trd = k.l.trace();
             let (cq, cl, _) = visc[mat[i] as usize];
@@ -417,7 +429,22 @@ impl<T: Real, const D: usize> PdState<T, D> {
             let total = project::<T, D>(&st.stress) - Matrix::<T, D>::identity() * pt.q;
             let finv_t = f_inv.map_or_else(Matrix::<T, D>::zeros, |m| m.transpose());
             pt.pk_inv = (total * finv_t) * (*ki * j);
-            pt.viscous = -(vol0[i] * j_half).to_f64() * pt.q.to_f64() * gamma.trace().to_f64();
+            // the step's two half kicks used q_n and q_{n+1}: the viscous work is their mean
+            // on γ, as the elastic work takes σ̄ (docs/method.md §7)
+            let q_bar = (q_n + pt.q) * half;
+            pt.viscous = -(vol0[i] * j_half).to_f64() * q_bar.to_f64() * gamma.trace().to_f64();
+            if let Some((gamma_n, j_half_n)) = broke_n {
+                // bonds broke in this pass: the first half kick's force (σ_n, q_n) acted
+                // through the family before the breaks, so its half of the work is taken on
+                // that family's γ_n, the second half on this one's γ
+                let (vn, v1) = (
+                    (vol0[i] * j_half_n * half).to_f64(),
+                    (vol0[i] * j_half * half).to_f64(),
+                );
+                pt.work = vn * sigma_n.dot(&gamma_n).to_f64() + v1 * st.stress.dot(&gamma).to_f64();
+                pt.viscous = -vn * q_n.to_f64() * gamma_n.trace().to_f64()
+                    - v1 * pt.q.to_f64() * gamma.trace().to_f64();
+            }
             pt.f = k.f;
             pt.j = j;
         });
@@ -507,4 +534,20 @@ fn summed(w: Option<&[f64]>, len: usize) -> (usize, impl Fn(usize) -> f64 + Sync
     (w.map_or(len, |w| w.len()), move |i: usize| {
         w.map_or(1.0, |w| w[i])
     })
+}
+
+/// γ = sym G and J_{n+½} of the family a particle had before the bonds that broke in this
+/// pass (their sums put back into `sums`, with the K⁻¹ `k_inv_n` of that family): the strain
+/// increment through which the step's first half kick did its work (docs/method.md §7). Out
+/// of line: it runs only where bonds broke.
+#[cold]
+#[inline(never)]
+fn strain_before_breaks<T: Real, const D: usize>(
+    sums: &KinSums<T, D>,
+    k_inv_n: &Matrix<T, D>,
+) -> (Matrix3<T>, T) {
+    let (a1, ad) = (sums.a1 + sums.lost_a1, sums.ad + sums.lost_ad);
+    let (k, _) = kinematics_from_sums(&a1, &ad, &sums.av, k_inv_n);
+    let g3 = embed3(&k.g, T::zero());
+    ((g3 + g3.transpose()) * T::lit(0.5), det(&k.f_half))
 }

@@ -150,6 +150,42 @@ fn small_charge_off_centre_balances_energy_and_momentum() {
     small_block(0.003);
 }
 
+/// The energy balance of the coupled step is second order in Δt, bonds breaking included:
+/// the small charge to 5 µs (25,212 bonds broken, the same at both steps) at Δt = 50 and
+/// 25 ns. Velocity Verlet's own error falls by 4 when Δt halves; a work term taken at the
+/// wrong time level, a viscous pressure of one level only or a bond's work after it broke,
+/// leaves an O(Δt) error (the balance fell only by 1.9, +2.43e-3 → +1.27e-3, when the
+/// viscous work took q_{n+1} alone and the work of the step's first half kick was taken on
+/// the family after that step's breaks; docs/method.md §7).
+#[test]
+fn coupled_energy_balance_is_second_order_in_the_time_step_with_bonds_breaking() {
+    let run = |dt: &str| {
+        let sets = [
+            "region.0.min=[-0.007,-0.007,-0.007]".to_string(),
+            "region.0.max=[0.007,0.007,0.007]".to_string(),
+            "charge=27".to_string(),
+            format!("time.dt={dt}"),
+        ];
+        let sets: Vec<&str> = sets.iter().map(|s| s.as_str()).collect();
+        let mut sim: Simulation<f64, 3> = sim("tnt_cube_uniform.toml", &sets);
+        let s0 = sim.summary();
+        let e0 = s0.kinetic + s0.internal + s0.stored + s0.dissipated;
+        sim.run_until(5e-6, |_| Ok(())).unwrap();
+        let s = sim.summary();
+        let e = s.kinetic + s.internal + s.stored + s.dissipated;
+        (e / e0 - 1.0, s.broken_bonds)
+    };
+    let (b1, n1) = run("5e-8");
+    let (b2, n2) = run("2.5e-8");
+    eprintln!("energy balance at 5 µs: {b1:+.3e} (dt = 50 ns, {n1} broken), {b2:+.3e} (25 ns, {n2} broken), ratio {:.2}", b1 / b2);
+    assert!(n1 > 10_000 && n2 > 10_000, "bonds broken: {n1}, {n2}");
+    assert!(b1.abs() < 5e-4, "balance {b1:e}");
+    assert!(
+        b1 / b2 > 3.5,
+        "not second order: {b1:e} at dt, {b2:e} at dt/2"
+    );
+}
+
 #[test]
 fn coupled_run_is_bitwise_identical_serial_1_2_3_threads() {
     crate::determinism::check_deterministic("cases/buried_charge_2d.toml", &["time.end=2e-6"]);
