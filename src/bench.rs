@@ -232,3 +232,153 @@ pub fn gas_blast_csv(runs: &[GasBlastRun]) -> String {
     }
     s
 }
+
+/// One run of the size study ([`size_study`]).
+#[derive(Clone, Debug)]
+pub struct SizeRun {
+    /// Lattice nodes per axis of the soil cube.
+    pub nodes: usize,
+    /// Particles (soil and gas).
+    pub particles: usize,
+    /// SPH particles in the charge.
+    pub gas: usize,
+    /// Directed PD bonds of the intact families.
+    pub bonds: usize,
+    /// Threads.
+    pub threads: usize,
+    /// Steps taken.
+    pub steps: u64,
+    /// The breakdown.
+    pub timings: Timings,
+}
+
+impl SizeRun {
+    /// The step loop's time per step (s): Solve over the steps, without the set-up.
+    pub fn per_step(&self) -> f64 {
+        self.timings.solve() / self.steps.max(1) as f64
+    }
+
+    /// The step loop's time per particle-step (µs).
+    pub fn per_particle_step_us(&self) -> f64 {
+        self.per_step() / self.particles.max(1) as f64 * 1e6
+    }
+
+    /// The PD update's time per directed bond-step (ns), threads not counted (wall time).
+    pub fn per_bond_step_ns(&self) -> f64 {
+        self.timings.pd_acceleration / (self.bonds.max(1) as f64 * self.steps.max(1) as f64) * 1e9
+    }
+}
+
+/// The `--set`s of the uniform TNT cube (`cases/tnt_cube_uniform.toml`, a 0.03 m cube) on
+/// `nodes`³ lattice nodes: Δx = 0.03/(nodes − 1) for the soil and the charge, the charge the
+/// odd k³ with k Δx nearest 7 mm (7³ on the shipped 31³ lattice, 39³ on 170³), dt = 50 ns ×
+/// Δx/1 mm (the shipped step scaled with the CFL limit), no frames.
+pub fn size_sets(nodes: usize) -> Vec<String> {
+    let dx = 0.03 / (nodes.max(2) - 1) as f64;
+    let mut k = (0.007 / dx).round().max(1.0) as usize;
+    if k % 2 == 0 {
+        k += 1;
+    }
+    vec![
+        format!("region.0.spacing={dx:e}"),
+        format!("region.1.spacing={dx:e}"),
+        format!("charge={}", k * k * k),
+        format!("time.dt={:e}", 5e-8 * dx / 1e-3),
+        "output.vtk=false".to_string(),
+    ]
+}
+
+/// The cost against the problem size: the uniform TNT cube of [`size_sets`] on each lattice
+/// of `nodes` (in ascending order, so that a process's peak memory after a run is that run's)
+/// for `steps` steps at each thread count. The paper's size is `nodes` = 170 (4.9 M
+/// particles). A lattice too large for the machine is refused before it is allocated.
+pub fn size_study(
+    nodes: &[usize],
+    threads: &[usize],
+    steps: u64,
+    simd: Option<crate::simd::SimdLevel>,
+    mut each: impl FnMut(&SizeRun),
+) -> Result<Vec<SizeRun>> {
+    let (file, text) = TntLattice::Uniform.case();
+    let mut sorted = nodes.to_vec();
+    sorted.sort_unstable();
+    let mut runs = Vec::new();
+    for &n in &sorted {
+        let case = Case::from_str_with(file, text, &size_sets(n))?;
+        for &t in threads {
+            let rep = run_without_output(&case, file, t, steps, simd)?;
+            let r = SizeRun {
+                nodes: n,
+                particles: rep.particles.0,
+                gas: rep.particles.1,
+                bonds: rep.memory.as_ref().map_or(0, |m| m.bonds),
+                threads: t,
+                steps: rep.steps,
+                timings: rep.timings,
+            };
+            each(&r);
+            runs.push(r);
+        }
+    }
+    Ok(runs)
+}
+
+/// The size study as CSV: one row per run, with the time per step, per particle-step and per
+/// directed bond-step of the PD update.
+pub fn size_csv(runs: &[SizeRun]) -> String {
+    let mut s = String::from("nodes,particles,gas,bonds,threads,steps,linklist,initialize,solve,per_step,per_particle_step_us,pd_per_bond_step_ns\n");
+    for r in runs {
+        s += &format!(
+            "{},{},{},{},{},{},{:.4},{:.4},{:.4},{:.6},{:.4},{:.3}\n",
+            r.nodes,
+            r.particles,
+            r.gas,
+            r.bonds,
+            r.threads,
+            r.steps,
+            r.timings.linklist,
+            r.timings.initialize,
+            r.timings.solve(),
+            r.per_step(),
+            r.per_particle_step_us(),
+            r.per_bond_step_ns()
+        );
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::size_sets;
+
+    /// The value of `key=` in `sets`.
+    fn value(sets: &[String], key: &str) -> f64 {
+        let s = sets
+            .iter()
+            .find_map(|s| s.strip_prefix(&format!("{key}=")))
+            .unwrap_or_else(|| panic!("no {key} in {sets:?}"));
+        s.parse().unwrap()
+    }
+
+    /// On 31³ nodes the size study's lattice is the shipped cube (Δx = 1 mm, the 7³ charge,
+    /// dt = 50 ns); on 170³ it is the paper's size with the 39³ charge of about 7 mm.
+    #[test]
+    fn the_size_study_lattices_scale_the_shipped_cube() {
+        let s = size_sets(31);
+        assert!((value(&s, "region.0.spacing") - 1e-3).abs() < 1e-18);
+        assert_eq!(value(&s, "region.1.spacing"), value(&s, "region.0.spacing"));
+        assert_eq!(value(&s, "charge"), 343.0);
+        assert!((value(&s, "time.dt") - 5e-8).abs() < 1e-22);
+        let s = size_sets(170);
+        let dx = value(&s, "region.0.spacing");
+        assert!((dx - 0.03 / 169.0).abs() < 1e-18);
+        assert_eq!(value(&s, "charge"), 59_319.0);
+        assert!((value(&s, "time.dt") / dx - 5e-5).abs() < 1e-12);
+        // the charge is always an odd cube, centred on a node
+        for n in [11, 47, 67, 101, 135] {
+            let k = value(&size_sets(n), "charge").cbrt().round() as usize;
+            assert_eq!(k * k * k, value(&size_sets(n), "charge") as usize);
+            assert_eq!(k % 2, 1, "{n} nodes: charge {k}³");
+        }
+    }
+}

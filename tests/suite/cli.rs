@@ -543,6 +543,55 @@ fn help_lists_the_closed_choices_and_says_what_plain_pdsph_does() {
     assert!(stderr(&o).contains("tnt-cube"), "{}", stderr(&o));
 }
 
+/// `pdsph bench size` runs each lattice in ascending order, writes one CSV row per run with
+/// the lattice's particles (the soil nodes outside the charge and the charge's k³) and its
+/// bonds, and the PNG plot; a lattice below 11 nodes is refused with exit code 2.
+#[test]
+fn bench_size_writes_a_row_per_lattice_and_the_plot() {
+    let dir = scratch("bench_size");
+    let o = pdsph(&[
+        "bench",
+        "size",
+        "--nodes",
+        "15,11",
+        "--threads",
+        "1",
+        "--steps",
+        "2",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let csv = std::fs::read_to_string(dir.join("size.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    assert_eq!(rows.len(), 2, "{csv}");
+    for (row, n) in rows.iter().zip([11usize, 15]) {
+        assert_eq!(row[0], n.to_string());
+        let (particles, gas, bonds): (usize, usize, usize) = (
+            row[1].parse().unwrap(),
+            row[2].parse().unwrap(),
+            row[3].parse().unwrap(),
+        );
+        // the charge: the odd k with k Δx nearest 7 mm, 3 at Δx = 3 and 2.14 mm
+        assert_eq!(gas, 27, "{n} nodes");
+        assert!(
+            particles >= n * n * n - gas && particles <= n * n * n + gas,
+            "{particles}"
+        );
+        assert!(bonds > 0 && row[5] == "2", "{row:?}");
+        assert!(row[9].parse::<f64>().unwrap() > 0.0, "{row:?}");
+    }
+    let png = std::fs::read(dir.join("size.png")).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    let o = pdsph(&["bench", "size", "--nodes", "5"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--nodes"), "{}", stderr(&o));
+}
+
 /// `--memory` adds what the solver's structures hold: the directed bonds counted there are
 /// the lattice's (an independent count of the offsets within the horizon that stay inside
 /// the slab), each bond's arrays take at least the 11 bytes of its record (neighbour and

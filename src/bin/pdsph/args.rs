@@ -80,6 +80,11 @@ pub enum BenchWhat {
     /// lattice, the set-up of LAMMPS's `sph/idealgas` deck; prints the SPH time per
     /// particle-step and per interaction, writes DIR/gas_blast.csv.
     GasBlast,
+    /// The cost against the problem size: the uniform TNT cube on each lattice of `--nodes`
+    /// (31³ = 29,791 particles to 170³ ≈ 4.9 M, the paper's size), the charge and dt scaled
+    /// with Δx; prints the time per step and per particle-step, writes DIR/size.csv and
+    /// DIR/size.png (time per step against particles).
+    Size,
 }
 
 /// The fields `pdsph render` can colour by (vectors by their magnitude).
@@ -223,10 +228,13 @@ pub struct BenchArgs {
     /// Thread counts, e.g. 1,2,4.
     #[arg(long, value_delimiter = ',', default_value = "1,2", value_parser = parse_threads)]
     pub threads: Vec<usize>,
-    /// Steps per run (the paper: 100).
-    #[arg(long, default_value_t = 100)]
-    pub steps: u64,
-    /// Where scaling.csv and scaling.png go.
+    /// Steps per run (default 100, the paper's; 10 for `size`).
+    #[arg(long)]
+    pub steps: Option<u64>,
+    /// Lattice nodes per axis of the `size` study's runs (each at least 11).
+    #[arg(long, value_delimiter = ',', default_value = "31,47,67,101,135,170")]
+    pub nodes: Vec<usize>,
+    /// Where the study's CSV and PNG go.
     #[arg(long, default_value = "out/bench")]
     pub out: PathBuf,
     /// Cap the SIMD level of the bond and neighbour loops (as for `pdsph run`).

@@ -210,6 +210,114 @@ fn bench_gas_blast(
     ExitCode::SUCCESS
 }
 
+/// `pdsph bench size`: the time per step against the problem size.
+fn bench_size(
+    nodes: &[usize],
+    threads: &[usize],
+    steps: u64,
+    out: &std::path::Path,
+    simd: Option<pdsph::simd::SimdLevel>,
+) -> ExitCode {
+    if nodes.is_empty() || nodes.iter().any(|&n| n < 11) {
+        eprintln!("error: --nodes: give lattice sizes of at least 11 nodes per axis");
+        return ExitCode::from(2);
+    }
+    let r = pdsph::bench::size_study(nodes, threads, steps, simd, |r| {
+        println!(
+            "tnt_cube_uniform.toml (built-in) on {n}³ nodes: {} particles ({} gas), {} directed bonds, {} thread(s), {} steps:\n{}",
+            r.particles,
+            r.gas,
+            r.bonds,
+            r.threads,
+            r.steps,
+            r.timings.table(),
+            n = r.nodes,
+        );
+        if let Some(kb) = peak_rss_kb() {
+            println!("peak resident set so far: {:.2} GB", kb * 1024.0 / 1e9);
+        }
+    });
+    let runs = match r {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    println!("nodes  particles  threads  per step (s)  µs per particle-step  PD ns per bond-step");
+    for r in &runs {
+        println!(
+            "{:>5}  {:>9}  {:>7}  {:>12.4}  {:>20.3}  {:>19.2}",
+            r.nodes,
+            r.particles,
+            r.threads,
+            r.per_step(),
+            r.per_particle_step_us(),
+            r.per_bond_step_ns()
+        );
+    }
+    if let Err(code) = write_bench_file(out, "size.csv", &pdsph::bench::size_csv(&runs)) {
+        return code;
+    }
+    let mut series: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
+    for &t in threads {
+        series.push((
+            format!("{t} thread(s)"),
+            runs.iter()
+                .filter(|r| r.threads == t)
+                .map(|r| (r.particles as f64 / 1e6, r.per_step()))
+                .collect(),
+        ));
+    }
+    // c N: the line through the origin and the largest run on the fewest threads
+    let t0 = threads.iter().min().copied().unwrap_or(1);
+    if let Some(big) = runs
+        .iter()
+        .filter(|r| r.threads == t0)
+        .max_by_key(|r| r.particles)
+    {
+        let slope = big.per_step() / big.particles as f64;
+        series.push((
+            format!("c N, {t0} thread(s)"),
+            runs.iter()
+                .filter(|r| r.threads == t0)
+                .map(|r| (r.particles as f64 / 1e6, slope * r.particles as f64))
+                .collect(),
+        ));
+    }
+    let refs: Vec<(&str, Vec<(f64, f64)>)> = series
+        .iter()
+        .map(|(n, v)| (n.as_str(), v.clone()))
+        .collect();
+    if let Err(e) = pdsph::render::render_lines_png(
+        &out.join("size.png"),
+        &format!("uniform TNT cube, {steps} steps: time per step against size"),
+        "particles (millions)",
+        "time per step (s)",
+        &refs,
+    ) {
+        eprintln!("error: {e}");
+        return ExitCode::FAILURE;
+    }
+    println!(
+        "wrote {} and {}",
+        out.join("size.csv").display(),
+        out.join("size.png").display()
+    );
+    ExitCode::SUCCESS
+}
+
+/// The peak resident set of this process (kB, Linux `VmHWM`), where the system reports it.
+fn peak_rss_kb() -> Option<f64> {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find_map(|l| l.strip_prefix("VmHWM:"))
+                .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<f64>().ok())
+        })
+}
+
 /// Writes `text` to DIR/`name` atomically, creating DIR; on failure prints the error and
 /// gives the exit code.
 fn write_bench_file(out: &std::path::Path, name: &str, text: &str) -> Result<(), ExitCode> {
@@ -229,6 +337,7 @@ fn cmd_bench(a: BenchArgs) -> ExitCode {
         what,
         threads,
         steps,
+        nodes,
         out,
         simd,
     } = a;
@@ -237,10 +346,19 @@ fn cmd_bench(a: BenchArgs) -> ExitCode {
         eprintln!("error: --threads: give thread counts of at least 1");
         return ExitCode::from(2);
     }
+    let steps = steps.unwrap_or(match what {
+        BenchWhat::Size => 10,
+        _ => 100,
+    });
+    if steps == 0 {
+        eprintln!("error: --steps: give at least 1 step");
+        return ExitCode::from(2);
+    }
     let lattice = match what {
         BenchWhat::TntCube => pdsph::bench::TntLattice::Graded,
         BenchWhat::TntCubeUniform => pdsph::bench::TntLattice::Uniform,
         BenchWhat::GasBlast => return bench_gas_blast(&threads, steps, &out, simd),
+        BenchWhat::Size => return bench_size(&nodes, &threads, steps, &out, simd),
     };
     let (case_name, _) = lattice.case();
     let r = pdsph::bench::tnt_cube_scaling_on(lattice, &threads, steps, simd, |r| {
@@ -478,14 +596,7 @@ fn print_memory(rep: &pdsph::run::RunReport) {
         Some(f) => println!("memory: {}", f.line()),
         None => println!("memory: the structures are counted in single-process runs only"),
     }
-    let hwm = std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find_map(|l| l.strip_prefix("VmHWM:"))
-                .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<f64>().ok())
-        });
-    match hwm {
+    match peak_rss_kb() {
         Some(kb) => println!(
             "peak resident set: {:.1} MB ({:.0} B per particle)",
             kb * 1024.0 / 1e6,
