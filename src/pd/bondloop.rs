@@ -434,16 +434,8 @@ unsafe fn kin_impl<T: Real, const D: usize, const FMA: bool, G: Fn(usize) -> Geo
         let j = *rows.neighbour.get_unchecked(b) as usize;
         let g = geo(b).0;
         let rj = &rows.rec[j].0;
-        // the test of `overstretched`, written out (the compiler keeps the loop tighter)
-        let mut num = T::zero();
-        for c in 0..D {
-            let dc = rj[c] - ri[c];
-            num += dc * (g[c] * two + dc);
-        }
-        let tcj = rj[3 * D];
-        let tc = if tcj < tci { tcj } else { tci };
-        if num > tc * g[D] {
-            // left out here and flagged by `break_row`, which finds it again
+        if overstretched::<T, D>(&ri, rj, &g, tci, two) {
+            // left out here and flagged by `break_row`, which finds it again by the same test
             broke = true;
             continue;
         }
@@ -468,8 +460,8 @@ unsafe fn kin_impl<T: Real, const D: usize, const FMA: bool, G: Fn(usize) -> Geo
 }
 
 /// The failure test of [`kin_row`]: du·(2ξ + du) > min(s_c(2 + s_c)) |ξ|², unfused at every
-/// level (formed from the record lanes apart from the vector difference of the sums, so that
-/// the compiler keeps the two separate), so that [`break_row`] decides exactly as the loop.
+/// level (the loop's record difference for the sums is formed apart from it). [`kin_impl`]
+/// and [`break_row`] both call it, so that they decide on the same bonds bit for bit.
 #[inline(always)]
 fn overstretched<T: Real, const D: usize>(
     ri: &[T; REC],

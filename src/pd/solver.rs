@@ -31,7 +31,9 @@ pub struct PdPoint<T: Real, const D: usize> {
     pub q: T,
     /// P K⁻¹ (D×D block), the force-state factor.
     pub pk_inv: Matrix<T, D>,
-    /// Internal work increment of this step (J), V⁰ J σ̄ : γ.
+    /// Internal work increment of this step (J), V⁰ J σ̄ : γ; where bonds broke in the step,
+    /// ½ V⁰ (J⁽ⁿ⁾ σ_n : γ⁽ⁿ⁾ + J σ_{n+1} : γ) with the family before the breaks for the first
+    /// half, and the first half only for a particle freed in it (docs/method.md §7).
     pub work: f64,
     /// Viscous dissipation increment (J).
     pub viscous: f64,

@@ -151,7 +151,7 @@ fn small_charge_off_centre_balances_energy_and_momentum() {
 }
 
 /// The energy balance of the coupled step is second order in Δt, bonds breaking included:
-/// the small charge to 5 µs (25,212 bonds broken, the same at both steps) at Δt = 50 and
+/// the small charge to 5 µs (25,212 bonds broken at either step here) at Δt = 50 and
 /// 25 ns. Velocity Verlet's own error falls by 4 when Δt halves; a work term taken at the
 /// wrong time level, a viscous pressure of one level only or a bond's work after it broke,
 /// leaves an O(Δt) error (the balance fell only by 1.9, +2.43e-3 → +1.27e-3, when the
@@ -180,6 +180,7 @@ fn coupled_energy_balance_is_second_order_in_the_time_step_with_bonds_breaking()
     eprintln!("energy balance at 5 µs: {b1:+.3e} (dt = 50 ns, {n1} broken), {b2:+.3e} (25 ns, {n2} broken), ratio {:.2}", b1 / b2);
     assert!(n1 > 10_000 && n2 > 10_000, "bonds broken: {n1}, {n2}");
     assert!(b1.abs() < 5e-4, "balance {b1:e}");
+    assert!(b2.abs() < 1.5e-4, "balance {b2:e}");
     assert!(
         b1 / b2 > 3.5,
         "not second order: {b1:e} at dt, {b2:e} at dt/2"
