@@ -74,17 +74,24 @@ fn graded_tnt_cube_three_charges_run_100_steps() {
     }
 }
 
+/// The uniform cube cut to a 15³ block (±7 mm) around a 27-particle charge, with one more
+/// `--set`.
+fn small_block_sim(extra: &str) -> Simulation<f64, 3> {
+    sim(
+        "tnt_cube_uniform.toml",
+        &[
+            "region.0.min=[-0.007,-0.007,-0.007]",
+            "region.0.max=[0.007,0.007,0.007]",
+            "charge=27",
+            extra,
+        ],
+    )
+}
+
 /// A small charge in a soil block: outward radial momentum, momentum at round-off, energy
 /// balance within 0.5 % to 60 µs, centred and off-centre.
 fn small_block(offset: f64) {
-    let sets = [
-        "region.0.min=[-0.007,-0.007,-0.007]".to_string(),
-        "region.0.max=[0.007,0.007,0.007]".to_string(),
-        "charge=27".to_string(),
-        format!("region.1.center=[{offset},0.0,0.0]"),
-    ];
-    let sets: Vec<&str> = sets.iter().map(|s| s.as_str()).collect();
-    let mut sim: Simulation<f64, 3> = sim("tnt_cube_uniform.toml", &sets);
+    let mut sim = small_block_sim(&format!("region.1.center=[{offset},0.0,0.0]"));
     assert_eq!(sim.particles.count(Kind::Gas), 27);
     let s0 = sim.summary();
     let e0 = s0.kinetic + s0.internal + s0.stored + s0.dissipated;
@@ -160,14 +167,7 @@ fn small_charge_off_centre_balances_energy_and_momentum() {
 #[test]
 fn coupled_energy_balance_is_second_order_in_the_time_step_with_bonds_breaking() {
     let run = |dt: &str| {
-        let sets = [
-            "region.0.min=[-0.007,-0.007,-0.007]".to_string(),
-            "region.0.max=[0.007,0.007,0.007]".to_string(),
-            "charge=27".to_string(),
-            format!("time.dt={dt}"),
-        ];
-        let sets: Vec<&str> = sets.iter().map(|s| s.as_str()).collect();
-        let mut sim: Simulation<f64, 3> = sim("tnt_cube_uniform.toml", &sets);
+        let mut sim = small_block_sim(&format!("time.dt={dt}"));
         let s0 = sim.summary();
         let e0 = s0.kinetic + s0.internal + s0.stored + s0.dissipated;
         sim.run_until(5e-6, |_| Ok(())).unwrap();

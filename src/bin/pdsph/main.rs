@@ -285,24 +285,36 @@ fn bench_size(
                 .collect(),
         ));
     }
+    write_plot(
+        out,
+        "size",
+        &format!("uniform TNT cube, {steps} steps: time per step against size"),
+        ("particles (millions)", "time per step (s)"),
+        &series,
+    )
+}
+
+/// Draws `series` as DIR/`name`.png and reports it with DIR/`name`.csv (written before).
+fn write_plot(
+    out: &std::path::Path,
+    name: &str,
+    title: &str,
+    (xlabel, ylabel): (&str, &str),
+    series: &[(String, Vec<(f64, f64)>)],
+) -> ExitCode {
     let refs: Vec<(&str, Vec<(f64, f64)>)> = series
         .iter()
         .map(|(n, v)| (n.as_str(), v.clone()))
         .collect();
-    if let Err(e) = pdsph::render::render_lines_png(
-        &out.join("size.png"),
-        &format!("uniform TNT cube, {steps} steps: time per step against size"),
-        "particles (millions)",
-        "time per step (s)",
-        &refs,
-    ) {
+    let png = out.join(format!("{name}.png"));
+    if let Err(e) = pdsph::render::render_lines_png(&png, title, xlabel, ylabel, &refs) {
         eprintln!("error: {e}");
         return ExitCode::FAILURE;
     }
     println!(
         "wrote {} and {}",
-        out.join("size.csv").display(),
-        out.join("size.png").display()
+        out.join(format!("{name}.csv")).display(),
+        png.display()
     );
     ExitCode::SUCCESS
 }
@@ -411,26 +423,13 @@ fn cmd_bench(a: BenchArgs) -> ExitCode {
         "ideal Sp".into(),
         threads.iter().map(|&t| (t as f64, t as f64)).collect(),
     ));
-    let refs: Vec<(&str, Vec<(f64, f64)>)> = series
-        .iter()
-        .map(|(n, v)| (n.as_str(), v.clone()))
-        .collect();
-    if let Err(e) = pdsph::render::render_lines_png(
-        &out.join("scaling.png"),
+    write_plot(
+        &out,
+        "scaling",
         &format!("TNT cube, {steps} steps: speed-up Sp and efficiency Ep"),
-        "threads N",
-        "Sp, Ep",
-        &refs,
-    ) {
-        eprintln!("error: {e}");
-        return ExitCode::FAILURE;
-    }
-    println!(
-        "wrote {} and {}",
-        out.join("scaling.csv").display(),
-        out.join("scaling.png").display()
-    );
-    ExitCode::SUCCESS
+        ("threads N", "Sp, Ep"),
+        &series,
+    )
 }
 
 fn cmd_comm_model(a: CommModelArgs) -> ExitCode {
