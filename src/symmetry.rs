@@ -1,7 +1,8 @@
 //! Symmetry planes by mirror images (docs/method.md, "Symmetry planes").
 //!
 //! A model that is symmetric about up to D planes `x_k = c` is run as the part on one side
-//! of them. At set-up [`Mirror::build`] appends, after the model's own particles, the mirror
+//! of them; an axis may have two planes, one at each face, for a model that is the cell of
+//! a stack of mirrored copies (a column in uniaxial strain, a layer). At set-up [`Mirror::build`] appends, after the model's own particles, the mirror
 //! images of those within reach of the planes (the PD horizon and the SPH support, with
 //! room for h to grow), images of images included for two or three planes. Each image is
 //! the reflection `R` (a diagonal of ±1) of its source: X' = R X, u' = R u, v' = R v, the
@@ -39,9 +40,11 @@ pub struct Mirror {
     pub planes: Vec<Plane>,
     /// The number of own particles (the images follow them).
     pub n_real: usize,
-    /// Per image (index `n_real + k`): its source (an own particle) and the axes it is
-    /// reflected in (bit k: axis k).
+    /// Per image (index `n_real + k`): its source (an own particle) and the planes it is
+    /// reflected in (bit b: `planes[b]`; at most one plane per axis).
     pub images: Vec<(u32, u8)>,
+    /// The axes reflected by each set of planes (bit k: axis k), indexed by the set.
+    set_axes: Vec<u8>,
     /// Own particles on planes: the index and the axes of the planes it lies on.
     pub on_plane: Vec<(u32, u8)>,
     /// Weight of each own particle in whole-model sums: 2^−m on m planes, else 1. One copy,
@@ -68,20 +71,31 @@ pub(crate) fn reflect<T: Real, const D: usize>(mask: u8, v: &Vector<T, D>) -> Ve
     Vector::<T, D>::from_fn(|k, _| if sign(mask, k) { -v[k] } else { v[k] })
 }
 
-/// The record of the image `id` of the particle of `r`, reflected in the axes `mask` of
-/// `planes`: X' = R X about the planes, u' = R u, v' = R v, the rest copied.
+/// The axes (bit k: axis k) that the planes `set` (bit b: `planes[b]`) reflect.
+pub(crate) fn axes_of(planes: &[Plane], set: u8) -> u8 {
+    planes
+        .iter()
+        .enumerate()
+        .filter(|&(b, _)| set >> b & 1 == 1)
+        .fold(0, |m, (_, pl)| m | 1 << pl.axis)
+}
+
+/// The record of the image `id` of the particle of `r`, reflected in the planes `set` of
+/// `planes` (bit b: `planes[b]`): X' = R X about the planes, u' = R u, v' = R v, the rest
+/// copied.
 pub(crate) fn image_record<T: Real, const D: usize>(
     planes: &[Plane],
-    mask: u8,
+    set: u8,
     mut r: crate::particles::ParticleRecord<T, D>,
     id: u32,
 ) -> crate::particles::ParticleRecord<T, D> {
     r.id = id;
-    for pl in planes {
-        if mask & (1 << pl.axis) != 0 {
+    for (b, pl) in planes.iter().enumerate() {
+        if set >> b & 1 == 1 {
             r.x0[pl.axis] = T::lit(2.0 * pl.at) - r.x0[pl.axis];
         }
     }
+    let mask = axes_of(planes, set);
     r.u = reflect(mask, &r.u);
     r.v = reflect(mask, &r.v);
     r
@@ -135,32 +149,34 @@ impl Mirror {
             }
         }
         let mut images = Vec::new();
-        // every non-empty subset of the planes, in increasing mask order
+        // every non-empty subset of the planes with at most one plane per axis, in
+        // increasing order (two parallel planes' images of images lie a cell width or more
+        // beyond the model, out of reach when the width exceeds the band)
         let k = planes.len();
-        for subset in 1u32..(1 << k) {
-            let mut mask = 0u8;
-            for (b, pl) in planes.iter().enumerate() {
-                if subset >> b & 1 == 1 {
-                    mask |= 1 << pl.axis;
-                }
+        let set_axes: Vec<u8> = (0..1u32 << k)
+            .map(|set| axes_of(planes, set as u8))
+            .collect();
+        for set in 1u8..(1u32 << k) as u8 {
+            let mask = set_axes[set as usize];
+            if mask.count_ones() != set.count_ones() {
+                continue;
             }
             for i in 0..n {
                 if on[i] & mask != 0 {
                     continue;
                 }
                 let near = p.kind[i] == Kind::Gas
-                    || planes.iter().all(|pl| {
-                        mask & (1 << pl.axis) == 0
-                            || (p.x0[i][pl.axis].to_f64() - pl.at).abs() < band
+                    || planes.iter().enumerate().all(|(b, pl)| {
+                        set >> b & 1 == 0 || (p.x0[i][pl.axis].to_f64() - pl.at).abs() < band
                     });
                 if near {
-                    images.push((i as u32, mask));
+                    images.push((i as u32, set));
                 }
             }
         }
-        for &(s, mask) in &images {
+        for &(s, set) in &images {
             let s = s as usize;
-            let r = image_record(planes, mask, p.record(s), p.len() as u32);
+            let r = image_record(planes, set, p.record(s), p.len() as u32);
             p.push_record(r);
         }
         log::info!(
@@ -174,6 +190,7 @@ impl Mirror {
             planes: planes.to_vec(),
             n_real: n,
             images,
+            set_axes,
             on_plane,
             weight: weight.into(),
             normal_axes,
@@ -289,6 +306,7 @@ impl Mirror {
             planes: self.planes.clone(),
             n_real,
             images,
+            set_axes: self.set_axes.clone(),
             on_plane,
             weight: own.iter().map(|&g| self.weight[g as usize]).collect(),
             normal_axes: self.normal_axes,
@@ -297,21 +315,21 @@ impl Mirror {
         }
     }
 
-    /// `x` of a source reflected in the axes `mask` about the planes.
-    pub fn reflect_point(&self, mask: u8, x: &[f64; 3]) -> [f64; 3] {
+    /// `x` of a source reflected in the planes `set` (bit b: `planes[b]`).
+    pub fn reflect_point(&self, set: u8, x: &[f64; 3]) -> [f64; 3] {
         let mut y = *x;
-        for pl in &self.planes {
-            if mask & (1 << pl.axis) != 0 {
+        for (b, pl) in self.planes.iter().enumerate() {
+            if set >> b & 1 == 1 {
                 y[pl.axis] = 2.0 * pl.at - y[pl.axis];
             }
         }
         y
     }
 
-    /// Calls `f(image, source, mask)` for every image.
+    /// Calls `f(image, source, axes)` for every image, `axes` the axes it is reflected in.
     fn each(&self, mut f: impl FnMut(usize, usize, u8)) {
-        for (k, &(s, m)) in self.images.iter().enumerate() {
-            f(self.n_real + k, s as usize, m);
+        for (k, &(s, set)) in self.images.iter().enumerate() {
+            f(self.n_real + k, s as usize, self.set_axes[set as usize]);
         }
     }
 
@@ -365,7 +383,10 @@ impl Mirror {
             c = c.map(|x| x / m);
         }
         for pl in &self.planes {
-            c[pl.axis] = pl.at;
+            // an axis with two planes keeps the part's centroid (the cell's)
+            if self.planes.iter().filter(|o| o.axis == pl.axis).count() == 1 {
+                c[pl.axis] = pl.at;
+            }
         }
         c
     }

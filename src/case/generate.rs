@@ -249,6 +249,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             crate::symmetry::image_band(&p, &materials, &settings),
             f64::max,
         );
+        super::symmetry::check_widths(case, file, &planes, band)?;
         let mirror = crate::symmetry::Mirror::build(&mut p, &planes, band);
         Ok(((p, materials, settings), Some(mirror)))
     }

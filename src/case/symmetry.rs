@@ -30,7 +30,7 @@ fn axis_index(a: &str) -> Option<usize> {
 }
 
 /// Checks the keys of every `[[symmetry]]` table of `case` (no particle needed): the axis is
-/// one of the case's D axes, `at` is finite, and no two planes share an axis.
+/// one of the case's D axes, `at` is finite, and no three planes share an axis.
 pub fn validate(case: &Case, file: &str) -> Result<()> {
     let d = case.dimension;
     let names = ["x", "y", "z"];
@@ -69,15 +69,18 @@ pub fn validate(case: &Case, file: &str) -> Result<()> {
                 ));
             }
         }
-        if let Some(t) = case.symmetry[..s]
-            .iter()
-            .position(|o| axis_index(&o.axis) == Some(k))
-        {
+        let same: Vec<usize> = (0..s)
+            .filter(|&t| axis_index(&case.symmetry[t].axis) == Some(k))
+            .collect();
+        if same.len() >= 2 {
             return Err(Error::invalid(
                 file,
                 format!("symmetry[{s}].axis"),
                 format!("\"{}\"", spec.axis),
-                format!("repeats the axis of symmetry[{t}]: at most one plane per axis"),
+                format!(
+                    "repeats the axis of symmetry[{}] and symmetry[{}]: at most two planes per axis (one at each face of the model)",
+                    same[0], same[1]
+                ),
             ));
         }
     }
@@ -137,6 +140,15 @@ pub fn planes_of<T: Real, const D: usize>(
                 spec.axis
             ));
         }
+        if let Some(t) = planes
+            .iter()
+            .position(|o: &Plane| o.axis == k && o.side == side)
+        {
+            return bad(format!(
+                "is on the same face of the model as symmetry[{t}] (its particles span {} = {lo:.6e} … {hi:.6e} m): two planes on an axis must be at its two faces",
+                spec.axis
+            ));
+        }
         planes.push(Plane {
             axis: k,
             at: spec.at,
@@ -145,4 +157,27 @@ pub fn planes_of<T: Real, const D: usize>(
         });
     }
     Ok(planes)
+}
+
+/// Checks that two planes on one axis are farther apart than the image band `band` (m):
+/// an image across one plane then lies more than a band from every own particle near the
+/// other, so the images of images across two parallel planes are never needed.
+pub fn check_widths(case: &Case, file: &str, planes: &[Plane], band: f64) -> Result<()> {
+    for (s, pl) in planes.iter().enumerate() {
+        if let Some(o) = planes[..s].iter().find(|o| o.axis == pl.axis) {
+            let width = (pl.at - o.at).abs();
+            if width <= band {
+                return Err(Error::invalid(
+                    file,
+                    format!("symmetry[{s}].at"),
+                    case.symmetry[s].at,
+                    format!(
+                        "is {width:.3e} m from the other plane on axis {}: two planes on an axis must be farther apart than the image band ({band:.3e} m, the PD horizon or twice the SPH support, plus the skin)",
+                        case.symmetry[s].axis
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
 }

@@ -631,11 +631,11 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
         if let Some(m) = self.mirror.as_ref() {
             // the images, owned by no rank, where their sources now are
             g.source = vec![NO_SOURCE; n];
-            for (k, &(src, mask)) in m.images.iter().enumerate() {
+            for (k, &(src, set)) in m.images.iter().enumerate() {
                 let (i, src) = (m.n_real + k, src as usize);
                 g.source[i] = src as u32;
-                g.x[i] = m.reflect_point(mask, &g.x[src]);
-                g.x0[i] = m.reflect_point(mask, &g.x0[src]);
+                g.x[i] = m.reflect_point(set, &g.x[src]);
+                g.x0[i] = m.reflect_point(set, &g.x0[src]);
                 (g.gas[i], g.family_member[i]) = (g.gas[src], g.family_member[src]);
             }
         }
@@ -688,13 +688,13 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
         if let Some(m) = self.mirror.as_ref() {
             // the images held here, from their sources' records (the images come last)
             for &gi in rows.iter().filter(|&&gi| gi as usize >= m.n_real) {
-                let (src, mask) = m.images[gi as usize - m.n_real];
+                let (src, set) = m.images[gi as usize - m.n_real];
                 let k = recs.binary_search_by_key(&src, |r| r.gidx).map_err(|_| {
                     Error::Output(format!(
                         "rank {me}: redistribution holds image {gi} without its source {src}"
                     ))
                 })?;
-                let image = Record::image_of(&recs[k], gi, mask, &m.planes);
+                let image = Record::image_of(&recs[k], gi, set, &m.planes);
                 recs.push(image);
             }
         }

@@ -745,3 +745,48 @@ fn p_wave_long_wave_speed_1d_mode_within_2_percent_at_1_mm_and_converging() {
         "1D long-wave speed error does not halve with Δx: {errs:?}"
     );
 }
+
+/// The long-wave P-wave speed of the 3D lattice: the fundamental mode ([`mode_speed`]) of
+/// `cases/pd_wave_column_3d.toml` (a free–free column x ∈ [0, 40] mm whose 8 Δx × 8 Δx section
+/// lies between symmetry planes at y = ±4 Δx and z = ±4 Δx, so that it is in uniaxial strain
+/// with whole families) at Δx = 2, 1 (as shipped) and 0.5 mm, the section and dt scaled with
+/// Δx, against √((K + 4G/3)/ρ) = 326.0 m/s. Measured: −1.90 %, −0.87 %, −0.32 %: within 2 % at
+/// 1 mm and falling about as Δx^1.3 (the free slab's section, whose truncated side families
+/// soften it, gave −7.1 % with rollers and −16 % free).
+#[test]
+fn p_wave_long_wave_speed_3d_confined_column_within_2_percent_at_1_mm_and_converging() {
+    let c = p_wave_speed();
+    let mut errs = Vec::new();
+    for dx in [0.002, 0.001, 0.0005] {
+        let w = 4.0 * dx;
+        let sets = [
+            format!("region.0.spacing={dx:e}"),
+            format!("region.0.min=[0.0,{:e},{:e}]", -w, -w),
+            format!("region.0.max=[0.04,{w:e},{w:e}]"),
+            format!("symmetry.0.at={:e}", -w),
+            format!("symmetry.1.at={w:e}"),
+            format!("symmetry.2.at={:e}", -w),
+            format!("symmetry.3.at={w:e}"),
+            format!("time.dt={:e}", dx * 1e-3),
+        ];
+        let sets: Vec<&str> = sets.iter().map(String::as_str).collect();
+        let sim = sim::<3>("pd_wave_column_3d.toml", &sets);
+        let end = sim.settings.end;
+        let (speed, len) = mode_speed(sim, dx, end);
+        let err = speed / c - 1.0;
+        eprintln!(
+            "3D confined column mode: Δx = {dx}, L = {len:.4} m: speed {speed:.2} m/s vs {c:.2} m/s: error {:+.2} %",
+            100.0 * err
+        );
+        errs.push(err.abs());
+    }
+    assert!(
+        errs[1] < 0.02,
+        "3D long-wave speed error {:.4} at Δx = 1 mm",
+        errs[1]
+    );
+    assert!(
+        errs[2] < 0.5 * errs[1] && errs[1] < 0.5 * errs[0],
+        "3D long-wave speed error does not halve with Δx: {errs:?}"
+    );
+}

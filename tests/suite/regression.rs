@@ -31,6 +31,7 @@ const RECORDED: &[(&str, &[&str], u64, u64)] = &[
         0x4a51_a401_d957_6730,
     ),
     ("pd_wave_bar_3d.toml", &[], 30, 0xa22e_1208_275c_6702),
+    ("pd_wave_column_3d.toml", &[], 30, 0xc35c_1bfa_7a8d_ceb9),
     ("sedov_2d.toml", &[], 30, 0x275d_3a87_2894_ee09),
     ("mesh_block.toml", &[], 30, 0x8d3a_0dce_4c5a_e29c),
     ("plane_strain_block_2d.toml", &[], 30, 0x4079_9573_753f_d0a1),

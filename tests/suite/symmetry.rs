@@ -465,8 +465,21 @@ fn bad_symmetry_planes_are_refused_naming_file_key_and_reason() {
         ),
         (
             quarter("[[symmetry]]\naxis = \"x\"\nat = 0.0\n[[symmetry]]\naxis = \"x\"\nat = 0.0\n"),
-            "symmetry[1].axis",
-            "at most one plane per axis",
+            "symmetry[1].at",
+            "two planes on an axis must be at its two faces",
+        ),
+        (
+            quarter(&format!(
+                "[[symmetry]]\naxis = \"x\"\nat = 0.0\n[[symmetry]]\naxis = \"x\"\nat = {:?}\n",
+                4.0 * DX
+            )),
+            "symmetry[1].at",
+            "farther apart than the image band",
+        ),
+        (
+            quarter(&"[[symmetry]]\naxis = \"y\"\nat = 0.0\n".repeat(3)),
+            "symmetry[2].axis",
+            "at most two planes per axis",
         ),
         (
             quarter("[[symmetry]]\naxis = \"x\"\nat = -0.01\n"),
@@ -532,6 +545,9 @@ fn symmetric_runs_on_2_and_3_ranks_are_bitwise_the_single_process_run() {
     crate::distributed::check_case::<2>(&c, "sym.toml", 300, thin_margin, &[true]);
     let c = Case::from_str_with("sym.toml", &cube(6, true, 0.02), &[]).unwrap();
     crate::distributed::check_case::<3>(&c, "sym.toml", 40, DistOptions::default(), &[true]);
+    // two planes on one axis
+    let c = Case::from_str_with("sym.toml", &strip(true), &[]).unwrap();
+    crate::distributed::check_case::<2>(&c, "sym.toml", 60, DistOptions::default(), &[true]);
 }
 
 /// A symmetric run checkpointed on 2 ranks restarts on one process and on 3 ranks, and
@@ -647,4 +663,108 @@ fn a_too_narrow_image_band_is_detected() {
     );
     let d = differences(&part, &whole, &m);
     assert!(d.iter().any(|&x| x > 1e-6), "{d:?}");
+}
+
+/// The 2D strip x ∈ [0, 20 Δx], y ∈ [0, 8 Δx] with planes at x = 0 and at both y = 0 and
+/// y = 8 Δx (`part`), or the whole model it stands for, cut to x ∈ [−20, 20] Δx and a stack of
+/// eleven cells y ∈ [−40, 48] Δx: sand at rest but for v_x = ±0.1 m/s for 0.5 ≤ ±x/Δx ≤ 3.5
+/// and v_y = ±0.1 m/s where y/Δx mod 16 ∈ [0.5, 3.5] (+) or [12.5, 15.5] (−), so that the
+/// field is mirror-symmetric about x = 0 and about every y = 8 k Δx.
+fn strip(part: bool) -> String {
+    let (x0, y0, y1) = if part {
+        (0.0, 0.0, 8.0)
+    } else {
+        (-20.0, -40.0, 48.0)
+    };
+    let mut t = case_text(
+        2,
+        &[x0 * DX, y0 * DX],
+        &[20.0 * DX, y1 * DX],
+        &[],
+        &[],
+        &[],
+        1.0,
+    );
+    let cut = t.find("[[region]]\nmaterial = \"tnt\"").unwrap();
+    t.truncate(cut);
+    let boxed = |lo: [f64; 2], hi: [f64; 2], v: [f64; 2]| {
+        format!(
+            "[[region]]\nmaterial = \"sand\"\nshape = \"box\"\nmode = \"modify\"\nmin = [{:?}, {:?}]\nmax = [{:?}, {:?}]\nvelocity = [{:?}, {:?}]\n",
+            lo[0] * DX, lo[1] * DX, hi[0] * DX, hi[1] * DX, v[0], v[1]
+        )
+    };
+    let mut xs = vec![(0.5, 3.5, 0.1)];
+    if !part {
+        xs.push((-3.5, -0.5, -0.1));
+    }
+    let ys: Vec<(f64, f64, f64)> = (-3..=3)
+        .flat_map(|k| {
+            let c = 16.0 * k as f64;
+            [(c + 0.5, c + 3.5, 0.1), (c - 3.5, c - 0.5, -0.1)]
+        })
+        .filter(|&(a, b, _)| a >= y0 && b <= y1)
+        .collect();
+    for &(a, b, vx) in &xs {
+        t += &boxed([a, -100.0], [b, 100.0], [vx, 0.0]);
+    }
+    for &(a, b, vy) in &ys {
+        t += &boxed([-100.0, a], [100.0, b], [0.0, vy]);
+    }
+    for &(a, b, vx) in &xs {
+        for &(c, d, vy) in &ys {
+            t += &boxed([a, c], [b, d], [vx, vy]);
+        }
+    }
+    if part {
+        for (a, at) in [("x", 0.0), ("y", 0.0), ("y", 8.0 * DX)] {
+            t += &format!("[[symmetry]]\naxis = \"{a}\"\nat = {at:?}\n");
+        }
+    }
+    t
+}
+
+/// Two planes on one axis: the strip between y = 0 and y = 8 Δx (and x = 0) is the cell of
+/// the whole mirrored stack ([`strip`]); over 100 steps its u, v and σ are the middle cell's
+/// to round-off, and its particles on the planes stay on them. The cut stack's free ends,
+/// 40 Δx away, are out of reach in 5 µs: with seven cells (24 Δx) their tail, which the
+/// explicit step carries 2δ per step, showed in σ at 2·10⁻¹²; with eleven, 7·10⁻¹⁶.
+#[test]
+fn a_strip_between_two_parallel_planes_matches_the_whole_mirrored_stack() {
+    let mut part = build::<2>(&strip(true));
+    let mut whole = build::<2>(&strip(false));
+    assert_eq!(part.n_real(), 21 * 9);
+    let m = part.mirror().unwrap();
+    // images across each y plane, across x = 0, and the corners of x = 0 with each y plane
+    let sets: std::collections::BTreeSet<u8> = m.images.iter().map(|&(_, s)| s).collect();
+    assert_eq!(sets.into_iter().collect::<Vec<_>>(), vec![1, 2, 3, 4, 5]);
+    let map = matching(&part, &whole);
+    let mut worst = [0.0f64; 3];
+    for _ in 0..100 {
+        part.step().unwrap();
+        whole.step().unwrap();
+        let d = differences(&part, &whole, &map);
+        for q in 0..3 {
+            worst[q] = worst[q].max(d[q]);
+        }
+        for &(i, mask) in &part.mirror().unwrap().on_plane {
+            let (i, x) = (i as usize, part.particles.x(i as usize));
+            if mask & 1 == 1 {
+                assert_eq!((part.particles.v[i][0], x[0]), (0.0, 0.0));
+            }
+            if mask & 2 == 2 {
+                assert_eq!(part.particles.v[i][1], 0.0);
+                assert!(x[1] == 0.0 || x[1] == 8.0 * DX, "{x:?}");
+            }
+        }
+        assert_eq!(part.summary().momentum, [0.0; 3]);
+    }
+    let moved = (0..part.n_real())
+        .map(|i| part.particles.u[i].norm())
+        .fold(0.0, f64::max);
+    eprintln!(
+        "strip between two planes vs stack: 100 steps: max rel. diff u {:.2e} v {:.2e} σ {:.2e} (max |u| {moved:.2e} m)",
+        worst[0], worst[1], worst[2]
+    );
+    assert!(moved > 1e-8, "the strip moves");
+    assert!(worst.iter().all(|&x| x < 1e-12), "{worst:?}");
 }

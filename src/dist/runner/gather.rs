@@ -123,11 +123,11 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
         if let Some(m) = self.mirror.as_ref() {
             // the images, from their sources (the own particles, gathered in index order)
             if recs.len() == m.n_real {
-                for (k, &(src, mask)) in m.images.iter().enumerate() {
+                for (k, &(src, set)) in m.images.iter().enumerate() {
                     let image = Record::image_of(
                         &recs[src as usize],
                         (m.n_real + k) as u32,
-                        mask,
+                        set,
                         &m.planes,
                     );
                     recs.push(image);

@@ -75,14 +75,15 @@ impl<T: Real, const D: usize> Record<T, D> {
     }
 
     /// The record of the mirror image `gidx` of the particle of `src`, reflected in the
-    /// axes `mask` of `planes` as [`crate::symmetry::Mirror::build`] reflects it: X, u, v
+    /// planes `set` (bit b: `planes[b]`) as [`crate::symmetry::Mirror::build`] reflects it: X, u, v
     /// and the next half kick's acceleration reflected, F as R F R, the scalars and the
     /// soil state copied. Its bonds are left unbroken ([`build_from`]): an image's own
     /// bonds, stress and rates are never read, since at every point of the step its u, v,
     /// ρ, e, P K⁻¹, F, J, q, h, p, c and M⁻ᵀ are its source's, reflected.
-    pub fn image_of(src: &Self, gidx: u32, mask: u8, planes: &[crate::symmetry::Plane]) -> Self {
-        use crate::symmetry::{image_record, reflect, reflect_tensor};
-        let particle = image_record(planes, mask, src.particle.clone(), gidx);
+    pub fn image_of(src: &Self, gidx: u32, set: u8, planes: &[crate::symmetry::Plane]) -> Self {
+        use crate::symmetry::{axes_of, image_record, reflect, reflect_tensor};
+        let particle = image_record(planes, set, src.particle.clone(), gidx);
+        let mask = axes_of(planes, set);
         Record {
             gidx,
             particle,
