@@ -572,6 +572,10 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             let de = &self.de;
             exec::for_each_mut(&mut p.e, |i, e| *e += de[i] * half);
         }
+        let every = self.settings.sph.shepard_steps;
+        if every > 0 && (self.step + 1) % every == 0 {
+            self.shepard_filter();
+        }
         self.update_state_fields(false, self.time + dt.to_f64());
         self.update_viscosity_switch();
         self.step += 1;
@@ -583,6 +587,28 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         };
         sw.lap(&mut self.timings.solve_others);
         r
+    }
+
+    /// The periodic Shepard filter of the gas density (docs/method.md §4.4b): each own gas
+    /// particle's ρ replaced by its Shepard summation over the neighbour list of the rates
+    /// just evaluated (positions x_{n+1}, the h they were built with); e, m and v are kept,
+    /// so the energy and momentum sums are unchanged. The images take their sources' ρ at
+    /// the next refresh. `rho_pred`, rewritten at the next drift, holds the result.
+    fn shepard_filter(&mut self) {
+        let n_real = self.n_real();
+        let p = &self.particles;
+        crate::sph::summation::shepard_filter_into(
+            &self.x,
+            &p.mass,
+            &p.rho,
+            &p.h,
+            &p.kind,
+            |a| a < n_real,
+            &self.neighbours.list,
+            &mut self.rho_pred,
+        );
+        let out = &self.rho_pred;
+        exec::for_each_mut(&mut self.particles.rho, |i, r| *r = out[i]);
     }
 
     /// The viscosity switch's step of each gas particle's α (docs/method.md §4.7b), with

@@ -143,6 +143,15 @@ fn steps_allocate_nothing() {
         ));
     }
     runs.push(steps::<2>("buried_charge_2d.toml", &[], 0, 20, 60, true));
+    // the periodic Shepard filter of the gas density, every other step
+    runs.push(steps::<2>(
+        "buried_charge_2d.toml",
+        &["sph.shepard_steps=2"],
+        2,
+        20,
+        60,
+        false,
+    ));
     assert!(
         runs.iter().any(|r| r.2 > 0),
         "the window holds neighbour rebuilds"

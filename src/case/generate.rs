@@ -435,6 +435,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                         decay: T::lit(s.switch_decay),
                     }),
                 },
+                shepard_steps: s.shepard_steps,
             },
             variable_h: s.variable_h,
             skin: case.neighbour.skin,

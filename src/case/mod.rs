@@ -231,6 +231,9 @@ pub struct SphControl {
     /// `"shepard"` (their Shepard-normalised summation, smoothing the jumps).
     #[serde(default)]
     pub initial_density: crate::sph::InitialDensity,
+    /// Every this many steps the gas density is replaced by its Shepard summation (0: never).
+    #[serde(default)]
+    pub shepard_steps: u64,
 }
 
 fn default_alpha_min() -> f64 {
@@ -272,6 +275,7 @@ impl Default for SphControl {
             alpha_min: default_alpha_min(),
             switch_decay: default_switch_decay(),
             initial_density: Default::default(),
+            shepard_steps: 0,
         }
     }
 }

@@ -92,6 +92,13 @@ impl Case {
                 return bad(k, &v, "must be ≥ 0");
             }
         }
+        if s.shepard_steps > 1_000_000 {
+            return bad(
+                "sph.shepard_steps",
+                &s.shepard_steps,
+                "must be in [0, 1000000] (steps between density filters; 0: none)",
+            );
+        }
         if !(s.conductivity >= 0.0 && s.conductivity <= 4.0) {
             return bad("sph.conductivity", &s.conductivity, "must be in [0, 4]");
         }

@@ -47,6 +47,14 @@ pub fn run_distributed(
             ),
         ));
     }
+    if case.sph.shepard_steps > 0 {
+        return Err(Error::invalid(
+            file,
+            "sph.shepard_steps",
+            case.sph.shepard_steps,
+            "0 on ranks (the Shepard filter reads the neighbours' densities at the step's end, which the ghost layers do not hold): run on one process, with threads",
+        ));
+    }
     // the ranks block on each other: keep them off the pool's workers (LocalComm)
     opts.exec_settings(case).run_here(|| {
         crate::dispatch_case!(case, |T, D| run_generic::<T, D>(

@@ -36,6 +36,9 @@ pub struct SphParams<T> {
     /// The viscosity switch (docs/method.md §4.7b; `None`: α and β constant, the paper's
     /// scheme). Its α_max is `alpha`.
     pub switch: Option<crate::sph::ViscositySwitch<T>>,
+    /// Steps between Shepard density filters (docs/method.md §4.4b; 0: none, the paper's
+    /// scheme).
+    pub shepard_steps: u64,
 }
 
 /// The signal speed v_sig of the artificial conductivity (docs/method.md, "Artificial

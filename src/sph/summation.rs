@@ -7,6 +7,10 @@
 //! free surface it does too (the kernel's missing part cancels in the ratio), so only the
 //! particles within a kernel support of a density jump change: the jump is smoothed over the
 //! support, as the continuity equation would see it from the second step on.
+//!
+//! The same summation, over the run's neighbour list at the current positions and h, is the
+//! periodic density filter `sph.shepard_steps` ([`shepard_filter_into`]; docs/method.md
+//! §4.4b).
 
 use crate::linalg::Vector;
 use crate::neighbour::{make_search, NeighbourList, SearchMethod};
@@ -64,6 +68,43 @@ pub fn shepard_density<T: Real, const D: usize>(
             mass_sum / volume_sum
         })
         .collect()
+}
+
+/// The periodic Shepard filter (docs/method.md §4.4b): for every gas particle A with
+/// `filter[A]`, `out[A]` = Σ_B m_B W(r_AB, h_AB) / Σ_B (m_B/ρ_B) W(r_AB, h_AB) over A itself
+/// and the gas of its row of `list` (pairs within the support at `x`, `h`; entries beyond it
+/// add W = 0), h_AB = ½(h_A + h_B); every other particle's `out` is its ρ. A gather over each
+/// row in order: the same bits for any number of threads.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn shepard_filter_into<T: Real, const D: usize>(
+    x: &[Vector<T, D>],
+    mass: &[T],
+    rho: &[T],
+    h: &[T],
+    kind: &[Kind],
+    filter: impl Fn(usize) -> bool + Sync + Send,
+    list: &NeighbourList,
+    out: &mut [T],
+) {
+    let half = T::lit(0.5);
+    crate::exec::for_each_mut(out, |a, o| {
+        if kind[a] != Kind::Gas || !filter(a) {
+            *o = rho[a];
+            return;
+        }
+        let w0 = kernel::w::<T, D>(T::zero(), h[a]);
+        let (mut mass_sum, mut volume_sum) = (mass[a] * w0, mass[a] / rho[a] * w0);
+        for &b in list.row(a) {
+            let b = b as usize;
+            if b == a || kind[b] != Kind::Gas {
+                continue;
+            }
+            let w = kernel::w::<T, D>((x[a] - x[b]).norm(), half * (h[a] + h[b]));
+            mass_sum += mass[b] * w;
+            volume_sum += mass[b] / rho[b] * w;
+        }
+        *o = mass_sum / volume_sum;
+    });
 }
 
 #[cfg(test)]
@@ -138,5 +179,44 @@ mod tests {
             );
         }
         assert!(rho[0] < 0.99 && rho[n] > 1.01 * dl / dr);
+    }
+
+    /// The periodic filter over a list with a skin is the initial summation over the pairs
+    /// inside the support, bit for bit (W = 0 beyond it); particles left out and non-gas
+    /// particles keep their ρ.
+    #[test]
+    fn the_periodic_filter_is_the_initial_summation_and_leaves_the_others() {
+        let (dl, dr, n) = (0.01, 0.08, 40);
+        let mut p = tube(dl, dr, n);
+        let skip = 3;
+        p.kind[2 * n - 2] = Kind::Soil;
+        let summed = shepard_density(&p, 1.3, SearchMethod::Grid);
+        let h: Vec<f64> = (0..p.len())
+            .map(|i| 1.3 * (p.mass[i] / p.rho[i]).powf(1.0))
+            .collect();
+        let reach: Vec<f64> = h.iter().map(|h| 2.5 * h).collect();
+        let gas: Vec<bool> = p.kind.iter().map(|&k| k == Kind::Gas).collect();
+        let all = vec![true; p.len()];
+        let mut list = NeighbourList::default();
+        make_search::<f64, 1>(SearchMethod::Grid).build(&p.x0, &reach, &all, &all, &mut list);
+        assert!(!list.is_empty());
+        let mut out = vec![0.0; p.len()];
+        shepard_filter_into(
+            &p.x0,
+            &p.mass,
+            &p.rho,
+            &h,
+            &p.kind,
+            |a| a != skip,
+            &list,
+            &mut out,
+        );
+        for i in 0..p.len() {
+            if i == skip || !gas[i] {
+                assert_eq!(out[i], p.rho[i]);
+            } else {
+                assert_eq!(out[i], summed[i], "particle {i}");
+            }
+        }
     }
 }

@@ -376,3 +376,39 @@ fn an_unknown_initial_density_is_reported_with_the_choices() {
         &["initial_density", "summed", "given", "shepard"],
     );
 }
+
+#[test]
+fn a_bad_shepard_filter_interval_is_reported_with_its_range_and_refused_on_ranks() {
+    expect_error(
+        "bad_shepard_steps",
+        GOOD,
+        &["--set", "sph.shepard_steps=2000000"],
+        &["sph.shepard_steps", "2000000", "[0, 1000000]"],
+    );
+    expect_error(
+        "negative_shepard_steps",
+        GOOD,
+        &["--set", "sph.shepard_steps=-3"],
+        &["shepard_steps"],
+    );
+    let c = crate::common::case("sod_1d.toml", &["sph.shepard_steps=10"]);
+    let opts = pdsph::run::RunOptions {
+        out: Some(crate::common::scratch("shepard-ranks")),
+        threads: Some(1),
+        ..Default::default()
+    };
+    let errs = pdsph::dist::LocalComm::run(2, |comm| {
+        pdsph::dist::run_distributed(&c, "sod_1d.toml", &opts, comm, &mut |_| {})
+            .err()
+            .map(|e| e.to_string())
+    });
+    for e in errs {
+        let e = e.expect("refused");
+        assert!(
+            e.contains("sod_1d.toml")
+                && e.contains("sph.shepard_steps")
+                && e.contains("one process"),
+            "{e}"
+        );
+    }
+}

@@ -39,6 +39,14 @@ fn sph_gas_ball_is_bitwise_identical_serial_1_2_3_threads() {
     check_deterministic("cases/gas_ball_3d.toml", &["time.end=1e-6"]);
 }
 
+#[test]
+fn the_periodic_shepard_filter_is_bitwise_identical_serial_1_2_3_threads() {
+    check_deterministic(
+        "cases/gas_ball_3d.toml",
+        &["time.end=1e-6", "sph.shepard_steps=3"],
+    );
+}
+
 /// The Morton storage order (`neighbour.reorder`, the default) changes only the order of
 /// floating-point sums: the `--final-csv` rows (sorted by id) match the generation order's
 /// to round-off, column by column.

@@ -28,16 +28,8 @@ fn sod_l1(sets: &[&str]) -> f64 {
 #[test]
 fn sod_density_l1_error_is_below_5e_3_and_falls_with_resolution() {
     let shipped = sod_l1(&[]);
-    let coarse = sod_l1(&[
-        "region.0.spacing=0.0015625",
-        "region.1.spacing=0.0125",
-        "time.dt=2.5e-4",
-    ]);
-    let fine = sod_l1(&[
-        "region.0.spacing=0.000390625",
-        "region.1.spacing=0.003125",
-        "time.dt=6.25e-5",
-    ]);
+    let coarse = sod_l1(&SOD_COARSE);
+    let fine = sod_l1(&SOD_FINE);
     eprintln!("Sod density L1: coarse {coarse:.3e}, shipped {shipped:.3e}, fine {fine:.3e}");
     assert!(shipped <= 5e-3, "L1 = {shipped}");
     assert!(shipped < 0.8 * coarse, "coarse {coarse} shipped {shipped}");
@@ -70,11 +62,7 @@ fn sod_l1_weighted(sets: &[&str]) -> f64 {
 #[test]
 fn sod_l1_in_the_spacing_weighted_measure_at_t_0_15() {
     let shipped = sod_l1_weighted(&[]);
-    let coarse = sod_l1_weighted(&[
-        "region.0.spacing=0.0015625",
-        "region.1.spacing=0.0125",
-        "time.dt=2.5e-4",
-    ]);
+    let coarse = sod_l1_weighted(&SOD_COARSE);
     let with_conductivity = sod_l1_weighted(&[
         "sph.conductivity=2.0",
         "sph.conductivity_signal=\"pressure\"",
@@ -87,6 +75,20 @@ fn sod_l1_in_the_spacing_weighted_measure_at_t_0_15() {
     assert!(with_conductivity > shipped);
 }
 
+/// The Sod tube at half the shipped resolution (360 particles in (−0.5, 0.5)), Δt doubled.
+const SOD_COARSE: [&str; 3] = [
+    "region.0.spacing=0.0015625",
+    "region.1.spacing=0.0125",
+    "time.dt=2.5e-4",
+];
+
+/// The Sod tube at twice the shipped resolution (1,440 particles), Δt halved.
+const SOD_FINE: [&str; 3] = [
+    "region.0.spacing=0.000390625",
+    "region.1.spacing=0.003125",
+    "time.dt=6.25e-5",
+];
+
 /// The Sod tube started from the Shepard-normalised summation density
 /// (`sph.initial_density = "shepard"`, docs/method.md §4.4a): the jump at the contact is
 /// smoothed over the kernel at t = 0, so the particles there do not carry the start-up's
@@ -96,18 +98,8 @@ fn sod_l1_in_the_spacing_weighted_measure_at_t_0_15() {
 #[test]
 fn sod_from_the_shepard_summation_density_lowers_the_l1_error_at_three_resolutions() {
     let shepard = "sph.initial_density=\"shepard\"";
-    let coarse = [
-        "region.0.spacing=0.0015625",
-        "region.1.spacing=0.0125",
-        "time.dt=2.5e-4",
-    ];
-    let fine = [
-        "region.0.spacing=0.000390625",
-        "region.1.spacing=0.003125",
-        "time.dt=6.25e-5",
-    ];
     let mut errors = Vec::new();
-    for sets in [&coarse[..], &[], &fine[..]] {
+    for sets in [&SOD_COARSE[..], &[], &SOD_FINE[..]] {
         let given = sod_l1_weighted(sets);
         let with: Vec<&str> = sets.iter().copied().chain([shepard]).collect();
         errors.push((given, sod_l1_weighted(&with)));
@@ -117,6 +109,32 @@ fn sod_from_the_shepard_summation_density_lowers_the_l1_error_at_three_resolutio
         assert!(summed < 0.85 * given, "{summed} against {given}");
     }
     assert!(errors[1].1 < 3.05e-3, "{}", errors[1].1);
+    assert!(errors[1].1 < 0.6 * errors[0].1 && errors[2].1 < 0.6 * errors[1].1);
+}
+
+/// The Sod tube with the periodic Shepard filter of the density (`sph.shepard_steps`,
+/// docs/method.md §4.4b) on top of the Shepard start: the density is re-summed every 110
+/// steps (every 0.01375 at the shipped Δt; the interval in steps is kept under refinement of
+/// Δx and Δt together), which takes out the contact's start-up excess that the continuity
+/// equation otherwise carries to the end. Measured (PySPH's measure, t = 0.15): 4.48e-3,
+/// 2.46e-3, 1.35e-3 at 360, 720, 1440 particles, against 5.70e-3, 2.99e-3, 1.53e-3 with the
+/// Shepard start alone: below 2.5e-3 at 720 (PySPH 3.73e-3), lower at each resolution, and
+/// first order.
+#[test]
+fn sod_with_the_periodic_shepard_filter_is_below_2_5e_3_at_720_particles() {
+    let shepard = "sph.initial_density=\"shepard\"";
+    let filter = "sph.shepard_steps=110";
+    let mut errors = Vec::new();
+    for sets in [&SOD_COARSE[..], &[], &SOD_FINE[..]] {
+        let start: Vec<&str> = sets.iter().copied().chain([shepard]).collect();
+        let both: Vec<&str> = start.iter().copied().chain([filter]).collect();
+        errors.push((sod_l1_weighted(&start), sod_l1_weighted(&both)));
+    }
+    eprintln!("Sod L1 (Shepard start; and the filter every 110 steps) at 360, 720, 1440 particles: {errors:?}");
+    for &(start, filtered) in &errors {
+        assert!(filtered < 0.93 * start, "{filtered} against {start}");
+    }
+    assert!(errors[1].1 <= 2.5e-3, "{}", errors[1].1);
     assert!(errors[1].1 < 0.6 * errors[0].1 && errors[2].1 < 0.6 * errors[1].1);
 }
 
@@ -275,6 +293,7 @@ fn linear_fields<T: Real, const D: usize>(tol: f64) {
         conductivity: T::zero(),
         conductivity_signal: Default::default(),
         switch: None,
+        shepard_steps: 0,
     };
     let mut minv = vec![Matrix::<T, D>::identity(); m];
     correction_matrices(&view, &list.list, &params, &mut minv);
@@ -415,6 +434,7 @@ fn graded_gas_smoothing_lengths_and_corrected_gradient() {
             conductivity: 0.0,
             conductivity_signal: Default::default(),
             switch: None,
+            shepard_steps: 0,
         };
         let mut minv = vec![Matrix::<f64, D>::identity(); p.len()];
         correction_matrices(&view, list, &params, &mut minv);

@@ -128,6 +128,7 @@ fn eval<T: Real, const D: usize>(
         conductivity: T::lit(if cond.is_some() { 1.0 } else { 0.0 }),
         conductivity_signal: cond.unwrap_or_default(),
         switch: None,
+        shepard_steps: 0,
     };
     let mut w = SphWork::<T, D>::default();
     let mut out = vec![SphRate::default(); s.x.len()];
