@@ -1,7 +1,7 @@
 //! The SPH accuracy figures (Sod L1, Sedov shock radii, planar and cylindrical Noh) of the
 //! shipped cases with `--set` overrides: `cargo run --release --example accuracy -- TEST
 //! [KEY=VALUE ...]`, TEST one of sod, sod-coarse, sod-fine, sedov2, sedov3,
-//! sedov3-fine, noh1, noh2, pwave.
+//! sedov3-fine, noh1, noh2, noh3, pwave.
 
 use pdsph::exact::{sedov_radius, Riemann};
 use pdsph::session::{Column, DynSimulation};
@@ -159,6 +159,41 @@ fn noh2(sets: &[String]) {
     );
 }
 
+/// Spherical Noh (`cases/noh_3d.toml`): γ = 5/3, v₀ = 1, to t = 0.6; exact ρ = 64 inside
+/// r_s = 0.2, (1 + t/r)² outside, and the mass inside any r ≥ r_s that of the initial ball
+/// of radius r + t.
+fn noh3(sets: &[String]) {
+    let (_, p) = run("noh_3d.toml", sets, 0.6);
+    let t = p.time;
+    // every particle of the ρ₀ = 1 lattice has the mass Δx³
+    let dx = case("noh_3d.toml", sets).regions[0].spacing.unwrap();
+    let m = dx.powi(3);
+    let band = |lo: f64, hi: f64, f: &dyn Fn(f64) -> f64| -> (f64, f64) {
+        let (mut got, mut want, mut n) = (0.0, 0.0, 0);
+        for i in 0..p.len() {
+            let r = p.r(i);
+            if r > lo && r < hi {
+                got += p.rho[i];
+                want += f(r);
+                n += 1;
+            }
+        }
+        (got / n as f64, want / n as f64)
+    };
+    let (pre, want) = band(0.34, 0.40, &|r| (1.0 + t / r).powi(2));
+    let (plateau, _) = band(0.06, 0.18, &|_| 64.0);
+    let (centre, _) = band(0.0, 0.04, &|_| 64.0);
+    let inside = |r0: f64| -> f64 { m * (0..p.len()).filter(|&i| p.r(i) < r0).count() as f64 };
+    let exact = |r0: f64| 4.0 / 3.0 * std::f64::consts::PI * (r0 + t).powi(3);
+    println!(
+        "noh3 pre(0.34<r<0.40)={:+.2}% plateau(0.06<r<0.18)={plateau:.2} ({:+.1}%) centre(r<0.04)={centre:.2} mass(r<0.3)={:+.2}% mass(r<0.4)={:+.2}%",
+        100.0 * (pre / want - 1.0),
+        100.0 * (plateau / 64.0 - 1.0),
+        100.0 * (inside(0.3) / exact(0.3) - 1.0),
+        100.0 * (inside(0.4) / exact(0.4) - 1.0),
+    );
+}
+
 /// The 3D P-wave: the front speed on the slab's axis (`cases/pd_wave_bar_3d.toml`), the
 /// arrival at half the 0.05 m/s plateau at the stations x = 8, 12, ..., 24 mm (the measure of
 /// `tests/suite/pd_validation.rs`; `PWAVE_STATIONS=x1,x2,...` moves them), against
@@ -237,6 +272,7 @@ fn main() {
         ),
         "noh1" => noh1(&sets),
         "noh2" => noh2(&sets),
+        "noh3" => noh3(&sets),
         "pwave" => pwave(&sets),
         t => panic!("unknown test {t}"),
     }

@@ -599,6 +599,60 @@ fn cylindrical_noh_converging_flow_and_its_pre_shock_and_plateau_densities() {
     assert!((plateau / 16.0 - 1.0).abs() < 0.02, "{plateau}");
 }
 
+/// The spherical Noh problem (`cases/noh_3d.toml`, γ = 5/3, v₀ = 1) at Δx = 0.075 (13,205
+/// particles): the initial velocity is −(X − c)/|X − c| exactly; at t = 0.6 the pre-shock gas
+/// over 0.34 < r < 0.40 follows ρ₀ (1 + t/r)² within 5 % (measured +3.0 %) and the mass
+/// inside r = 0.4 is that of the initial ball of radius 0.4 + t within 3 % (measured −1.6 %;
+/// inside r = 0.3, −8.6 %, and −2.4 % at the shipped Δx = 0.05). The shocked gas falls far
+/// short of the exact 64: over 0.06 < r < 0.18 its mean density is 20.9 here and 35.5 at
+/// Δx = 0.05, with wall heating at the centre (docs/method.md §9 has the figures).
+#[test]
+fn spherical_noh_converging_flow_its_pre_shock_density_and_the_mass_it_brings_in() {
+    let mut sim = sim::<3>("noh_3d.toml", &["region.0.spacing=0.075"]);
+    let p = &sim.particles;
+    for i in 0..p.len() {
+        let x = p.x0[i];
+        let r = x.norm();
+        if r == 0.0 {
+            assert_eq!(p.v[i], Vector::<f64, 3>::zeros());
+        } else {
+            assert!((p.v[i] + x / r).norm() < 1e-15, "{:?} at {x:?}", p.v[i]);
+        }
+    }
+    let m = p.mass[0];
+    assert!(p.mass.iter().all(|&x| x == m));
+    sim.run_until(0.6, |_| Ok(())).unwrap();
+    let t = sim.time;
+    let p = &sim.particles;
+    let r: Vec<f64> = (0..p.len()).map(|i| p.x(i).norm()).collect();
+    let (mut got, mut want, mut n) = (0.0, 0.0, 0);
+    for (&ri, &rho) in r.iter().zip(&p.rho) {
+        if ri > 0.34 && ri < 0.40 {
+            got += rho;
+            want += (1.0 + t / ri).powi(2);
+            n += 1;
+        }
+    }
+    assert!(n > 500, "{n} particles in the pre-shock band");
+    let pre = got / want - 1.0;
+    let inside = |r0: f64| m * r.iter().filter(|&&x| x < r0).count() as f64;
+    let ball = |r0: f64| 4.0 / 3.0 * std::f64::consts::PI * (r0 + t).powi(3);
+    let mass = inside(0.4) / ball(0.4) - 1.0;
+    let shocked: Vec<f64> = (0..p.len())
+        .filter(|&i| r[i] > 0.06 && r[i] < 0.18)
+        .map(|i| p.rho[i])
+        .collect();
+    let plateau = shocked.iter().sum::<f64>() / shocked.len() as f64;
+    eprintln!(
+        "spherical Noh at t = {t}, Δx = 0.075: pre-shock ρ {:+.2} % of exact, mass inside r = 0.4 {:+.2} %, inside 0.3 {:+.2} %; mean ρ over 0.06 < r < 0.18 {plateau:.2} against 64",
+        100.0 * pre,
+        100.0 * mass,
+        100.0 * (inside(0.3) / ball(0.3) - 1.0)
+    );
+    assert!(pre.abs() < 0.05, "pre-shock {pre}");
+    assert!(mass.abs() < 0.03, "mass {mass}");
+}
+
 /// The SPH speed benchmark counts exactly the pairs inside the support: on the 31³ lattice of
 /// `cases/gas_blast_3d.toml` (h = 1.3 Δx, support 2.6 Δx) the pairs inside are the lattice
 /// offsets n with 0 < |n|² ≤ 6 (|n|² = 7 is no sum of three squares, 8 lies outside), so each
