@@ -1,7 +1,7 @@
-//! The SPH accuracy figures (Sod L1, Sedov shock radii, planar and cylindrical Noh) of the
-//! shipped cases with `--set` overrides: `cargo run --release --example accuracy -- TEST
-//! [KEY=VALUE ...]`, TEST one of sod, sod-coarse, sod-fine, sedov2, sedov3,
-//! sedov3-fine, noh1, noh2, noh3, pwave.
+//! The accuracy figures (Sod L1, Sedov shock radii, planar, cylindrical and spherical Noh, the
+//! 3D P-wave front) of the shipped cases with `--set` overrides: `cargo run --release
+//! --example accuracy -- TEST [KEY=VALUE ...]`, TEST one of sod, sod-coarse, sod-fine,
+//! sedov2, sedov3, sedov3-fine, noh1, noh2, noh3, pwave.
 
 use pdsph::exact::{sedov_radius, Riemann};
 use pdsph::session::{Column, DynSimulation};

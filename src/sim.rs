@@ -574,7 +574,10 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         }
         let every = self.settings.sph.shepard_steps;
         if every > 0 && (self.step + 1) % every == 0 {
+            // the images' kicked ρ came from their own, discarded rates: their sources' first
+            hook.refresh_density(&mut self.particles.rho);
             self.shepard_filter();
+            hook.refresh_density(&mut self.particles.rho);
         }
         self.update_state_fields(false, self.time + dt.to_f64());
         self.update_viscosity_switch();
@@ -592,8 +595,9 @@ impl<T: Real, const D: usize> Simulation<T, D> {
     /// The periodic Shepard filter of the gas density (docs/method.md §4.4b): each own gas
     /// particle's ρ replaced by its Shepard summation over the neighbour list of the rates
     /// just evaluated (positions x_{n+1}, the h they were built with); e, m and v are kept,
-    /// so the energy and momentum sums are unchanged. The images take their sources' ρ at
-    /// the next refresh. `rho_pred`, rewritten at the next drift, holds the result.
+    /// so the energy and momentum sums are unchanged. The step's hook gives the mirror
+    /// images their sources' ρ before and after it. `rho_pred`, rewritten at the next drift,
+    /// holds the result.
     fn shepard_filter(&mut self) {
         let n_real = self.n_real();
         let p = &self.particles;

@@ -1,10 +1,11 @@
 //! Symmetry planes by mirror images (docs/method.md, "Symmetry planes").
 //!
-//! A model that is symmetric about up to D planes `x_k = c` is run as the part on one side
-//! of them; an axis may have two planes, one at each face, for a model that is the cell of
-//! a stack of mirrored copies (a column in uniaxial strain, a layer). At set-up [`Mirror::build`] appends, after the model's own particles, the mirror
-//! images of those within reach of the planes (the PD horizon and the SPH support, with
-//! room for h to grow), images of images included for two or three planes. Each image is
+//! A model that is symmetric about planes `x_k = c` (one or two per axis: two, one at each
+//! face, make the model the cell of a stack of mirrored copies, a column in uniaxial strain
+//! or a layer) is run as the part on one side of them. At set-up [`Mirror::build`] appends,
+//! after the model's own particles, the mirror images of those within reach of the planes
+//! (the PD horizon and the SPH support, with room for h to grow), images of images included
+//! for planes on two or three axes. Each image is
 //! the reflection `R` (a diagonal of ±1) of its source: X' = R X, u' = R u, v' = R v, the
 //! scalars copied, a tensor A' = R A R. The step refreshes the images from their sources
 //! at the three points where a distributed run refreshes its ghosts ([`StepHook`]), so the
@@ -124,6 +125,7 @@ impl Mirror {
         planes: &[Plane],
         band: f64,
     ) -> Mirror {
+        assert!(planes.len() <= 6, "at most two planes per axis");
         let n = p.len();
         let mut on_plane = Vec::new();
         let mut weight = vec![1.0; n];
@@ -447,6 +449,10 @@ impl<T: Real, const D: usize> StepHook<T, D> for Mirror {
 
     fn after_rates(&mut self, acc: &mut [Vector<T, D>]) {
         self.constrain(acc);
+    }
+
+    fn refresh_density(&mut self, rho: &mut [T]) {
+        self.each(|i, s, _| rho[i] = rho[s]);
     }
 }
 

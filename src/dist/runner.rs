@@ -229,12 +229,24 @@ fn contact_reach_of<T: Real, const D: usize>(p: &Particles<T, D>, settings: &Set
 }
 
 /// Refuses what a distributed run cannot do: symmetry planes with deep layers (the images
-/// are refreshed from sources that the thin layers' exchanges have just refreshed).
-fn check_supported(mirror: Option<&Mirror>, opts: &DistOptions) -> Result<()> {
+/// are refreshed from sources that the thin layers' exchanges have just refreshed), and the
+/// periodic Shepard filter (it reads the neighbours' end-of-step densities, which the ghost
+/// layers do not hold).
+fn check_supported<T: Real>(
+    mirror: Option<&Mirror>,
+    opts: &DistOptions,
+    settings: &Settings<T>,
+) -> Result<()> {
     if mirror.is_some() && !opts.thin {
         return Err(Error::Output(
             "symmetry planes with ranks need the thin ghost layers (parallel.layers = \"thin\", the default)".into(),
         ));
+    }
+    if settings.sph.shepard_steps > 0 {
+        return Err(Error::Output(format!(
+            "sph.shepard_steps = {} is not supported on ranks (the Shepard filter reads the neighbours' end-of-step densities, which the ghost layers do not hold): run on one process",
+            settings.sph.shepard_steps
+        )));
     }
     Ok(())
 }
@@ -287,7 +299,7 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
         settings: Settings<T>,
         opts: DistOptions,
     ) -> Result<Self> {
-        check_supported(mirror.as_ref(), &opts)?;
+        check_supported(mirror.as_ref(), &opts, &settings)?;
         let globals = Simulation::<T, D>::globals_of(&full, &settings);
         let n = full.len();
         // the soil's initial centroid, summed as the single-process build sums it

@@ -24,6 +24,9 @@ pub trait StepHook<T: Real, const D: usize> {
     /// After the accelerations at the new level (symmetry planes hold the normal components
     /// of their particles at zero); nothing by default.
     fn after_rates(&mut self, _acc: &mut [Vector<T, D>]) {}
+    /// Around the periodic Shepard filter: the density (mirror images take their sources');
+    /// nothing by default.
+    fn refresh_density(&mut self, _rho: &mut [T]) {}
 }
 
 /// The hook of a single-process step: nothing to replace.
@@ -71,5 +74,9 @@ impl<T: Real, const D: usize> StepHook<T, D> for Then<'_, T, D> {
     fn after_rates(&mut self, acc: &mut [Vector<T, D>]) {
         self.0.after_rates(acc);
         self.1.after_rates(acc);
+    }
+    fn refresh_density(&mut self, rho: &mut [T]) {
+        self.0.refresh_density(rho);
+        self.1.refresh_density(rho);
     }
 }

@@ -411,4 +411,17 @@ fn a_bad_shepard_filter_interval_is_reported_with_its_range_and_refused_on_ranks
             "{e}"
         );
     }
+    // the library's distributed simulation refuses it too
+    let errs = pdsph::dist::LocalComm::run(2, |comm| {
+        pdsph::dist::DistSim::<f64, 1>::from_case(comm, &c, "sod_1d.toml", Default::default())
+            .err()
+            .map(|e| e.to_string())
+    });
+    for e in errs {
+        let e = e.expect("refused");
+        assert!(
+            e.contains("sph.shepard_steps") && e.contains("one process"),
+            "{e}"
+        );
+    }
 }

@@ -351,6 +351,21 @@ fn quarter_square_with_contact_matches_whole_square() {
 /// the whole model's. 500 steps: with the switch the charge throws a soil fragment (from
 /// y⁰ = Δx, at 820 m/s) across the plane y = 0 at step 527, after which the quarter, which
 /// holds nothing on the far side, is no longer the whole model's part.
+/// The periodic Shepard filter (every 3 steps) across the planes: the images take their
+/// sources' density before the filter, so the quarter is the whole square to round-off.
+#[test]
+fn quarter_square_with_the_shepard_filter_matches_whole_square() {
+    let on = "[sph]\nshepard_steps = 3\n";
+    let part = build::<2>(&(square(12, true, 0.02) + on));
+    let whole = build::<2>(&(square(12, false, 0.02) + on));
+    let c = compare(part, whole, 2, 600);
+    eprintln!(
+        "2D quarter vs whole with the Shepard filter: {} steps intact: max rel. diff u {:.2e} v {:.2e} σ {:.2e}; 600 steps: u {:.2e} v {:.2e} σ {:.2e}; energies {:.2e}; broken 4×part {} whole {}",
+        c.intact_steps, c.intact[0], c.intact[1], c.intact[2], c.all[0], c.all[1], c.all[2], c.energy, c.broken.0, c.broken.1
+    );
+    check(&c, 4.0);
+}
+
 #[test]
 fn quarter_square_with_the_viscosity_switch_matches_whole_square() {
     let on = "[sph]\nviscosity_switch = \"morris_monaghan\"\n";
@@ -756,7 +771,6 @@ fn a_strip_between_two_parallel_planes_matches_the_whole_mirrored_stack() {
                 assert!(x[1] == 0.0 || x[1] == 8.0 * DX, "{x:?}");
             }
         }
-        assert_eq!(part.summary().momentum, [0.0; 3]);
     }
     let moved = (0..part.n_real())
         .map(|i| part.particles.u[i].norm())

@@ -27,7 +27,7 @@ impl<'c, T: Real, const D: usize> DistSim<'c, T, D> {
         let p = &full.particles;
         let n = p.len();
         let mirror = full.mirror().cloned();
-        check_supported(mirror.as_ref(), &opts)?;
+        check_supported(mirror.as_ref(), &opts, &settings)?;
         let globals = Simulation::<T, D>::globals_of(p, &settings);
         let coupling = settings.coupling;
         let delta = horizon_max(p, &materials, coupling);
