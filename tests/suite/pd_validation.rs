@@ -723,26 +723,34 @@ velocity = [-0.05]
 /// −1.56 %, −0.52 %: within 2 % at 1 mm and falling about as Δx^1.6.
 #[test]
 fn p_wave_long_wave_speed_1d_mode_within_2_percent_at_1_mm_and_converging() {
+    mode_speed_converges("1D mode", |dx| sim_of::<1>(&bar_1d_halves(dx), "bar_1d"));
+}
+
+/// The fundamental-mode speed ([`mode_speed`], to the case's end) of `sim_at(Δx)` at Δx = 2,
+/// 1 and 0.5 mm against √((K + 4G/3)/ρ): within 2 % at 1 mm, and the error at least halving
+/// with each halving of Δx.
+fn mode_speed_converges<const D: usize>(label: &str, sim_at: impl Fn(f64) -> Simulation<f64, D>) {
     let c = p_wave_speed();
     let mut errs = Vec::new();
     for dx in [0.002, 0.001, 0.0005] {
-        let sim = sim_of::<1>(&bar_1d_halves(dx), "bar_1d");
-        let (speed, len) = mode_speed(sim, dx, 1.6e-4);
+        let sim = sim_at(dx);
+        let end = sim.settings.end;
+        let (speed, len) = mode_speed(sim, dx, end);
         let err = speed / c - 1.0;
         eprintln!(
-            "1D mode: Δx = {dx}, L = {len:.4} m: speed {speed:.2} m/s vs {c:.2} m/s: error {:+.2} %",
+            "{label}: Δx = {dx}, L = {len:.4} m: speed {speed:.2} m/s vs {c:.2} m/s: error {:+.2} %",
             100.0 * err
         );
         errs.push(err.abs());
     }
     assert!(
         errs[1] < 0.02,
-        "1D long-wave speed error {:.4} at Δx = 1 mm",
+        "{label}: long-wave speed error {:.4} at Δx = 1 mm",
         errs[1]
     );
     assert!(
         errs[2] < 0.5 * errs[1] && errs[1] < 0.5 * errs[0],
-        "1D long-wave speed error does not halve with Δx: {errs:?}"
+        "{label}: long-wave speed error does not halve with Δx: {errs:?}"
     );
 }
 
@@ -755,9 +763,7 @@ fn p_wave_long_wave_speed_1d_mode_within_2_percent_at_1_mm_and_converging() {
 /// soften it, gave −7.1 % with rollers and −16 % free).
 #[test]
 fn p_wave_long_wave_speed_3d_confined_column_within_2_percent_at_1_mm_and_converging() {
-    let c = p_wave_speed();
-    let mut errs = Vec::new();
-    for dx in [0.002, 0.001, 0.0005] {
+    mode_speed_converges("3D confined column mode", |dx| {
         let w = 4.0 * dx;
         let sets = [
             format!("region.0.spacing={dx:e}"),
@@ -770,23 +776,6 @@ fn p_wave_long_wave_speed_3d_confined_column_within_2_percent_at_1_mm_and_conver
             format!("time.dt={:e}", dx * 1e-3),
         ];
         let sets: Vec<&str> = sets.iter().map(String::as_str).collect();
-        let sim = sim::<3>("pd_wave_column_3d.toml", &sets);
-        let end = sim.settings.end;
-        let (speed, len) = mode_speed(sim, dx, end);
-        let err = speed / c - 1.0;
-        eprintln!(
-            "3D confined column mode: Δx = {dx}, L = {len:.4} m: speed {speed:.2} m/s vs {c:.2} m/s: error {:+.2} %",
-            100.0 * err
-        );
-        errs.push(err.abs());
-    }
-    assert!(
-        errs[1] < 0.02,
-        "3D long-wave speed error {:.4} at Δx = 1 mm",
-        errs[1]
-    );
-    assert!(
-        errs[2] < 0.5 * errs[1] && errs[1] < 0.5 * errs[0],
-        "3D long-wave speed error does not halve with Δx: {errs:?}"
-    );
+        sim::<3>("pd_wave_column_3d.toml", &sets)
+    });
 }

@@ -522,6 +522,20 @@ fn planar_noh_with_conductivity_plateau_within_2_and_centre_within_5_percent() {
     );
 }
 
+/// The Noh problems' initial velocity is the converging field v = −v₀ (X − c)/|X − c| with
+/// v₀ = 1 and c the origin, exactly (zero at the centre).
+fn assert_converging_field<const D: usize>(p: &pdsph::Particles<f64, D>) {
+    for i in 0..p.len() {
+        let x = p.x0[i];
+        let r = x.norm();
+        if r == 0.0 {
+            assert_eq!(p.v[i], Vector::<f64, D>::zeros());
+        } else {
+            assert!((p.v[i] + x / r).norm() < 1e-15, "{:?} at {x:?}", p.v[i]);
+        }
+    }
+}
+
 /// The exact cylindrical Noh density at radius `r` and time `t` (γ = 5/3, ρ₀ = 1, v₀ = 1):
 /// 16 inside the shock r_s = t/3, ρ₀ (1 + t/r) outside it (Noh 1987).
 fn noh_cylindrical_density(r: f64, t: f64) -> f64 {
@@ -542,16 +556,7 @@ fn noh_cylindrical_density(r: f64, t: f64) -> f64 {
 #[test]
 fn cylindrical_noh_converging_flow_and_its_pre_shock_and_plateau_densities() {
     let mut sim = sim::<2>("noh_2d.toml", &[]);
-    let p = &sim.particles;
-    for i in 0..p.len() {
-        let x = p.x0[i];
-        let r = x.norm();
-        if r == 0.0 {
-            assert_eq!(p.v[i], Vector::<f64, 2>::zeros());
-        } else {
-            assert!((p.v[i] + x / r).norm() < 1e-15, "{:?} at {x:?}", p.v[i]);
-        }
-    }
+    assert_converging_field(&sim.particles);
     sim.run_until(0.6, |_| Ok(())).unwrap();
     let t = sim.time;
     let p = &sim.particles;
@@ -610,15 +615,7 @@ fn cylindrical_noh_converging_flow_and_its_pre_shock_and_plateau_densities() {
 fn spherical_noh_converging_flow_its_pre_shock_density_and_the_mass_it_brings_in() {
     let mut sim = sim::<3>("noh_3d.toml", &["region.0.spacing=0.075"]);
     let p = &sim.particles;
-    for i in 0..p.len() {
-        let x = p.x0[i];
-        let r = x.norm();
-        if r == 0.0 {
-            assert_eq!(p.v[i], Vector::<f64, 3>::zeros());
-        } else {
-            assert!((p.v[i] + x / r).norm() < 1e-15, "{:?} at {x:?}", p.v[i]);
-        }
-    }
+    assert_converging_field(p);
     let m = p.mass[0];
     assert!(p.mass.iter().all(|&x| x == m));
     sim.run_until(0.6, |_| Ok(())).unwrap();

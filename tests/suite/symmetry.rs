@@ -346,37 +346,35 @@ fn quarter_square_with_contact_matches_whole_square() {
     assert_eq!(part.mirror().unwrap().band_warning(), None);
 }
 
-/// With the viscosity switch on, the quarter still matches the whole square: each image
-/// carries its source's α (copied with the other fields), so the gas's Π across the planes is
-/// the whole model's. 500 steps: with the switch the charge throws a soil fragment (from
-/// y⁰ = Δx, at 820 m/s) across the plane y = 0 at step 527, after which the quarter, which
-/// holds nothing on the far side, is no longer the whole model's part.
-/// The periodic Shepard filter (every 3 steps) across the planes: the images take their
-/// sources' density before the filter, so the quarter is the whole square to round-off.
-#[test]
-fn quarter_square_with_the_shepard_filter_matches_whole_square() {
-    let on = "[sph]\nshepard_steps = 3\n";
-    let part = build::<2>(&(square(12, true, 0.02) + on));
-    let whole = build::<2>(&(square(12, false, 0.02) + on));
-    let c = compare(part, whole, 2, 600);
+/// The quarter square against the whole one with the `[sph]` keys `sph` added, over `steps`
+/// steps ([`compare`], [`check`]).
+fn quarter_vs_whole_with(sph: &str, label: &str, steps: usize) {
+    let on = format!("[sph]\n{sph}\n");
+    let part = build::<2>(&(square(12, true, 0.02) + &on));
+    let whole = build::<2>(&(square(12, false, 0.02) + &on));
+    let c = compare(part, whole, 2, steps);
     eprintln!(
-        "2D quarter vs whole with the Shepard filter: {} steps intact: max rel. diff u {:.2e} v {:.2e} σ {:.2e}; 600 steps: u {:.2e} v {:.2e} σ {:.2e}; energies {:.2e}; broken 4×part {} whole {}",
+        "2D quarter vs whole with {label}: {} steps intact: max rel. diff u {:.2e} v {:.2e} σ {:.2e}; {steps} steps: u {:.2e} v {:.2e} σ {:.2e}; energies {:.2e}; broken 4×part {} whole {}",
         c.intact_steps, c.intact[0], c.intact[1], c.intact[2], c.all[0], c.all[1], c.all[2], c.energy, c.broken.0, c.broken.1
     );
     check(&c, 4.0);
 }
 
+/// The periodic Shepard filter (every 3 steps) across the planes: the images take their
+/// sources' density before the filter, so the quarter is the whole square to round-off.
+#[test]
+fn quarter_square_with_the_shepard_filter_matches_whole_square() {
+    quarter_vs_whole_with("shepard_steps = 3", "the Shepard filter", 600);
+}
+
+/// With the viscosity switch on, the quarter still matches the whole square: each image
+/// carries its source's α (copied with the other fields), so the gas's Π across the planes is
+/// the whole model's. 500 steps: with the switch the charge throws a soil fragment (from
+/// y⁰ = Δx, at 820 m/s) across the plane y = 0 at step 527, after which the quarter, which
+/// holds nothing on the far side, is no longer the whole model's part.
 #[test]
 fn quarter_square_with_the_viscosity_switch_matches_whole_square() {
-    let on = "[sph]\nviscosity_switch = \"morris_monaghan\"\n";
-    let part = build::<2>(&(square(12, true, 0.02) + on));
-    let whole = build::<2>(&(square(12, false, 0.02) + on));
-    let c = compare(part, whole, 2, 500);
-    eprintln!(
-        "2D quarter vs whole with the switch: {} steps intact: max rel. diff u {:.2e} v {:.2e} σ {:.2e}; 500 steps: u {:.2e} v {:.2e} σ {:.2e}; energies {:.2e}; broken 4×part {} whole {}",
-        c.intact_steps, c.intact[0], c.intact[1], c.intact[2], c.all[0], c.all[1], c.all[2], c.energy, c.broken.0, c.broken.1
-    );
-    check(&c, 4.0);
+    quarter_vs_whole_with("viscosity_switch = \"morris_monaghan\"", "the switch", 500);
 }
 
 /// Round-off while intact, the energies within 10⁻¹² of the total and the broken bonds
