@@ -47,30 +47,13 @@ pub fn shepard_density<T: Real, const D: usize>(
     let reach: Vec<T> = h.iter().map(|&h| T::lit(kernel::SUPPORT) * h).collect();
     let mut list = NeighbourList::default();
     make_search::<T, D>(search).build(&x, &reach, &gas, &gas, &mut list);
-    let half = T::lit(0.5);
-    (0..n)
-        .map(|a| {
-            if !gas[a] {
-                return p.rho[a];
-            }
-            // the particle's own term first, then its row in order
-            let w0 = kernel::w::<T, D>(T::zero(), h[a]);
-            let (mut mass_sum, mut volume_sum) = (p.mass[a] * w0, p.mass[a] / p.rho[a] * w0);
-            for &b in list.row(a) {
-                let b = b as usize;
-                if b == a {
-                    continue;
-                }
-                let w = kernel::w::<T, D>((x[a] - x[b]).norm(), half * (h[a] + h[b]));
-                mass_sum += p.mass[b] * w;
-                volume_sum += p.mass[b] / p.rho[b] * w;
-            }
-            mass_sum / volume_sum
-        })
-        .collect()
+    let mut rho = vec![T::zero(); n];
+    shepard_filter_into(&x, &p.mass, &p.rho, &h, &p.kind, |_| true, &list, &mut rho);
+    rho
 }
 
-/// The periodic Shepard filter (docs/method.md §4.4b): for every gas particle A with
+/// The Shepard summation, at set-up ([`shepard_density`]) and as the periodic filter
+/// (docs/method.md §4.4b): for every gas particle A with
 /// `filter[A]`, `out[A]` = Σ_B m_B W(r_AB, h_AB) / Σ_B (m_B/ρ_B) W(r_AB, h_AB) over A itself
 /// and the gas of its row of `list` (pairs within the support at `x`, `h`; entries beyond it
 /// add W = 0), h_AB = ½(h_A + h_B); every other particle's `out` is its ρ. A gather over each
@@ -181,9 +164,9 @@ mod tests {
         assert!(rho[0] < 0.99 && rho[n] > 1.01 * dl / dr);
     }
 
-    /// The periodic filter over a list with a skin is the initial summation over the pairs
-    /// inside the support, bit for bit (W = 0 beyond it); particles left out and non-gas
-    /// particles keep their ρ.
+    /// Over a list with a skin (and soil in the rows) the filter is the set-up summation over
+    /// the gas pairs inside the support, bit for bit (W = 0 beyond it); particles left out
+    /// and non-gas particles keep their ρ.
     #[test]
     fn the_periodic_filter_is_the_initial_summation_and_leaves_the_others() {
         let (dl, dr, n) = (0.01, 0.08, 40);
