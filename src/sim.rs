@@ -655,12 +655,20 @@ impl<T: Real, const D: usize> Simulation<T, D> {
     /// The message of a CFL violation at particle `i` with limit `limit`.
     pub(crate) fn cfl_message(&self, limit: f64, i: usize) -> String {
         let p = &self.particles;
+        let conduction = self.rate.get(i).map_or(0.0, |r| r.conduction.to_f64());
+        let bound = if 0.5 * conduction * p.h[i].to_f64() > p.c[i].to_f64() + p.v[i].norm().to_f64()
+        {
+            format!(
+                "the artificial conductivity's 2C/D_A = {limit:.3e} s (D_A = {conduction:.3e} /s)"
+            )
+        } else {
+            format!("C h/(c + |v|) = {limit:.3e} s")
+        };
         format!(
-            "CFL violated at step {} (t = {:.6e} s): dt = {:.3e} s exceeds C h/(c + |v|) = {:.3e} s at particle {} ({:?}) at {:?} (h = {:.3e}, c = {:.3e}, |v| = {:.3e}); reduce time.dt or set time.adapt_dt = true",
+            "CFL violated at step {} (t = {:.6e} s): dt = {:.3e} s exceeds {bound} at particle {} ({:?}) at {:?} (h = {:.3e}, c = {:.3e}, |v| = {:.3e}); reduce time.dt or set time.adapt_dt = true",
             self.step,
             self.time,
             self.dt.to_f64(),
-            limit,
             p.id[i],
             p.kind[i],
             crate::linalg::pad3(&p.x(i)),
@@ -715,7 +723,8 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         )))
     }
 
-    /// The CFL limit C min h/(c + |v|) over the particles and the particle that sets it.
+    /// The CFL limit over the particles and the particle that sets it: C min h/(c + |v|),
+    /// and with the artificial conductivity also 2C min 1/D_A (docs/method.md §4.7a).
     pub fn cfl_limit(&self) -> (f64, usize) {
         let (worst, i) = self.cfl_rate_of(None);
         if worst <= 0.0 {
@@ -725,8 +734,9 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         }
     }
 
-    /// The largest (c + |v|)/h over the particles with `of[i]` (all with `None`) and the
-    /// first particle reaching it.
+    /// The largest max((c + |v|)/h, D_A/2) over the particles with `of[i]` (all with `None`)
+    /// and the first particle reaching it; D_A is the conductivity's diagonal coefficient of
+    /// the last rates (`SphRate::conduction`, 0 without the conductivity).
     pub(crate) fn cfl_rate_of(&self, of: Option<&[bool]>) -> (f64, usize) {
         let p = &self.particles;
         let rate = |i: usize| -> f64 {
@@ -739,7 +749,12 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             } else {
                 p.spacing[i]
             };
-            s / h.to_f64()
+            // the artificial conductivity's D_A/2: dt ≤ 2C/D_A (docs/method.md §4.7a)
+            let conduction = self
+                .rate
+                .get(i)
+                .map_or(0.0, |r| 0.5 * r.conduction.to_f64());
+            (s / h.to_f64()).max(conduction)
         };
         let n = self.n_real();
         let worst = exec::max_ordered(n, rate);

@@ -64,6 +64,10 @@ pub struct SphRate<T: Real, const D: usize> {
     pub drho: T,
     /// de/dt (gas only).
     pub de: T,
+    /// The artificial conductivity's coefficient of −e_A in de/dt (gas only; 0 without the
+    /// conductivity): D_A = Σ_B m_B α_u v_sig |x̂_AB·∇_A W_AB|/ρ̄_AB, so that the explicit
+    /// conduction step stays monotone for dt D_A ≤ 1 (docs/method.md §4.7a).
+    pub conduction: T,
 }
 
 impl<T: Real, const D: usize> Default for SphRate<T, D> {
@@ -72,6 +76,7 @@ impl<T: Real, const D: usize> Default for SphRate<T, D> {
             acc: Vector::<T, D>::zeros(),
             drho: T::zero(),
             de: T::zero(),
+            conduction: T::zero(),
         }
     }
 }
@@ -447,11 +452,12 @@ impl<T: Real, const D: usize> SphWork<T, D> {
             };
             // SAFETY: prepare() checked every neighbour index < n = part.len() = minv.len();
             // the SIMD paths run only at a level ≤ detected() (lowered above)
-            let (acc, drho, de) = unsafe { row_level(level, &row, &k) };
+            let (acc, drho, de, conduction) = unsafe { row_level(level, &row, &k) };
             o.acc = acc;
             if part[i].gas {
                 o.drho = part[i].rho * drho;
                 o.de = de;
+                o.conduction = conduction;
             }
         });
     }

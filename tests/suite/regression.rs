@@ -21,7 +21,7 @@ fn fnv1a(bytes: &[u8]) -> u64 {
 /// release binary's `pdsph run CASE --steps N --final-csv F` at 1 and 2 threads and
 /// `--serial`, which agree.
 const RECORDED: &[(&str, &[&str], u64, u64)] = &[
-    ("sod_1d.toml", &[], 30, 0x951e_6465_d5d8_7286),
+    ("sod_1d.toml", &[], 30, 0xb3cc_bf0a_3b79_1fec),
     ("buried_charge_2d.toml", &[], 30, 0x9211_2c8d_de76_52ad),
     ("tnt_cube.toml", &[], 10, 0x464d_51fe_364c_88c8),
     (
@@ -32,7 +32,7 @@ const RECORDED: &[(&str, &[&str], u64, u64)] = &[
     ),
     ("pd_wave_bar_3d.toml", &[], 30, 0xa22e_1208_275c_6702),
     ("pd_wave_column_3d.toml", &[], 30, 0xc35c_1bfa_7a8d_ceb9),
-    ("sedov_2d.toml", &[], 30, 0x275d_3a87_2894_ee09),
+    ("sedov_2d.toml", &[], 30, 0xb7ae_ad79_5411_4baa),
     ("mesh_block.toml", &[], 30, 0x8d3a_0dce_4c5a_e29c),
     ("plane_strain_block_2d.toml", &[], 30, 0x4079_9573_753f_d0a1),
 ];

@@ -52,28 +52,35 @@ fn sod_l1_weighted(sets: &[&str]) -> f64 {
     pdsph::exact::spacing_weighted_l1(&mut pts, |x| ex.sample(x / sim.time).0)
 }
 
-/// The Sod tube in PySPH's measure (720 particles in (−0.5, 0.5) at the shipped spacing):
-/// 3.70e-3, level with PySPH's 3.73e-3, and first order under refinement (7.29e-3 at 360,
-/// 1.91e-3 at 1440). Half of it is the contact, where the particle that started at the
-/// interface keeps the density of the start (0.81 against 0.43): its density is integrated by
-/// the continuity equation and no velocity gradient corrects it later. The artificial
-/// conductivity does not remove that particle's excess and smears the contact further
-/// (5.30e-3 at α_u = 2, pressure signal), so the Sod case runs without it.
+/// The Sod tube in PySPH's measure (720 particles in (−0.5, 0.5) at the shipped spacing)
+/// under the paper's scheme (the given initial density, no filter): 3.70e-3, level with
+/// PySPH's 3.73e-3, and first order under refinement (7.29e-3 at 360, 1.91e-3 at 1440).
+/// Half of it is the contact, where the particle that started at the interface keeps the
+/// density of the start (0.81 against 0.43): its density is integrated by the continuity
+/// equation and no velocity gradient corrects it later. The artificial conductivity does not
+/// remove that particle's excess and smears the contact further (5.30e-3 at α_u = 2,
+/// pressure signal), so the Sod case runs without it.
 #[test]
 fn sod_l1_in_the_spacing_weighted_measure_at_t_0_15() {
-    let shipped = sod_l1_weighted(&[]);
-    let coarse = sod_l1_weighted(&SOD_COARSE);
+    let shipped = sod_l1_weighted(&SOD_PAPER);
+    let coarse = sod_l1_weighted(&[&SOD_COARSE[..], &SOD_PAPER].concat());
     let with_conductivity = sod_l1_weighted(&[
+        SOD_PAPER[0],
+        SOD_PAPER[1],
         "sph.conductivity=2.0",
         "sph.conductivity_signal=\"pressure\"",
     ]);
     eprintln!(
-        "Sod L1 (spacing-weighted, t = 0.15): 360 particles {coarse:.3e}, 720 {shipped:.3e}, 720 with conductivity {with_conductivity:.3e}"
+        "Sod L1 (spacing-weighted, t = 0.15, the paper's scheme): 360 particles {coarse:.3e}, 720 {shipped:.3e}, 720 with conductivity {with_conductivity:.3e}"
     );
     assert!(shipped < 3.8e-3, "{shipped}");
     assert!(shipped < 0.6 * coarse, "{coarse} {shipped}");
     assert!(with_conductivity > shipped);
 }
+
+/// The paper's scheme on the Sod tube: the given initial density and no Shepard filter (the
+/// shipped case sets both, docs/method.md §4.4a, §4.4b).
+const SOD_PAPER: [&str; 2] = ["sph.initial_density=\"given\"", "sph.shepard_steps=0"];
 
 /// The Sod tube at half the shipped resolution (360 particles in (−0.5, 0.5)), Δt doubled.
 const SOD_COARSE: [&str; 3] = [
@@ -97,12 +104,11 @@ const SOD_FINE: [&str; 3] = [
 /// 1.53e-3), and the scheme stays first order.
 #[test]
 fn sod_from_the_shepard_summation_density_lowers_the_l1_error_at_three_resolutions() {
-    let shepard = "sph.initial_density=\"shepard\"";
+    let shepard = ["sph.initial_density=\"shepard\"", "sph.shepard_steps=0"];
     let mut errors = Vec::new();
     for sets in [&SOD_COARSE[..], &[], &SOD_FINE[..]] {
-        let given = sod_l1_weighted(sets);
-        let with: Vec<&str> = sets.iter().copied().chain([shepard]).collect();
-        errors.push((given, sod_l1_weighted(&with)));
+        let given = sod_l1_weighted(&[sets, &SOD_PAPER].concat());
+        errors.push((given, sod_l1_weighted(&[sets, &shepard].concat())));
     }
     eprintln!("Sod L1 (given; shepard) at 360, 720, 1440 particles: {errors:?}");
     for &(given, summed) in &errors {
@@ -112,7 +118,7 @@ fn sod_from_the_shepard_summation_density_lowers_the_l1_error_at_three_resolutio
     assert!(errors[1].1 < 0.6 * errors[0].1 && errors[2].1 < 0.6 * errors[1].1);
 }
 
-/// The Sod tube with the periodic Shepard filter of the density (`sph.shepard_steps`,
+/// The Sod tube as shipped: the periodic Shepard filter of the density (`sph.shepard_steps`,
 /// docs/method.md §4.4b) on top of the Shepard start: the density is re-summed every 110
 /// steps (every 0.01375 at the shipped Δt; the interval in steps is kept under refinement of
 /// Δx and Δt together), which takes out the contact's start-up excess that the continuity
@@ -121,14 +127,11 @@ fn sod_from_the_shepard_summation_density_lowers_the_l1_error_at_three_resolutio
 /// Shepard start alone: below 2.5e-3 at 720 (PySPH 3.73e-3), lower at each resolution, and
 /// first order.
 #[test]
-fn sod_with_the_periodic_shepard_filter_is_below_2_5e_3_at_720_particles() {
-    let shepard = "sph.initial_density=\"shepard\"";
-    let filter = "sph.shepard_steps=110";
+fn sod_as_shipped_with_the_periodic_shepard_filter_is_below_2_5e_3_at_720_particles() {
     let mut errors = Vec::new();
     for sets in [&SOD_COARSE[..], &[], &SOD_FINE[..]] {
-        let start: Vec<&str> = sets.iter().copied().chain([shepard]).collect();
-        let both: Vec<&str> = start.iter().copied().chain([filter]).collect();
-        errors.push((sod_l1_weighted(&start), sod_l1_weighted(&both)));
+        let start = [sets, &["sph.shepard_steps=0"]].concat();
+        errors.push((sod_l1_weighted(&start), sod_l1_weighted(sets)));
     }
     eprintln!("Sod L1 (Shepard start; and the filter every 110 steps) at 360, 720, 1440 particles: {errors:?}");
     for &(start, filtered) in &errors {
@@ -163,41 +166,38 @@ fn sedov<const D: usize>(sets: &[&str], end: f64) -> f64 {
     e
 }
 
-/// With the artificial conductivity (α_u = 2, pressure signal; docs/method.md "Artificial
-/// conductivity") the Sedov shock radius is within 1 % of the exact one in 2D at the shipped
-/// spacing and twice it, and in 3D at the shipped spacing, where the paper's scheme is
-/// +2.6 % (2D) and −2.0 % (3D) off. Measured: 2D +0.11 % (Δx = 0.02), +0.05 % (0.01),
-/// −0.50 % (0.005); 3D −0.51 %.
+/// The shipped Sedov cases carry the artificial conductivity (α_u = 2, pressure signal;
+/// docs/method.md §4.7a) and its time-step bound: the shock radius is within 1 % of the exact
+/// one in 2D at the shipped spacing and twice it, and in 3D at the shipped spacing, where the
+/// paper's scheme (`sph.conductivity = 0`) is +2.6 % (2D) and −2.0 % (3D) off. Measured: 2D
+/// +0.11 % (Δx = 0.02), +0.06 % (0.01), −0.51 % (0.005); 3D −0.51 % (1/30).
 #[test]
-fn sedov_with_artificial_conductivity_within_1_percent() {
-    const C: [&str; 2] = [
-        "sph.conductivity=2.0",
-        "sph.conductivity_signal=\"pressure\"",
-    ];
-    let coarse = sedov::<2>(
-        &[C[0], C[1], "region.0.spacing=0.02", "region.1.radius=0.04"],
-        0.1,
-    );
-    let shipped = sedov::<2>(&C, 0.1);
-    let paper = sedov::<2>(&[], 0.1);
-    let three = sedov::<3>(&C, 0.05);
+fn sedov_as_shipped_within_1_percent_where_the_paper_s_scheme_is_not() {
+    let coarse = sedov::<2>(&["region.0.spacing=0.02", "region.1.radius=0.04"], 0.1);
+    let shipped = sedov::<2>(&[], 0.1);
+    let three = sedov::<3>(&[], 0.05);
     for e in [coarse, shipped, three] {
         assert!(e.abs() < 0.01, "error {e}");
     }
+    let paper = sedov::<2>(&["sph.conductivity=0"], 0.1);
     assert!(paper.abs() > 0.02, "the paper's scheme: {paper}");
+    let paper = sedov::<3>(&["sph.conductivity=0"], 0.05);
+    assert!(paper.abs() > 0.015, "the paper's scheme: {paper}");
 }
 
+/// The paper's scheme (no conductivity) on the shipped 2D case: within 3 %.
 #[test]
-fn sedov_2d_shock_radius_within_3_percent() {
-    let e = sedov::<2>(&[], 0.1);
+fn sedov_2d_shock_radius_in_the_paper_s_scheme_within_3_percent() {
+    let e = sedov::<2>(&["sph.conductivity=0"], 0.1);
     assert!(e.abs() < 0.03, "error {e}");
 }
 
-/// The shipped 3D case (Δx = 1/30, R ≈ 9 Δx) is sized to run in seconds; the 3 % check runs
-/// at Δx = 1/48 (R ≈ 15 Δx) in a box of ±0.42 (the shock is at 0.31), with the energy
-/// deposited within 1.5 Δx as in the shipped case.
+/// The shipped 3D case (Δx = 1/30, R ≈ 9 Δx) at Δx = 1/48 (R ≈ 15 Δx) in a box of ±0.42 (the
+/// shock is at 0.31), with the energy deposited within 1.5 Δx as in the shipped case: within
+/// 1 % (measured +0.40 %; +0.30 % at 1/60, −0.51 % at 1/30). Without the conductivity's
+/// time-step bound this run goes unstable at its fifth step (dt D_A reached ≈ 1).
 #[test]
-fn sedov_3d_shock_radius_within_3_percent() {
+fn sedov_3d_shock_radius_at_1_48_within_1_percent() {
     let e = sedov::<3>(
         &[
             "region.0.spacing=0.020833333333333332",
@@ -207,7 +207,7 @@ fn sedov_3d_shock_radius_within_3_percent() {
         ],
         0.05,
     );
-    assert!(e.abs() < 0.03, "error {e}");
+    assert!(e.abs() < 0.01, "error {e}");
 }
 
 #[test]

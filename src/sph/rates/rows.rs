@@ -32,6 +32,27 @@ fn conduction<T: Real>(k: &Consts<T>, mj: T, de: T, rhobar: T, vdotx: T, r2: T, 
     mj * k.cond * flux * de / rhobar * f
 }
 
+/// The pair's share of the conduction's diagonal coefficient D_A (`SphRate::conduction`):
+/// −m_B α_u v_sig x̂·∇_A W_AB/ρ̄ = m_B α_u v_sig |x̂·∇_A W_AB|/ρ̄ (F ≤ 0), the factor of
+/// e_A in the negated pair term of [`conduction`].
+#[inline(always)]
+fn conduction_coefficient<T: Real>(
+    k: &Consts<T>,
+    mj: T,
+    rhobar: T,
+    vdotx: T,
+    r2: T,
+    f: T,
+    dp: T,
+) -> T {
+    let flux = if k.cond_velocity {
+        vdotx.abs()
+    } else {
+        (dp.abs() / rhobar).sqrt() * r2.sqrt()
+    };
+    -(mj * k.cond * flux / rhobar * f)
+}
+
 /// One row of the rates loop: the particle, its in-support entries (F_AB, B) and the
 /// gathered fields.
 pub(super) struct Row<'a, T: Real, const D: usize> {
@@ -54,7 +75,7 @@ pub(super) unsafe fn row_level<T: Real, const D: usize>(
     level: SimdLevel,
     row: &Row<'_, T, D>,
     k: &Consts<T>,
-) -> (Vector<T, D>, T, T) {
+) -> (Vector<T, D>, T, T, T) {
     debug_assert!(level <= crate::simd::detected());
     match level {
         #[cfg(all(feature = "simd", target_arch = "x86_64"))]
@@ -70,7 +91,7 @@ pub(super) unsafe fn row_level<T: Real, const D: usize>(
 unsafe fn row_avx2<T: Real, const D: usize>(
     row: &Row<'_, T, D>,
     k: &Consts<T>,
-) -> (Vector<T, D>, T, T) {
+) -> (Vector<T, D>, T, T, T) {
     // SAFETY: the caller's contract (row_level): indices in range, AVX2 + FMA present
     row_lanes_gas::<T, D, 4, 8>(row, k)
 }
@@ -80,7 +101,7 @@ unsafe fn row_avx2<T: Real, const D: usize>(
 unsafe fn row_avx512<T: Real, const D: usize>(
     row: &Row<'_, T, D>,
     k: &Consts<T>,
-) -> (Vector<T, D>, T, T) {
+) -> (Vector<T, D>, T, T, T) {
     // SAFETY: the caller's contract (row_level): indices in range, AVX-512F + FMA present
     row_lanes_gas::<T, D, 8, 16>(row, k)
 }
@@ -95,7 +116,7 @@ unsafe fn row_avx512<T: Real, const D: usize>(
 unsafe fn row_lanes_gas<T: Real, const D: usize, const W64: usize, const W32: usize>(
     row: &Row<'_, T, D>,
     k: &Consts<T>,
-) -> (Vector<T, D>, T, T) {
+) -> (Vector<T, D>, T, T, T) {
     match (
         std::mem::size_of::<T>() == 8,
         row.part.get_unchecked(row.i).gas,
@@ -116,7 +137,7 @@ unsafe fn row_lanes_gas<T: Real, const D: usize, const W64: usize, const W32: us
 unsafe fn row_scalar<T: Real, const D: usize>(
     row: &Row<'_, T, D>,
     k: &Consts<T>,
-) -> (Vector<T, D>, T, T) {
+) -> (Vector<T, D>, T, T, T) {
     let half = T::lit(0.5);
     let (eps, soil_share) = (k.eps, k.soil_share);
     let (part, minv) = (row.part, row.minv);
@@ -125,6 +146,7 @@ unsafe fn row_scalar<T: Real, const D: usize>(
     let mut acc = Vector::<T, D>::zeros();
     let mut drho = T::zero();
     let mut de = T::zero();
+    let mut diag = T::zero();
     for (&f, &j) in row.f.iter().zip(row.j) {
         let j = j as usize;
         let (pj, mj) = (part.get_unchecked(j), minv.get_unchecked(j));
@@ -174,13 +196,14 @@ unsafe fn row_scalar<T: Real, const D: usize>(
                     let rhobar = half * (pi.rho + pj.rho);
                     let r2 = xij.norm_squared();
                     de += conduction(k, pj.m, pi.e - pj.e, rhobar, vdotx, r2, f, pi.p - pj.p);
+                    diag += conduction_coefficient(k, pj.m, rhobar, vdotx, r2, f, pi.p - pj.p);
                 }
             } else {
                 de += soil_share * ms * w;
             }
         }
     }
-    (acc, drho, de)
+    (acc, drho, de, diag)
 }
 
 /// The rates loop of one row in lanes of `W` entries (the SIMD levels): each chunk of `W`
@@ -198,7 +221,7 @@ unsafe fn row_scalar<T: Real, const D: usize>(
 unsafe fn row_lanes<T: Real, const D: usize, const W: usize, const GAS: bool>(
     row: &Row<'_, T, D>,
     k: &Consts<T>,
-) -> (Vector<T, D>, T, T) {
+) -> (Vector<T, D>, T, T, T) {
     let zero = T::zero();
     let (part, minv) = (row.part, row.minv);
     let pi = *part.get_unchecked(row.i);
@@ -207,6 +230,7 @@ unsafe fn row_lanes<T: Real, const D: usize, const W: usize, const GAS: bool>(
         acc: [[zero; W]; D],
         drho: [zero; W],
         de: [zero; W],
+        diag: [zero; W],
     };
     let n = row.f.len();
     let full = n / W * W;
@@ -228,15 +252,16 @@ unsafe fn row_lanes<T: Real, const D: usize, const W: usize, const GAS: bool>(
         lane_chunk::<T, D, W, GAS>(&mut lanes, &fl, &jl, &pi, &mi, row, k);
     }
     let mut a = Vector::<T, D>::zeros();
-    let (mut dr, mut e) = (zero, zero);
+    let (mut dr, mut e, mut diag) = (zero, zero, zero);
     for l in 0..W {
         for r in 0..D {
             a[r] += lanes.acc[r][l];
         }
         dr += lanes.drho[l];
         e += lanes.de[l];
+        diag += lanes.diag[l];
     }
-    (a, dr, e)
+    (a, dr, e, diag)
 }
 
 /// The per-lane partial sums of [`row_lanes`].
@@ -245,6 +270,7 @@ struct Lanes<T, const D: usize, const W: usize> {
     acc: [[T; W]; D],
     drho: [T; W],
     de: [T; W],
+    diag: [T; W],
 }
 
 /// One chunk of `W` entries (F_AB, B) of the row of particle A = `pi`, `mi` = M_A⁻ᵀ, into
@@ -333,6 +359,7 @@ unsafe fn lane_chunk<T: Real, const D: usize, const W: usize, const GAS: bool>(
             s.de[l] = ew.mul_add(w, s.de[l]);
             if k.cond > zero && pj.gas {
                 s.de[l] += conduction(k, pj.m, pi.e - pj.e, rhobar, vdotx, r2, f, pi.p - pj.p);
+                s.diag[l] += conduction_coefficient(k, pj.m, rhobar, vdotx, r2, f, pi.p - pj.p);
             }
         }
     }

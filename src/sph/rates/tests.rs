@@ -292,6 +292,52 @@ fn artificial_conductivity_conserves_energy_and_flows_down_the_gradient() {
     check::<3>(9);
 }
 
+/// The conduction's diagonal coefficient D_A (`SphRate::conduction`, the time-step bound's
+/// rate) is −∂ė_A/∂e_A: the conduction term is linear in e_A at fixed p (both signals), so
+/// raising one particle's e by δ lowers its ė by D_A δ to round-off, at each signal speed and
+/// SIMD level; D_A is 0 without the conductivity and for the soil.
+#[test]
+fn conduction_coefficient_is_minus_the_derivative_of_the_energy_rate() {
+    fn check<const D: usize>(n: usize) {
+        let s = set::<f64, D>(n, 1.15);
+        let gas: Vec<usize> = (0..s.x.len()).filter(|&i| s.kind[i] == Kind::Gas).collect();
+        for level in levels() {
+            let off = eval(&s, level, 1, false, None);
+            assert!(off.2.iter().all(|r| r.conduction == 0.0));
+            for sig in [ConductivitySignal::Velocity, ConductivitySignal::Pressure] {
+                let on = eval(&s, level, 1, false, Some(sig));
+                let mut tested = 0;
+                for &a in gas.iter().step_by(3) {
+                    let mut t = set::<f64, D>(n, 1.15);
+                    let delta = 1e-3 * s.e[a].abs().max(1.0);
+                    t.e[a] += delta;
+                    let up = eval(&t, level, 1, false, Some(sig));
+                    let slope = -(up.2[a].de - on.2[a].de) / delta;
+                    let d = on.2[a].conduction;
+                    assert!(
+                        (slope - d).abs() <= 1e-6 * d,
+                        "D={D} {level:?} {sig:?} particle {a}: D_A {d:e}, -de/de_A {slope:e}"
+                    );
+                    tested += (d > 0.0) as usize;
+                }
+                assert!(
+                    tested > 0,
+                    "D={D}: no particle with a conduction coefficient"
+                );
+                for i in 0..s.x.len() {
+                    assert!(on.2[i].conduction >= 0.0);
+                    if s.kind[i] != Kind::Gas {
+                        assert_eq!(on.2[i].conduction, 0.0);
+                    }
+                }
+            }
+        }
+    }
+    check::<1>(60);
+    check::<2>(24);
+    check::<3>(9);
+}
+
 /// Each pair's kernel factor computed once, by the row of its smaller index, and written into
 /// both entries (through the list's mirror) gives bitwise the rates, M⁻ᵀ and kept entries of
 /// every row computing its own factors, at every SIMD level and on 1 and 2 threads; the
