@@ -187,6 +187,32 @@ fn coupled_energy_balance_is_second_order_in_the_time_step_with_bonds_breaking()
     );
 }
 
+/// The main job (`cases/tnt_cube.toml` as shipped: the paper's cube with its 4 mm charge,
+/// 1200 steps to 60 µs) closes its energy balance K + U + stored + dissipated = E₀ within
+/// 0.1 % at every step (measured −0.030 % at 60 µs, −0.029 % at 5 µs: most of it is the
+/// detonation's first microseconds) with Σ m v at round-off.
+#[test]
+fn the_main_job_closes_its_energy_balance_within_0_1_percent_to_60_us() {
+    let mut sim = sim::<3>("tnt_cube.toml", &[]);
+    let s0 = sim.summary();
+    let e0 = s0.kinetic + s0.internal + s0.stored + s0.dissipated;
+    let (mut worst, mut mom) = (0.0f64, 0.0f64);
+    sim.run_until(6e-5, |s| {
+        let su = s.summary();
+        let e = su.kinetic + su.internal + su.stored + su.dissipated;
+        worst = worst.max((e / e0 - 1.0).abs());
+        mom = mom.max(su.momentum.iter().map(|x| x.abs()).fold(0.0, f64::max) / su.momentum_scale);
+        Ok(())
+    })
+    .unwrap();
+    assert_eq!(sim.step, 1200);
+    let s = sim.summary();
+    let last = (s.kinetic + s.internal + s.stored + s.dissipated) / e0 - 1.0;
+    eprintln!("the main job: energy balance at 60 µs {last:+.3e}, largest {worst:.3e}; momentum ≤ {mom:.1e} of Σ m|v|");
+    assert!(worst < 1e-3, "energy balance {worst:e}");
+    assert!(mom < 1e-12, "momentum {mom:e}");
+}
+
 #[test]
 fn coupled_run_is_bitwise_identical_serial_1_2_3_threads() {
     crate::determinism::check_deterministic("cases/buried_charge_2d.toml", &["time.end=2e-6"]);
