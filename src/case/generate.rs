@@ -208,6 +208,28 @@ fn add_mesh_region<T: Real, const D: usize>(
     Ok(())
 }
 
+/// The Shepard start of the gas density (`sph.initial_density = "shepard"`, docs/method.md
+/// §4.4a): every gas particle's ρ replaced by Σ m W / Σ (m/ρ) W over the given densities.
+/// With symmetry planes the sums run over the mirror images too (so that a particle by a
+/// plane sees the whole model's neighbours), and each image then takes its source's result.
+fn shepard_start<T: Real, const D: usize>(
+    case: &Case,
+    p: &mut Particles<T, D>,
+    mirror: Option<&crate::symmetry::Mirror>,
+) {
+    let s = &case.sph;
+    if s.initial_density != crate::sph::InitialDensity::Shepard {
+        return;
+    }
+    let rho = crate::sph::summation::shepard_density(p, T::lit(s.eta), case.neighbour.method);
+    p.rho.copy_from_slice(&rho);
+    if let Some(m) = mirror {
+        for (k, &(source, _)) in m.images.iter().enumerate() {
+            p.rho[m.n_real + k] = rho[source as usize];
+        }
+    }
+}
+
 /// What a simulation is built from: the particles (in storage order), the material table
 /// and the settings ([`Simulation::case_parts`]).
 pub type CaseParts<T, const D: usize> = (Particles<T, D>, Vec<Material<T>>, Settings<T>);
@@ -251,6 +273,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         );
         super::symmetry::check_widths(case, file, &planes, band)?;
         let mirror = crate::symmetry::Mirror::build(&mut p, &planes, band);
+        shepard_start(case, &mut p, Some(&mirror));
         Ok(((p, materials, settings), Some(mirror)))
     }
 
@@ -408,10 +431,9 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             p.permute(&perm);
         }
         let s = &case.sph;
-        if s.initial_density == crate::sph::InitialDensity::Shepard {
-            let rho =
-                crate::sph::summation::shepard_density(&p, T::lit(s.eta), case.neighbour.method);
-            p.rho.copy_from_slice(&rho);
+        if case.symmetry.is_empty() {
+            // with planes, over the images too (mirrored_parts)
+            shepard_start(case, &mut p, None);
         }
         let settings = Settings {
             dt: T::lit(case.time.dt),

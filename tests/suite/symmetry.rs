@@ -367,6 +367,41 @@ fn quarter_square_with_the_shepard_filter_matches_whole_square() {
     quarter_vs_whole_with("shepard_steps = 3", "the Shepard filter", 600);
 }
 
+/// The Shepard start of the gas density across the planes: the charge's inner 3 × 3 cells
+/// (whole model) start at half the density and twice the specific energy (the same pressure
+/// and energy), so the summation differs from the given field
+/// next to the jump, which touches both planes; the sums run over the images too, so the
+/// quarter starts from the whole square's densities and stays its part to round-off.
+#[test]
+fn quarter_square_with_the_shepard_start_matches_whole_square() {
+    let on = format!(
+        "[sph]\ninitial_density = \"shepard\"\n[[region]]\nmaterial = \"tnt\"\nshape = \"box\"\nmode = \"modify\"\nmin = [{lo:?}, {lo:?}]\nmax = [{hi:?}, {hi:?}]\ndensity = 815.0\nenergy = 9.38e6\n",
+        lo = -1.5 * DX,
+        hi = 1.5 * DX
+    );
+    let part = build::<2>(&(square(12, true, 0.02) + &on));
+    let whole = build::<2>(&(square(12, false, 0.02) + &on));
+    // the start is the whole model's, and differs from the given field
+    let m = matching(&part, &whole);
+    let (mut diff, mut moved) = (0.0f64, 0.0f64);
+    for (i, &j) in m.iter().enumerate() {
+        if part.particles.kind[i] == pdsph::Kind::Gas {
+            let (a, b) = (part.particles.rho[i], whole.particles.rho[j]);
+            diff = diff.max((a - b).abs() / b);
+            moved = moved.max((b / 1630.0 - 1.0).abs().min((b / 815.0 - 1.0).abs()));
+        }
+    }
+    eprintln!("Shepard start, quarter vs whole: density {diff:.2e}; largest change from the given field {moved:.3}");
+    assert!(moved > 0.05, "the start does not change the field: {moved}");
+    assert!(diff < 1e-14, "{diff}");
+    let c = compare(part, whole, 2, 600);
+    eprintln!(
+        "2D quarter vs whole with the Shepard start: {} steps intact: u {:.2e} v {:.2e} σ {:.2e}; 600 steps: u {:.2e} v {:.2e} σ {:.2e}; broken 4×part {} whole {}",
+        c.intact_steps, c.intact[0], c.intact[1], c.intact[2], c.all[0], c.all[1], c.all[2], c.broken.0, c.broken.1
+    );
+    check(&c, 4.0);
+}
+
 /// With the viscosity switch on, the quarter still matches the whole square: each image
 /// carries its source's α (copied with the other fields), so the gas's Π across the planes is
 /// the whole model's. 500 steps: with the switch the charge throws a soil fragment (from
