@@ -47,12 +47,17 @@ pub fn run_distributed(
             ),
         ));
     }
-    if case.sph.shepard_steps > 0 {
+    if let (true, Some(crate::case::Layers::Deep)) =
+        (case.sph.shepard_steps > 0, case.parallel.layers)
+    {
         return Err(Error::invalid(
             file,
-            "sph.shepard_steps",
-            case.sph.shepard_steps,
-            "0 on ranks (the Shepard filter reads the neighbours' densities at the step's end, which the ghost layers do not hold): run on one process, with threads",
+            "parallel.layers",
+            "\"deep\"",
+            format!(
+                "\"thin\" with sph.shepard_steps = {}: the Shepard filter reads the neighbours' densities at the step's end, which the thin layers' exchanger refreshes",
+                case.sph.shepard_steps
+            ),
         ));
     }
     // the ranks block on each other: keep them off the pool's workers (LocalComm)

@@ -391,7 +391,12 @@ fn a_bad_shepard_filter_interval_is_reported_with_its_range_and_refused_on_ranks
         &["--set", "sph.shepard_steps=-3"],
         &["shepard_steps"],
     );
-    let c = crate::common::case("sod_1d.toml", &["sph.shepard_steps=10"]);
+    // on ranks the filter needs the thin ghost layers (their exchanger refreshes the
+    // neighbours' densities around it); the deep layers are refused, naming both keys
+    let c = crate::common::case(
+        "sod_1d.toml",
+        &["sph.shepard_steps=10", "parallel.layers=\"deep\""],
+    );
     let opts = pdsph::run::RunOptions {
         out: Some(crate::common::scratch("shepard-ranks")),
         threads: Some(1),
@@ -406,21 +411,26 @@ fn a_bad_shepard_filter_interval_is_reported_with_its_range_and_refused_on_ranks
         let e = e.expect("refused");
         assert!(
             e.contains("sod_1d.toml")
+                && e.contains("parallel.layers")
                 && e.contains("sph.shepard_steps")
-                && e.contains("one process"),
+                && e.contains("\"thin\""),
             "{e}"
         );
     }
     // the library's distributed simulation refuses it too
+    let deep = pdsph::dist::DistOptions {
+        thin: false,
+        ..Default::default()
+    };
     let errs = pdsph::dist::LocalComm::run(2, |comm| {
-        pdsph::dist::DistSim::<f64, 1>::from_case(comm, &c, "sod_1d.toml", Default::default())
+        pdsph::dist::DistSim::<f64, 1>::from_case(comm, &c, "sod_1d.toml", deep)
             .err()
             .map(|e| e.to_string())
     });
     for e in errs {
         let e = e.expect("refused");
         assert!(
-            e.contains("sph.shepard_steps") && e.contains("one process"),
+            e.contains("sph.shepard_steps") && e.contains("thin ghost layers"),
             "{e}"
         );
     }

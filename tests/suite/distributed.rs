@@ -127,6 +127,19 @@ pub(crate) fn check_case<const D: usize>(
     (sum, stats)
 }
 
+/// The periodic Shepard filter (every 7 steps, so 40 steps hold five) on 2 and 3 ranks with
+/// the thin ghost layers, on the 2D Sedov blast, whose rank cuts run through the moving gas:
+/// the run is bitwise the single-process one. Around each filter the exchanger gives the
+/// ghosts their owners' density (here it changes 52 to 106 of 505 to 606 ghosts' values, the
+/// outer ones, whose own rows are cut by the layer; the own particles' sums do not reach
+/// them on this run, so the bits would agree without it too, but no layer depth is assumed).
+#[test]
+fn sedov_with_the_shepard_filter_is_bitwise_the_single_process_run_on_2_and_3_ranks() {
+    let c = case("sedov_2d.toml", &["sph.shepard_steps=7"]);
+    let (_, st) = check_case::<2>(&c, "sedov_2d.toml", 40, DistOptions::default(), &[true]);
+    assert!(st.iter().all(|s| s.ghosts > 0));
+}
+
 #[test]
 fn sph_sedov_2d_is_bitwise_the_single_process_run_on_2_and_3_ranks() {
     let st = check::<2>("sedov_2d.toml", &[], 40, DistOptions::default());

@@ -1,6 +1,6 @@
 //! The ghost exchanges: the owners' values sent to the ranks that hold their particles as
-//! ghosts, after the step (deep layers, [`DistSim::exchange`]) or three times inside it
-//! (thin layers, [`Exchanger`] as the step's [`crate::sim::StepHook`]).
+//! ghosts, after the step (deep layers, [`DistSim::exchange`]) or three times inside it, and
+//! around the Shepard filter (thin layers, [`Exchanger`] as the step's [`crate::sim::StepHook`]).
 
 use super::DistSim;
 use crate::dist::comm::Comm;
@@ -170,6 +170,16 @@ impl<T: Real, const D: usize> crate::sim::StepHook<T, D> for Exchanger<'_> {
             p.p[i] = next(it);
             p.c[i] = next(it);
         });
+        self.stats.exchange_seconds += t.elapsed().as_secs_f64();
+    }
+
+    /// Around the periodic Shepard filter: the ghosts' ρ from their owners (the kicked ρ
+    /// before it, the filtered ρ after it).
+    fn refresh_density(&mut self, rho: &mut [T]) {
+        let t = std::time::Instant::now();
+        let bufs = pack(self.send, 1, |i, b| b.push(rho[i].to_f64()));
+        let got = self.all_to_all(bufs);
+        self.stats.exchange_bytes += unpack(&got, self.recv, 1, |i, it| rho[i] = next(it));
         self.stats.exchange_seconds += t.elapsed().as_secs_f64();
     }
 

@@ -106,9 +106,9 @@ pub(super) fn check_supported<T: Real>(
             "symmetry planes with ranks need the thin ghost layers (parallel.layers = \"thin\", the default)".into(),
         ));
     }
-    if settings.sph.shepard_steps > 0 {
+    if settings.sph.shepard_steps > 0 && !opts.thin {
         return Err(Error::Output(format!(
-            "sph.shepard_steps = {} is not supported on ranks (the Shepard filter reads the neighbours' end-of-step densities, which the ghost layers do not hold): run on one process",
+            "sph.shepard_steps = {} with ranks needs the thin ghost layers (parallel.layers = \"thin\", the default): the Shepard filter reads the neighbours' densities at the step's end, which the thin layers' exchanger refreshes",
             settings.sph.shepard_steps
         )));
     }
