@@ -18,17 +18,23 @@ pub(super) struct Consts<T> {
     pub(super) cond_velocity: bool,
 }
 
+/// The artificial conductivity's v_sig r of a pair: |v_AB·x_AB| for the velocity signal,
+/// (|Δp|/ρ̄)^{1/2} r for the pressure signal.
+#[inline(always)]
+fn conduction_signal<T: Real>(k: &Consts<T>, rhobar: T, vdotx: T, r2: T, dp: T) -> T {
+    if k.cond_velocity {
+        vdotx.abs()
+    } else {
+        (dp.abs() / rhobar).sqrt() * r2.sqrt()
+    }
+}
+
 /// The artificial conductivity's pair term of ė_A: m_B α_u v_sig (e_A − e_B)/ρ̄ x̂·∇_A W_AB,
 /// with x̂·∇W = F r (docs/method.md, "Artificial conductivity").
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn conduction<T: Real>(k: &Consts<T>, mj: T, de: T, rhobar: T, vdotx: T, r2: T, f: T, dp: T) -> T {
-    let flux = if k.cond_velocity {
-        // v_sig r = |v_AB·x_AB|
-        vdotx.abs()
-    } else {
-        (dp.abs() / rhobar).sqrt() * r2.sqrt()
-    };
+    let flux = conduction_signal(k, rhobar, vdotx, r2, dp);
     mj * k.cond * flux * de / rhobar * f
 }
 
@@ -45,11 +51,7 @@ fn conduction_coefficient<T: Real>(
     f: T,
     dp: T,
 ) -> T {
-    let flux = if k.cond_velocity {
-        vdotx.abs()
-    } else {
-        (dp.abs() / rhobar).sqrt() * r2.sqrt()
-    };
+    let flux = conduction_signal(k, rhobar, vdotx, r2, dp);
     -(mj * k.cond * flux / rhobar * f)
 }
 
