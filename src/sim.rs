@@ -652,18 +652,24 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         Ok(())
     }
 
-    /// The message of a CFL violation at particle `i` with limit `limit`.
-    pub(crate) fn cfl_message(&self, limit: f64, i: usize) -> String {
+    /// Which bound sets the CFL limit `limit` at particle `i`: C h/(c + |v|), or the
+    /// artificial conductivity's 2C/D_A (docs/method.md §6.3).
+    fn cfl_bound(&self, limit: f64, i: usize) -> String {
         let p = &self.particles;
         let conduction = self.rate.get(i).map_or(0.0, |r| r.conduction.to_f64());
-        let bound = if 0.5 * conduction * p.h[i].to_f64() > p.c[i].to_f64() + p.v[i].norm().to_f64()
-        {
+        if 0.5 * conduction * p.h[i].to_f64() > p.c[i].to_f64() + p.v[i].norm().to_f64() {
             format!(
                 "the artificial conductivity's 2C/D_A = {limit:.3e} s (D_A = {conduction:.3e} /s)"
             )
         } else {
             format!("C h/(c + |v|) = {limit:.3e} s")
-        };
+        }
+    }
+
+    /// The message of a CFL violation at particle `i` with limit `limit`.
+    pub(crate) fn cfl_message(&self, limit: f64, i: usize) -> String {
+        let p = &self.particles;
+        let bound = self.cfl_bound(limit, i);
         format!(
             "CFL violated at step {} (t = {:.6e} s): dt = {:.3e} s exceeds {bound} at particle {} ({:?}) at {:?} (h = {:.3e}, c = {:.3e}, |v| = {:.3e}); reduce time.dt or set time.adapt_dt = true",
             self.step,
@@ -772,7 +778,8 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                 return Ok(());
             }
             return Err(format!(
-                "exceeds the CFL limit {limit:.3e} s of the initial state (particle {}: h = {:.3e} m, c = {:.3e} m/s); reduce it or set time.adapt_dt = true",
+                "exceeds the CFL limit of the initial state, {} (particle {}: h = {:.3e} m, c = {:.3e} m/s); reduce it or set time.adapt_dt = true",
+                self.cfl_bound(limit, i),
                 self.particles.id[i],
                 self.particles.h[i].to_f64(),
                 self.particles.c[i].to_f64()

@@ -125,6 +125,29 @@ fn dt_above_the_cfl_limit_is_reported() {
     );
 }
 
+/// With the artificial conductivity the initial limit can be its 2C/D_A (the hot core of the
+/// 3D Sedov blast at Δx = 1/48: 7.0e-5 s there, below C h/(c + |v|) ≈ 1.1e-4 s and the case's
+/// dt of 2e-4 s): the message names that bound.
+#[test]
+fn dt_above_the_conductivity_s_bound_is_reported_as_that_bound() {
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/cases/sedov_3d.toml"))
+        .unwrap()
+        .replace("adapt_dt = true", "adapt_dt = false")
+        .replace(
+            "spacing = 0.03333333333333333",
+            "spacing = 0.020833333333333332",
+        )
+        .replace("radius = 0.05", "radius = 0.03125")
+        .replace("min = [-0.5, -0.5, -0.5]", "min = [-0.42, -0.42, -0.42]")
+        .replace("max = [0.5, 0.5, 0.5]", "max = [0.42, 0.42, 0.42]");
+    expect_error(
+        "conduction_cfl",
+        &text,
+        &[],
+        &["time.dt", "CFL limit", "artificial conductivity's 2C/D_A"],
+    );
+}
+
 #[test]
 fn missing_case_file_is_reported() {
     let out = Command::new(bin())
