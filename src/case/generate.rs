@@ -256,7 +256,9 @@ impl<T: Real, const D: usize> Simulation<T, D> {
 
     /// A case's parts ([`Simulation::case_parts`]) with its `[[symmetry]]` planes checked
     /// against the particles and their mirror images appended
-    /// ([`crate::symmetry::Mirror::build`]); without planes, the parts unchanged and `None`.
+    /// ([`crate::symmetry::Mirror::build`]), and the Shepard start of the gas density
+    /// ([`shepard_start`], over the images too); without planes, the parts with the Shepard
+    /// start and `None`.
     pub fn mirrored_parts(
         case: &Case,
         file: &str,
@@ -264,6 +266,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
     ) -> Result<(CaseParts<T, D>, Option<crate::symmetry::Mirror>)> {
         let (mut p, materials, settings) = parts;
         if case.symmetry.is_empty() {
+            shepard_start(case, &mut p, None);
             return Ok(((p, materials, settings), None));
         }
         let planes = super::symmetry::planes_of(case, file, &p)?;
@@ -277,8 +280,9 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         Ok(((p, materials, settings), Some(mirror)))
     }
 
-    /// The particles (in storage order), material table and settings of a validated case:
-    /// what [`Simulation::from_case`] builds its simulation from.
+    /// The particles (in storage order, with their given densities), material table and
+    /// settings of a validated case: what [`Simulation::from_case`] builds its simulation from,
+    /// through [`Simulation::mirrored_parts`].
     pub fn case_parts(case: &Case, file: &str) -> Result<CaseParts<T, D>> {
         assert_eq!(case.dimension, D, "dimension dispatch");
         let mut materials = Vec::new();
@@ -431,10 +435,6 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             p.permute(&perm);
         }
         let s = &case.sph;
-        if case.symmetry.is_empty() {
-            // with planes, over the images too (mirrored_parts)
-            shepard_start(case, &mut p, None);
-        }
         let settings = Settings {
             dt: T::lit(case.time.dt),
             end: case.time.end,

@@ -29,30 +29,25 @@ fn conduction_signal<T: Real>(k: &Consts<T>, rhobar: T, vdotx: T, r2: T, dp: T) 
     }
 }
 
-/// The artificial conductivity's pair term of ė_A: m_B α_u v_sig (e_A − e_B)/ρ̄ x̂·∇_A W_AB,
-/// with x̂·∇W = F r (docs/method.md, "Artificial conductivity").
+/// The artificial conductivity's pair term of ė_A, m_B α_u v_sig (e_A − e_B)/ρ̄ x̂·∇_A W_AB
+/// with x̂·∇W = F r (docs/method.md §4.7a), and the pair's share of the diagonal coefficient
+/// D_A (`SphRate::conduction`), m_B α_u v_sig |x̂·∇_A W_AB|/ρ̄ (F ≤ 0): the factor of e_A in
+/// the negated term. The signal is evaluated once for both.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn conduction<T: Real>(k: &Consts<T>, mj: T, de: T, rhobar: T, vdotx: T, r2: T, f: T, dp: T) -> T {
-    let flux = conduction_signal(k, rhobar, vdotx, r2, dp);
-    mj * k.cond * flux * de / rhobar * f
-}
-
-/// The pair's share of the conduction's diagonal coefficient D_A (`SphRate::conduction`):
-/// −m_B α_u v_sig x̂·∇_A W_AB/ρ̄ = m_B α_u v_sig |x̂·∇_A W_AB|/ρ̄ (F ≤ 0), the factor of
-/// e_A in the negated pair term of [`conduction`].
-#[inline(always)]
-fn conduction_coefficient<T: Real>(
+fn conduction<T: Real>(
     k: &Consts<T>,
     mj: T,
+    de: T,
     rhobar: T,
     vdotx: T,
     r2: T,
     f: T,
     dp: T,
-) -> T {
+) -> (T, T) {
     let flux = conduction_signal(k, rhobar, vdotx, r2, dp);
-    -(mj * k.cond * flux / rhobar * f)
+    let mf = mj * k.cond * flux;
+    (mf * de / rhobar * f, -(mf / rhobar * f))
 }
 
 /// One row of the rates loop: the particle, its in-support entries (F_AB, B) and the
@@ -197,8 +192,10 @@ unsafe fn row_scalar<T: Real, const D: usize>(
                 if k.cond > T::zero() {
                     let rhobar = half * (pi.rho + pj.rho);
                     let r2 = xij.norm_squared();
-                    de += conduction(k, pj.m, pi.e - pj.e, rhobar, vdotx, r2, f, pi.p - pj.p);
-                    diag += conduction_coefficient(k, pj.m, rhobar, vdotx, r2, f, pi.p - pj.p);
+                    let (term, coefficient) =
+                        conduction(k, pj.m, pi.e - pj.e, rhobar, vdotx, r2, f, pi.p - pj.p);
+                    de += term;
+                    diag += coefficient;
                 }
             } else {
                 de += soil_share * ms * w;
@@ -360,8 +357,10 @@ unsafe fn lane_chunk<T: Real, const D: usize, const W: usize, const GAS: bool>(
             };
             s.de[l] = ew.mul_add(w, s.de[l]);
             if k.cond > zero && pj.gas {
-                s.de[l] += conduction(k, pj.m, pi.e - pj.e, rhobar, vdotx, r2, f, pi.p - pj.p);
-                s.diag[l] += conduction_coefficient(k, pj.m, rhobar, vdotx, r2, f, pi.p - pj.p);
+                let (term, coefficient) =
+                    conduction(k, pj.m, pi.e - pj.e, rhobar, vdotx, r2, f, pi.p - pj.p);
+                s.de[l] += term;
+                s.diag[l] += coefficient;
             }
         }
     }
