@@ -430,7 +430,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         exec::for_each_mut(&mut self.x, |i, xi| *xi = x0[i] + u[i]);
         sw.lap(&mut self.timings.solve_others);
         if let Some(pd) = self.pd.as_mut() {
-            pd.update_kinematics(&self.particles, &self.v_pred);
+            pd.update_kinematics(&self.particles, self.dt);
             coupling::soil_seen_as_sph(pd, &mut self.particles, self.settings.sph.eta);
             hook.after_kinematics(&mut self.particles, &mut pd.point);
             pd.update_forces(&self.particles);

@@ -19,9 +19,11 @@ pub fn pd_update<T: Real, const D: usize>(
         return;
     }
     let mut sim = make();
-    let v = sim.particles.v.clone();
     let eta = sim.settings.sph.eta;
-    let Simulation { pd, particles, .. } = &mut sim;
+    let Simulation {
+        pd, particles, dt, ..
+    } = &mut sim;
+    let dt = *dt;
     let pd = pd.as_mut().unwrap();
     let exec = pdsph::exec::ExecSettings {
         simd_cap: level,
@@ -29,5 +31,5 @@ pub fn pd_update<T: Real, const D: usize>(
     };
     bencher
         .counter(ItemsCount::new(pd.families.n_bonds()))
-        .bench_local(|| exec.install(|| pd.update(particles, &v, eta)));
+        .bench_local(|| exec.install(|| pd.update(particles, dt, eta)));
 }

@@ -2,18 +2,21 @@
 //! run time (Cargo feature `simd`, [`crate::simd`]).
 //!
 //! - [`kin_row`]: bond failure (the critical-stretch test of [`super::bond_overstretched`])
-//!   and the three kinematic bond sums of a particle, Σ ω V_B (u_B − u_A)⊗ξ (for F, Eq. (9)),
-//!   Σ ω V_B (Δu_B − Δu_A)⊗ξ (for ∇Δu, Eq. (44)) and Σ ω V_B (v_B − v_A)⊗ξ (for Ḟ);
+//!   and the two kinematic bond sums of a particle, Σ ω V_B (u_B − u_A)⊗ξ (for F, Eq. (9))
+//!   and Σ ω V_B (Δu_B − Δu_A)⊗ξ (for ∇Δu, Eq. (44));
 //! - [`force_row`]: the force gather of Eq. (25), Σ ω V_B ξ and Σ ω V_B P_B K_B⁻¹ ξ.
 //!
 //! Both loops read a bond's geometry from a [`GeoEntry`] (ξ, |ξ|², ω V_B ξ; one per entry of
-//! the families' geometry table) and the neighbour's fields from one [`Rec`] per particle, a
-//! record of 3D + 1 values: (u, v, Δu, s_c(2 + s_c)) for the kinematics pass, P K⁻¹ by
-//! columns for the force pass. A kinematics bond then costs one record load, one record
-//! subtraction and D multiply-adds of the record by the broadcast ω V_B ξ_k — each record
-//! lane is one entry of the sums — instead of 3 × D² scalar products (the force bond: one
-//! multiply-add of the record by (ω V ξ_c) spread over the columns); the lanes map onto SSE2
-//! pairs in the scalar build and onto AVX2/AVX-512 registers in the SIMD paths.
+//! the families' geometry table) and the neighbour's fields from one [`Rec`] per particle:
+//! (u, Δu, s_c(2 + s_c)) for the kinematics pass (2D + 1 values), P K⁻¹ by columns for the
+//! force pass (D² values). A kinematics bond then costs one record load, one record
+//! subtraction and D multiply-adds of the record's 2D sum lanes by the broadcast ω V_B ξ_k —
+//! each lane is one entry of the sums — instead of 2 × D² scalar products (the force bond:
+//! one multiply-add of the record by (ω V ξ_c) spread over the columns); the lanes map onto
+//! SSE2 pairs in the scalar build and onto AVX2/AVX-512 registers in the SIMD paths. The
+//! kinematics pass's 3 × 2D accumulators fit the 16 vector registers of SSE2 and AVX2 (with
+//! a third, velocity sum they did not, and the scalar build spilled them to the stack at
+//! every bond).
 //!
 //! Within one level the bonds are summed in row order, one bond after the other, so the
 //! result does not depend on the number of threads. The scalar level rounds each product
@@ -21,13 +24,21 @@
 //! they agree with it to round-off (tested). The failure test is the same unfused arithmetic
 //! at every level, bitwise symmetric in (ξ, du) → (−ξ, −du), so A→B and B→A break together.
 
+#[cfg(target_arch = "x86_64")]
+use super::bondloop_sse2 as sse2;
 use crate::linalg::{Matrix, Vector};
 use crate::real::Real;
 use crate::simd::SimdLevel;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-/// Width of a [`Rec`] (values): 3D + 1 for D = 3.
+/// Width of a [`Rec`] (values): D² + 1 for D = 3 (the force record, with one spare lane).
 pub const REC: usize = 10;
+
+/// Lanes of the kinematic sums: 2D (u and Δu) for D = 3, rounded up to a vector width.
+pub(super) const KIN: usize = 8;
+
+// the kinematics record's failure factor (lane 2D) and its sum lanes fit the record
+const _: () = assert!(2 * 3 < REC && KIN <= REC);
 
 /// A per-particle record of the bond loops (10 values; no padding, so that the records of
 /// the neighbours of a row, which are mostly runs of consecutive particles, share cache
@@ -43,22 +54,16 @@ impl<T: Real> Default for Rec<T> {
 }
 
 impl<T: Real> Rec<T> {
-    /// The kinematics record of a particle: u (lanes 0..D), v (D..2D), Δu (2D..3D) and the
-    /// failure factor s_c (2 + s_c) (lane 3D).
+    /// The kinematics record of a particle: u (lanes 0..D), Δu (D..2D) and the failure
+    /// factor s_c (2 + s_c) (lane 2D).
     #[inline]
-    pub fn kin<const D: usize>(
-        u: &Vector<T, D>,
-        v: &Vector<T, D>,
-        du: &Vector<T, D>,
-        critical_stretch: T,
-    ) -> Self {
+    pub fn kin<const D: usize>(u: &Vector<T, D>, du: &Vector<T, D>, critical_stretch: T) -> Self {
         let mut r = [T::zero(); REC];
         for c in 0..D {
             r[c] = u[c];
-            r[D + c] = v[c];
-            r[2 * D + c] = du[c];
+            r[D + c] = du[c];
         }
-        r[3 * D] = stretch_factor(critical_stretch);
+        r[2 * D] = stretch_factor(critical_stretch);
         Rec(r)
     }
 
@@ -113,8 +118,6 @@ pub struct KinSums<T: Real, const D: usize> {
     pub a1: Matrix<T, D>,
     /// Σ ω V_B (Δu_B − Δu_A)⊗ξ.
     pub ad: Matrix<T, D>,
-    /// Σ ω V_B (v_B − v_A)⊗ξ.
-    pub av: Matrix<T, D>,
     /// Bonds broken in this pass with this particle the lower index.
     pub newly: u32,
     /// Whether any bond of this particle broke in this pass.
@@ -165,17 +168,18 @@ pub enum Geo<'a, T: Real, const D: usize> {
 }
 
 /// Number of record lanes a loop must process at `level`: the `used` lanes, rounded up to
-/// the vector width of the level for `T` (the extra lanes are zero).
+/// the vector width of the level for `T` and capped at the `most` lanes the loop holds (the
+/// extra lanes are zero or not read).
 #[inline(always)]
-const fn lanes(used: usize, size: usize, level: SimdLevel) -> usize {
+const fn lanes(used: usize, size: usize, level: SimdLevel, most: usize) -> usize {
     let width = match level {
         SimdLevel::Scalar => 1,
         SimdLevel::Avx2 => 32 / size,
         SimdLevel::Avx512 => 64 / size,
     };
     let n = used.div_ceil(width) * width;
-    if n > REC {
-        REC
+    if n > most {
+        most
     } else {
         n
     }
@@ -185,7 +189,7 @@ const fn lanes(used: usize, size: usize, level: SimdLevel) -> usize {
 /// [`super::solver::PdState::update`]): every unbroken bond whose stretch exceeds the
 /// critical stretch (the test of [`super::bond_overstretched`] with min(s_c,A, s_c,B)) is
 /// flagged broken in `flags` (only this row's slots are written) and left out; the others
-/// add to the three sums of [`KinSums`]. `rows.rec` holds [`Rec::kin`] records.
+/// add to the two sums of [`KinSums`]. `rows.rec` holds [`Rec::kin`] records.
 ///
 /// `level` must not exceed [`crate::simd::detected`] (take it from [`crate::simd::active`]);
 /// a level the build has no path for runs the scalar one.
@@ -324,7 +328,7 @@ fn kin_level<T: Real, const D: usize, G: Fn(usize) -> GeoEntry<T>>(
             SimdLevel::Avx512 => kin_avx512::<T, D, G>(rows, geo, flags, i),
             #[cfg(all(feature = "simd", target_arch = "x86_64"))]
             SimdLevel::Avx2 => kin_avx2::<T, D, G>(rows, geo, flags, i),
-            _ => kin_impl::<T, D, false, G>(SimdLevel::Scalar, rows, geo, flags, i),
+            _ => kin_scalar::<T, D, G>(rows, geo, flags, i),
         }
     };
     let mut sums = acc.sums::<D>();
@@ -355,6 +359,24 @@ fn force_level<T: Real, const D: usize, G: Fn(usize) -> GeoEntry<T>>(
         }
     };
     force_sums::<T, D>(&acc)
+}
+
+/// The scalar level's kinematics loop: the SSE2 form for `f64` in 3D, else the portable one.
+///
+/// # Safety
+/// As [`kin_impl`].
+#[inline(always)]
+unsafe fn kin_scalar<T: Real, const D: usize, G: Fn(usize) -> GeoEntry<T>>(
+    rows: &Rows<'_, T>,
+    geo: &G,
+    flags: &[AtomicBool],
+    i: usize,
+) -> KinAcc<T> {
+    #[cfg(target_arch = "x86_64")]
+    if D == 3 && sse2::is_f64::<T>() {
+        return sse2::kin(rows, geo, flags, i);
+    }
+    kin_impl::<T, D, false, G>(SimdLevel::Scalar, rows, geo, flags, i)
 }
 
 #[cfg(all(feature = "simd", target_arch = "x86_64"))]
@@ -416,15 +438,15 @@ unsafe fn kin_impl<T: Real, const D: usize, const FMA: bool, G: Fn(usize) -> Geo
     flags: &[AtomicBool],
     i: usize,
 ) -> KinAcc<T> {
-    let nl = lanes(3 * D + 1, std::mem::size_of::<T>(), level);
+    let nl = lanes(2 * D, std::mem::size_of::<T>(), level, KIN);
     let two = T::lit(2.0);
     let (lo, hi) = (
         *rows.offsets.get_unchecked(i),
         *rows.offsets.get_unchecked(i + 1),
     );
     let ri = rows.rec.get_unchecked(i).0;
-    let tci = ri[3 * D];
-    let mut acc = [[T::zero(); REC]; 3];
+    let tci = ri[2 * D];
+    let mut acc = [[T::zero(); KIN]; 3];
     let mut broke = false;
     for b in lo..hi {
         let flag = flags.get_unchecked(b);
@@ -439,7 +461,7 @@ unsafe fn kin_impl<T: Real, const D: usize, const FMA: bool, G: Fn(usize) -> Geo
             broke = true;
             continue;
         }
-        let mut d = [T::zero(); REC];
+        let mut d = [T::zero(); KIN];
         for l in 0..nl {
             d[l] = rj[l] - ri[l];
         }
@@ -460,10 +482,11 @@ unsafe fn kin_impl<T: Real, const D: usize, const FMA: bool, G: Fn(usize) -> Geo
 }
 
 /// The failure test of [`kin_row`]: du·(2ξ + du) > min(s_c(2 + s_c)) |ξ|², unfused at every
-/// level (the loop's record difference for the sums is formed apart from it). [`kin_impl`]
-/// and [`break_row`] both call it, so that they decide on the same bonds bit for bit.
+/// level (the loop's record difference for the sums is formed apart from it). [`kin_impl`],
+/// the SSE2 loop and [`break_row`] all call it, so that they decide on the same bonds bit for
+/// bit.
 #[inline(always)]
-fn overstretched<T: Real, const D: usize>(
+pub(super) fn overstretched<T: Real, const D: usize>(
     ri: &[T; REC],
     rj: &[T; REC],
     g: &[T; 8],
@@ -475,7 +498,7 @@ fn overstretched<T: Real, const D: usize>(
         let dc = rj[c] - ri[c];
         num += dc * (g[c] * two + dc);
     }
-    let tcj = rj[3 * D];
+    let tcj = rj[2 * D];
     let tc = if tcj < tci { tcj } else { tci };
     num > tc * g[D]
 }
@@ -501,7 +524,7 @@ unsafe fn break_row<T: Real, const D: usize, G: Fn(usize) -> GeoEntry<T>>(
         *rows.offsets.get_unchecked(i + 1),
     );
     let ri = rows.rec.get_unchecked(i).0;
-    let tci = ri[3 * D];
+    let tci = ri[2 * D];
     let (mut newly, mut a1, mut ad) = (0u32, Matrix::<T, D>::zeros(), Matrix::<T, D>::zeros());
     for b in lo..hi {
         let flag = flags.get_unchecked(b);
@@ -520,7 +543,7 @@ unsafe fn break_row<T: Real, const D: usize, G: Fn(usize) -> GeoEntry<T>>(
             for k in 0..D {
                 let w = g[D + 1 + k];
                 a1[(c, k)] += (rj[c] - ri[c]) * w;
-                ad[(c, k)] += (rj[2 * D + c] - ri[2 * D + c]) * w;
+                ad[(c, k)] += (rj[D + c] - ri[D + c]) * w;
             }
         }
     }
@@ -529,9 +552,9 @@ unsafe fn break_row<T: Real, const D: usize, G: Fn(usize) -> GeoEntry<T>>(
 
 /// The raw lanes of the kinematic sums: lane l of `acc[k]` is Σ ω V_B ξ_k d_l, d the record
 /// difference.
-struct KinAcc<T> {
-    acc: [[T; REC]; 3],
-    broke: bool,
+pub(super) struct KinAcc<T> {
+    pub(super) acc: [[T; KIN]; 3],
+    pub(super) broke: bool,
 }
 
 impl<T: Real> KinAcc<T> {
@@ -540,8 +563,7 @@ impl<T: Real> KinAcc<T> {
         let m = |off: usize| Matrix::<T, D>::from_fn(|c, k| self.acc[k][off + c]);
         KinSums {
             a1: m(0),
-            av: m(D),
-            ad: m(2 * D),
+            ad: m(D),
             newly: 0,
             broke: self.broke,
             lost_a1: Matrix::zeros(),
@@ -562,7 +584,7 @@ unsafe fn force_impl<T: Real, const D: usize, const FMA: bool, G: Fn(usize) -> G
     broken: &[bool],
     i: usize,
 ) -> ([T; REC], [T; 3]) {
-    let nl = lanes(D * D, std::mem::size_of::<T>(), level);
+    let nl = lanes(D * D, std::mem::size_of::<T>(), level, REC);
     let (lo, hi) = (
         *rows.offsets.get_unchecked(i),
         *rows.offsets.get_unchecked(i + 1),
@@ -629,7 +651,7 @@ mod tests {
 
     type Out<T, const D: usize> = Vec<(KinSums<T, D>, Vector<T, D>, Vector<T, D>)>;
 
-    /// A deformed block: random u, v, Δu (a few bonds overstretched), the kinematic sums and
+    /// A deformed block: random u, Δu (a few bonds overstretched), the kinematic sums and
     /// the force gather of every particle at `level` on `threads` threads; returns them and
     /// the broken flags.
     fn run<T: Real, const D: usize>(
@@ -644,12 +666,12 @@ mod tests {
                 .map(|_| Vector::<T, D>::from_fn(|_, _| T::lit(s * r.next())))
                 .collect()
         };
-        let (u, v, du) = (rv(2e-5), rv(1.0), rv(1e-7));
+        let (u, du) = (rv(2e-5), rv(1e-7));
         let pk: Vec<Matrix<T, D>> = (0..n)
             .map(|_| Matrix::<T, D>::from_fn(|_, _| T::lit(1e12 * r.next())))
             .collect();
         let sc = T::lit(0.012);
-        let rec: Vec<Rec<T>> = (0..n).map(|i| Rec::kin(&u[i], &v[i], &du[i], sc)).collect();
+        let rec: Vec<Rec<T>> = (0..n).map(|i| Rec::kin(&u[i], &du[i], sc)).collect();
         let tab = table(fam0);
         let geo = Geo::of(fam0, &tab);
         let mut fam = fam0.clone();
@@ -658,7 +680,6 @@ mod tests {
                 KinSums {
                     a1: Matrix::zeros(),
                     ad: Matrix::zeros(),
-                    av: Matrix::zeros(),
                     newly: 0,
                     broke: false,
                     lost_a1: Matrix::zeros(),
@@ -696,10 +717,9 @@ mod tests {
         for i in 0..n {
             let mut a1 = Matrix::<T, D>::zeros();
             let mut ad = Matrix::<T, D>::zeros();
-            let mut av = Matrix::<T, D>::zeros();
             let mut s_wxi = Vector::<T, D>::zeros();
             let mut s_b = Vector::<T, D>::zeros();
-            let mut scale = [Matrix::<f64, D>::zeros(); 5];
+            let mut scale = [Matrix::<f64, D>::zeros(); 4];
             let abs = |m: Matrix<T, D>| m.map(|c| c.to_f64().abs());
             let (mut lost_a1, mut lost_ad) = (Matrix::<T, D>::zeros(), Matrix::<T, D>::zeros());
             let mut broke = false;
@@ -722,18 +742,16 @@ mod tests {
                 let t = [
                     (u[j] - u[i]) * wxi.transpose(),
                     (du[j] - du[i]) * wxi.transpose(),
-                    (v[j] - v[i]) * wxi.transpose(),
                 ];
                 a1 += t[0];
                 ad += t[1];
-                av += t[2];
                 s_wxi += wxi;
                 s_b += pk[j] * wxi;
-                for k in 0..3 {
+                for k in 0..2 {
                     scale[k] += abs(t[k]);
                 }
-                scale[3] += abs(Matrix::<T, D>::from_fn(|r, _| wxi[r]));
-                scale[4] += abs(pk[j]) * abs(Matrix::<T, D>::from_fn(|r, _| wxi[r]));
+                scale[2] += abs(Matrix::<T, D>::from_fn(|r, _| wxi[r]));
+                scale[3] += abs(pk[j]) * abs(Matrix::<T, D>::from_fn(|r, _| wxi[r]));
             }
             // |SIMD − plain| ≤ 128 ε Σ|terms| per entry (≤ 122 bonds per row)
             let close = |a: &Matrix<T, D>, b: &Matrix<T, D>, s: &Matrix<f64, D>, what: &str| {
@@ -750,11 +768,10 @@ mod tests {
             let k = &out[i].0;
             if level == SimdLevel::Scalar {
                 // the scalar level is the arithmetic of the plain loop
-                assert_eq!((k.a1, k.ad, k.av), (a1, ad, av), "particle {i}");
+                assert_eq!((k.a1, k.ad), (a1, ad), "particle {i}");
             }
             close(&k.a1, &a1, &scale[0], "a1");
             close(&k.ad, &ad, &scale[1], "ad");
-            close(&k.av, &av, &scale[2], "av");
             // the bonds broken in this pass are summed by the same scalar code at every level
             assert_eq!(
                 (k.lost_a1, k.lost_ad),
@@ -763,8 +780,8 @@ mod tests {
             );
             assert_eq!(k.broke, broke, "particle {i} broke");
             let as_m = |x: &Vector<T, D>| Matrix::<T, D>::from_fn(|r, _| x[r]);
-            close(&as_m(&out[i].1), &as_m(&s_wxi), &scale[3], "Σ ωVξ");
-            let s4 = Matrix::<f64, D>::from_fn(|r, _| scale[4].row(r).sum());
+            close(&as_m(&out[i].1), &as_m(&s_wxi), &scale[2], "Σ ωVξ");
+            let s4 = Matrix::<f64, D>::from_fn(|r, _| scale[3].row(r).sum());
             close(&as_m(&out[i].2), &as_m(&s_b), &s4, "Σ ωV PK⁻¹ξ");
         }
         (out, fam.broken)
@@ -800,11 +817,17 @@ mod tests {
 
     #[test]
     fn lanes_cover_the_used_values() {
-        assert_eq!(lanes(10, 8, SimdLevel::Scalar), 10);
-        assert_eq!(lanes(9, 8, SimdLevel::Avx2), 10);
-        assert_eq!(lanes(7, 8, SimdLevel::Avx512), 8);
-        assert_eq!(lanes(4, 4, SimdLevel::Avx2), 8);
-        assert_eq!(lanes(7, 4, SimdLevel::Avx512), 10);
-        assert_eq!(lanes(4, 8, SimdLevel::Avx2), 4);
+        assert_eq!(lanes(10, 8, SimdLevel::Scalar, REC), 10);
+        assert_eq!(lanes(9, 8, SimdLevel::Avx2, REC), 10);
+        assert_eq!(lanes(7, 8, SimdLevel::Avx512, REC), 8);
+        assert_eq!(lanes(4, 4, SimdLevel::Avx2, REC), 8);
+        assert_eq!(lanes(7, 4, SimdLevel::Avx512, REC), 10);
+        assert_eq!(lanes(4, 8, SimdLevel::Avx2, REC), 4);
+        // the kinematics lanes: 2D sum lanes
+        assert_eq!(lanes(6, 8, SimdLevel::Scalar, KIN), 6);
+        assert_eq!(lanes(6, 8, SimdLevel::Avx2, KIN), 8);
+        assert_eq!(lanes(6, 8, SimdLevel::Avx512, KIN), 8);
+        assert_eq!(lanes(6, 4, SimdLevel::Avx512, KIN), 8);
+        assert_eq!(lanes(4, 8, SimdLevel::Avx2, KIN), 4);
     }
 }

@@ -68,8 +68,8 @@ pub fn deformation_gradient<T: Real, const D: usize>(
     Matrix::<T, D>::identity() + n * k_inv
 }
 
-/// The per-step kinematics of a particle (Eqs. (42)–(45) with α = ½, and the velocity
-/// gradient).
+/// The per-step kinematics of a particle (Eqs. (42)–(45) with α = ½). The rate of
+/// deformation of the step is D_{n+½} = sym G / Δt (Eq. (46)).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Kinematics<T: Real, const D: usize> {
     /// F_{n+1} (Eq. (9) at the end-of-step configuration).
@@ -81,9 +81,6 @@ pub struct Kinematics<T: Real, const D: usize> {
     /// G = ∇_X Δu · F_{n+½}⁻¹ (Eq. (45)); its symmetric and skew parts are (46)–(47).
     /// Zero when F_{n+½} is singular.
     pub g: Matrix<T, D>,
-    /// Velocity gradient L = Ḟ F_{n+1}⁻¹, Ḟ = (Σ ω V_B (v_B − v_A)⊗ξ) K⁻¹; tr D = tr L.
-    /// Zero when F_{n+1} is singular.
-    pub l: Matrix<T, D>,
 }
 
 impl<T: Real, const D: usize> Kinematics<T, D> {
@@ -94,7 +91,6 @@ impl<T: Real, const D: usize> Kinematics<T, D> {
             f_half: Matrix::identity(),
             grad_du: Matrix::zeros(),
             g: Matrix::zeros(),
-            l: Matrix::zeros(),
         }
     }
 }
@@ -106,25 +102,22 @@ impl<T: Real, const D: usize> Default for Kinematics<T, D> {
 }
 
 /// Fused per-particle kinematics of a time step, one pass over the unbroken bonds of `i`:
-/// F_{n+1}, F_{n+½} (42)–(43), ∇Δu (44), G = ∇Δu F_{n+½}⁻¹ (45) and L = Ḟ F_{n+1}⁻¹.
+/// F_{n+1}, F_{n+½} (42)–(43), ∇Δu (44) and G = ∇Δu F_{n+½}⁻¹ (45).
 ///
-/// `u_n`, `u_np1` are the displacements at the start and end of the step, `v` the velocities
-/// the velocity gradient is wanted for. Δu_B − Δu_A is formed from per-particle increments,
-/// not as a difference of two gradients, so that ∇Δu keeps its precision when Δu ≪ u.
+/// `u_n`, `u_np1` are the displacements at the start and end of the step. Δu_B − Δu_A is
+/// formed from per-particle increments, not as a difference of two gradients, so that ∇Δu
+/// keeps its precision when Δu ≪ u.
 pub fn step_kinematics<T: Real, const D: usize>(
     fam: &Families<T, D>,
     i: usize,
     k_inv: &Matrix<T, D>,
     u_n: &[Vector<T, D>],
     u_np1: &[Vector<T, D>],
-    v: &[Vector<T, D>],
 ) -> Kinematics<T, D> {
     let u1a = u_np1[i];
     let dua = u_np1[i] - u_n[i];
-    let va = v[i];
     let mut a1 = Matrix::<T, D>::zeros(); // Σ w (u1_B − u1_A)⊗ξ
     let mut ad = Matrix::<T, D>::zeros(); // Σ w (Δu_B − Δu_A)⊗ξ
-    let mut av = Matrix::<T, D>::zeros(); // Σ w (v_B − v_A)⊗ξ
     for b in fam.bonds(i) {
         if fam.broken[b] {
             continue;
@@ -133,36 +126,31 @@ pub fn step_kinematics<T: Real, const D: usize>(
         let wxi = (fam.xw(b).0 * fam.xw(b).1).transpose();
         a1 += (u_np1[j] - u1a) * wxi;
         ad += ((u_np1[j] - u_n[j]) - dua) * wxi;
-        av += (v[j] - va) * wxi;
     }
-    kinematics_from_sums(&a1, &ad, &av, k_inv).0
+    kinematics_from_sums(&a1, &ad, k_inv).0
 }
 
-/// The end of [`step_kinematics`]: from the bond sums a1 = Σ w (u_B − u_A)⊗ξ,
-/// ad = Σ w (Δu_B − Δu_A)⊗ξ and av = Σ w (v_B − v_A)⊗ξ, the kinematics and F_{n+1}⁻¹
-/// (`None` when F_{n+1} is singular).
+/// The end of [`step_kinematics`]: from the bond sums a1 = Σ w (u_B − u_A)⊗ξ and
+/// ad = Σ w (Δu_B − Δu_A)⊗ξ, the kinematics and F_{n+1}⁻¹ (`None` when F_{n+1} is
+/// singular).
 #[inline]
 pub fn kinematics_from_sums<T: Real, const D: usize>(
     a1: &Matrix<T, D>,
     ad: &Matrix<T, D>,
-    av: &Matrix<T, D>,
     k_inv: &Matrix<T, D>,
 ) -> (Kinematics<T, D>, Option<Matrix<T, D>>) {
     let id = Matrix::<T, D>::identity();
     let grad_du = ad * k_inv;
     let f = id + a1 * k_inv;
     let f_half = f - grad_du * T::lit(0.5);
-    let fdot = av * k_inv;
     let g = inverse(&f_half).map_or_else(Matrix::zeros, |fi| grad_du * fi);
     let f_inv = inverse(&f);
-    let l = f_inv.map_or_else(Matrix::zeros, |fi| fdot * fi);
     (
         Kinematics {
             f,
             f_half,
             grad_du,
             g,
-            l,
         },
         f_inv,
     )
@@ -308,13 +296,12 @@ pub fn step_kinematics_all<T: Real, const D: usize>(
     shape: &ShapeState<T, D>,
     u_n: &[Vector<T, D>],
     u_np1: &[Vector<T, D>],
-    v: &[Vector<T, D>],
     member: &[bool],
     out: &mut [Kinematics<T, D>],
 ) {
     for_each_mut(out, |i, k| {
         *k = if member[i] {
-            step_kinematics(fam, i, &shape.k_inv[i], u_n, u_np1, v)
+            step_kinematics(fam, i, &shape.k_inv[i], u_n, u_np1)
         } else {
             Kinematics::identity()
         };
@@ -413,19 +400,12 @@ mod tests {
         let shape = ShapeState::new(&fam, &member);
         let f0 = cases[1];
         let f1 = cases[3];
-        let w = cases[2] * 100.0; // Ḟ (a rate, s⁻¹)
         let u0 = affine(&lat, &f0);
         let u1 = affine(&lat, &f1);
-        let v: Vec<Vector<T, D>> = lat
-            .x0
-            .iter()
-            .map(|x| (w * x.map(|c| c.to_f64())).map(T::lit))
-            .collect();
         let mut out = vec![Kinematics::<T, D>::identity(); lat.len()];
-        step_kinematics_all(&fam, &shape, &u0, &u1, &v, &member, &mut out);
+        step_kinematics_all(&fam, &shape, &u0, &u1, &member, &mut out);
         let fh = (f0 + f1) * 0.5;
         let g = (f1 - f0) * fh.try_inverse().unwrap();
-        let l = w * f1.try_inverse().unwrap();
         let d = |a: &Matrix<T, D>, b: &Matrix<f64, D>| (a.map(|c| c.to_f64()) - b).abs().max();
         for (i, k) in out.iter().enumerate() {
             if lat.depth(i) <= 3 {
@@ -435,7 +415,6 @@ mod tests {
             assert!(d(&k.f_half, &fh) <= tol);
             assert!(d(&k.grad_du, &(f1 - f0)) <= tol);
             assert!(d(&k.g, &g) <= tol, "G error {:e}", d(&k.g, &g));
-            assert!(d(&k.l, &l) <= 100.0 * tol, "L error {:e}", d(&k.l, &l));
         }
         // agrees with the single-purpose routine
         for (i, k) in out.iter().enumerate() {
@@ -535,13 +514,12 @@ mod tests {
         };
         let u0 = rv(1e-5);
         let u1 = rv(1e-5);
-        let v = rv(1.0);
         let mut par = vec![Kinematics::identity(); lat.len()];
         crate::exec::with_threads(Some(3), || {
-            step_kinematics_all(&fam, &shape, &u0, &u1, &v, &member, &mut par)
+            step_kinematics_all(&fam, &shape, &u0, &u1, &member, &mut par)
         });
         for (i, p) in par.iter().enumerate() {
-            let s = step_kinematics(&fam, i, &shape.k_inv[i], &u0, &u1, &v);
+            let s = step_kinematics(&fam, i, &shape.k_inv[i], &u0, &u1);
             assert_eq!(*p, s);
         }
     }

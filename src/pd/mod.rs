@@ -12,6 +12,8 @@
 
 pub mod bond_geometry;
 pub mod bondloop;
+#[cfg(target_arch = "x86_64")]
+mod bondloop_sse2;
 pub mod family;
 pub mod family_build;
 #[cfg(test)]

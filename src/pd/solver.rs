@@ -266,19 +266,20 @@ impl<T: Real, const D: usize> PdState<T, D> {
         }
     }
 
-    /// Bond failure, kinematics, stress and viscosity for the step u_prev → p.u, velocities
-    /// `v` (the predicted v at the new level); then updates the soil's SPH view
-    /// ([`crate::coupling::soil_seen_as_sph`]: ρ = ρ⁰/J (23), p = −tr σ/3 (24), c, h) and
-    /// computes the PD accelerations.
-    pub fn update(&mut self, p: &mut Particles<T, D>, v: &[Vector<T, D>], eta: T) {
-        self.update_kinematics(p, v);
+    /// Bond failure, kinematics, stress and viscosity for the step u_prev → p.u of length
+    /// `dt`; then updates the soil's SPH view ([`crate::coupling::soil_seen_as_sph`]:
+    /// ρ = ρ⁰/J (23), p = −tr σ/3 (24), c, h) and computes the PD accelerations.
+    pub fn update(&mut self, p: &mut Particles<T, D>, dt: T, eta: T) {
+        self.update_kinematics(p, dt);
         crate::coupling::soil_seen_as_sph(self, p, eta);
         self.update_forces(p);
     }
 
     /// The first part of [`PdState::update`]: bond failure, kinematics, stress, viscosity
-    /// and P K⁻¹ (the soil's SPH view is [`crate::coupling::soil_seen_as_sph`]).
-    pub fn update_kinematics(&mut self, p: &Particles<T, D>, v: &[Vector<T, D>]) {
+    /// and P K⁻¹ (the soil's SPH view is [`crate::coupling::soil_seen_as_sph`]), for the
+    /// step u_prev → p.u of length `dt` (the viscosity's rate of deformation is that of the
+    /// step, sym G / dt).
+    pub fn update_kinematics(&mut self, p: &Particles<T, D>, dt: T) {
         // One fused pass per particle over its own bonds (each particle writes only its own
         // bond slots, K⁻¹ and free flag, so the pass is a gather): bond failure on the new
         // configuration (the bitwise-symmetric test, so A→B and B→A break together), the
@@ -286,13 +287,13 @@ impl<T: Real, const D: usize> PdState<T, D> {
         // broke, then kinematics, stress, viscosity and P K⁻¹.
         //
         // The bond loops are the packed ones of `bondloop` at the SIMD level in force: one
-        // record (u, v, Δu, s_c(2 + s_c)) per particle, one geometry entry per distinct bond.
+        // record (u, Δu, s_c(2 + s_c)) per particle, one geometry entry per distinct bond.
         let level = crate::simd::active();
         let u = &p.u;
         {
             let (up, cs) = (&self.u_prev, &self.critical_stretch);
             exec::for_each_mut(&mut self.rec, |i, r| {
-                *r = Rec::kin(&u[i], &v[i], &(u[i] - up[i]), cs[i]);
+                *r = Rec::kin(&u[i], &(u[i] - up[i]), cs[i]);
             });
         }
         let crate::bonds::Families {
@@ -359,7 +360,7 @@ impl<T: Real, const D: usize> PdState<T, D> {
             }
             let (lo, hi) = (offsets[i], offsets[i + 1]);
             let sums = kin_row::<T, D>(level, &rows, &geo_src, flags, i);
-            let (a1, ad, av) = (sums.a1, sums.ad, sums.av);
+            let (a1, ad) = (sums.a1, sums.ad);
             let (newly, broke) = (sums.newly, sums.broke);
             pt.newly = newly;
             // the family of the step's first half kick (before this pass's breaks): its K⁻¹,
@@ -396,7 +397,7 @@ impl<T: Real, const D: usize> PdState<T, D> {
             }
             if !member[i] {
                 // a gas particle seen as PD (paper coupling, `coupling::gas_seen_as_pd`)
-                let (k, f_inv) = kinematics_from_sums(&a1, &ad, &av, ki);
+                let (k, f_inv) = kinematics_from_sums(&a1, &ad, ki);
                 let (pk_inv, j) = crate::coupling::gas_seen_as_pd(&k.f, f_inv, ki, gas_p[i]);
                 pt.pk_inv = pk_inv;
                 pt.f = k.f;
@@ -404,7 +405,7 @@ impl<T: Real, const D: usize> PdState<T, D> {
                 return;
             }
             let model = models[mat[i] as usize].as_ref().expect("soil model");
-            let (k, f_inv) = kinematics_from_sums(&a1, &ad, &av, ki);
+            let (k, f_inv) = kinematics_from_sums(&a1, &ad, ki);
             let j = det(&k.f);
             let g3 = embed3(&k.g, T::zero());
             let sigma_n = st.stress;
@@ -414,8 +415,9 @@ impl<T: Real, const D: usize> PdState<T, D> {
             let sbar = (sigma_n + st.stress) * half;
             pt.work = (vol0[i] * j_half).to_f64() * sbar.dot(&gamma).to_f64();
             let broke_n = (broke && !was_free).then(|| strain_before_breaks(&sums, &k_inv_n));
-            // artificial bulk viscosity (docs/method.md §3.7): q = ρ (C_q² l² trD² − C_l l c trD), trD < 0
-            let trd = k.l.trace();
+            // artificial bulk viscosity (docs/method.md §3.7): q = ρ (C_q² l² trD² − C_l l c trD),
+            // trD < 0, with the step's rate of deformation D_{n+½} = sym G / dt (Eq. (46))
+            let trd = k.g.trace() / dt;
             let (cq, cl, _) = visc[mat[i] as usize];
             let rho = rho0[i] / j;
             let l = spacing[i];
@@ -549,7 +551,7 @@ fn strain_before_breaks<T: Real, const D: usize>(
     k_inv_n: &Matrix<T, D>,
 ) -> (Matrix3<T>, T) {
     let (a1, ad) = (sums.a1 + sums.lost_a1, sums.ad + sums.lost_ad);
-    let (k, _) = kinematics_from_sums(&a1, &ad, &sums.av, k_inv_n);
+    let (k, _) = kinematics_from_sums(&a1, &ad, k_inv_n);
     let g3 = embed3(&k.g, T::zero());
     ((g3 + g3.transpose()) * T::lit(0.5), det(&k.f_half))
 }

@@ -41,7 +41,7 @@ fn peak(g: &GaugesCsv, name: &str) -> (f64, f64) {
 /// arrival comes later, and between the two deepest gauges the peak travels at a speed between
 /// the sand's elastic P-wave speed √(M/ρ) (the limit of a decaying shock) and twice it; the
 /// mirror image band holds every soil–gas pair across the plane; the energy balance closes
-/// within 1 % (measured −3.3e-4).
+/// within 1 % (measured −3.4e-4).
 #[test]
 fn buried_charge_2d_gauges_see_a_decaying_ground_shock_from_a_geostatic_start() {
     let file = "buried_charge_half_space_2d.toml";

@@ -203,7 +203,7 @@ fn patch<const D: usize>(half: f64, lattice: &str) -> Patch {
     let pd = sim.pd.as_mut().unwrap();
     pd.begin_step(&zeros);
     sim.particles.u = u;
-    pd.update(&mut sim.particles, &zeros, eta);
+    pd.update(&mut sim.particles, sim.dt, eta);
     let f_err = (0..n)
         .map(|i| (pd.point[i].f - f).amax())
         .fold(0.0, f64::max);
@@ -213,7 +213,7 @@ fn patch<const D: usize>(half: f64, lattice: &str) -> Patch {
     let mut sim = sim_of::<D>(&block(D, half, lattice, &extra, ""), "graded-ghost");
     let pd = sim.pd.as_mut().unwrap();
     pd.begin_step(&zeros);
-    pd.update(&mut sim.particles, &zeros, eta);
+    pd.update(&mut sim.particles, sim.dt, eta);
     let scale = s0.iter().map(|s| s.abs()).fold(0.0, f64::max);
     let p = &sim.particles;
     assert_eq!(p.x0, x0, "the pre-stressed block has other particles");

@@ -196,23 +196,19 @@ spacing = 0.001
     let eta = sim.settings.sph.eta;
     let axis = Unit::new_normalize(axis);
     let dtheta = 70f64.to_radians() / steps as f64;
-    let rate = dtheta / 1e-7;
     let sigma0 = Matrix3::new(
         s0[0], s0[3], s0[5], s0[3], s0[1], s0[4], s0[5], s0[4], s0[2],
     );
     let to_d = |w: Vector3<f64>| Vector::<f64, D>::from_fn(|k, _| w[k]);
-    let mut v = vec![Vector::<f64, D>::zeros(); n];
     let mut r = Matrix3::identity();
     for step in 1..=steps {
         r = Rotation3::from_axis_angle(&axis, step as f64 * dtheta).into_inner();
         let pd = sim.pd.as_mut().unwrap();
         pd.begin_step(&sim.particles.u);
-        for i in 0..n {
-            let x = r * x0[i];
-            sim.particles.u[i] = to_d(x - x0[i]);
-            v[i] = to_d(axis.cross(&x) * rate);
+        for (u, x0) in sim.particles.u.iter_mut().zip(&x0) {
+            *u = to_d(r * x0 - x0);
         }
-        pd.update(&mut sim.particles, &v, eta);
+        pd.update(&mut sim.particles, 1e-7, eta);
     }
     let expect = r * sigma0 * r.transpose();
     let scale = sigma0.amax();

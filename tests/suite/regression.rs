@@ -22,19 +22,19 @@ fn fnv1a(bytes: &[u8]) -> u64 {
 /// `--serial`, which agree.
 const RECORDED: &[(&str, &[&str], u64, u64)] = &[
     ("sod_1d.toml", &[], 30, 0xb3cc_bf0a_3b79_1fec),
-    ("buried_charge_2d.toml", &[], 30, 0x9211_2c8d_de76_52ad),
-    ("tnt_cube.toml", &[], 10, 0x464d_51fe_364c_88c8),
+    ("buried_charge_2d.toml", &[], 30, 0xbacf_d867_9eaf_b729),
+    ("tnt_cube.toml", &[], 10, 0x56ee_1fef_a587_3b0b),
     (
         "tnt_cube.toml",
         &["precision=f32"],
         10,
-        0x4a51_a401_d957_6730,
+        0x971d_01dd_fcdf_1cce,
     ),
     ("pd_wave_bar_3d.toml", &[], 30, 0xa22e_1208_275c_6702),
     ("pd_wave_column_3d.toml", &[], 30, 0xc35c_1bfa_7a8d_ceb9),
     ("sedov_2d.toml", &[], 30, 0xb7ae_ad79_5411_4baa),
-    ("mesh_block.toml", &[], 30, 0x8d3a_0dce_4c5a_e29c),
-    ("plane_strain_block_2d.toml", &[], 30, 0x4079_9573_753f_d0a1),
+    ("mesh_block.toml", &[], 30, 0x7d86_695f_59f9_647b),
+    ("plane_strain_block_2d.toml", &[], 30, 0x0b17_3a71_3d7d_b7db),
 ];
 
 #[test]
