@@ -78,6 +78,21 @@ pub fn has_avx2() -> bool {
     }
 }
 
+/// Whether this CPU supports AVX (false off x86-64): the condition of the scalar level's
+/// loops compiled with `#[target_feature(enable = "avx")]`, the VEX (three-operand) encoding
+/// of the same operations without FMA, so bitwise the results of the SSE2 encoding (the PD
+/// bond loops, the SPH prepare and rates rows).
+pub fn has_avx() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
 /// Every level this CPU supports, narrowest first (the levels the agreement tests and the
 /// benchmarks compare).
 pub fn supported_levels() -> Vec<SimdLevel> {

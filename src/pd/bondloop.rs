@@ -328,6 +328,8 @@ fn kin_level<T: Real, const D: usize, G: Fn(usize) -> GeoEntry<T>>(
             SimdLevel::Avx512 => kin_avx512::<T, D, G>(rows, geo, flags, i),
             #[cfg(all(feature = "simd", target_arch = "x86_64"))]
             SimdLevel::Avx2 => kin_avx2::<T, D, G>(rows, geo, flags, i),
+            #[cfg(target_arch = "x86_64")]
+            _ if crate::simd::has_avx() => kin_scalar_vex::<T, D, G>(rows, geo, flags, i),
             _ => kin_scalar::<T, D, G>(rows, geo, flags, i),
         }
     };
@@ -355,6 +357,8 @@ fn force_level<T: Real, const D: usize, G: Fn(usize) -> GeoEntry<T>>(
             SimdLevel::Avx512 => force_avx512::<T, D, G>(rows, geo, broken, i),
             #[cfg(all(feature = "simd", target_arch = "x86_64"))]
             SimdLevel::Avx2 => force_avx2::<T, D, G>(rows, geo, broken, i),
+            #[cfg(target_arch = "x86_64")]
+            _ if crate::simd::has_avx() => force_scalar_vex::<T, D, G>(rows, geo, broken, i),
             _ => force_impl::<T, D, false, G>(SimdLevel::Scalar, rows, geo, broken, i),
         }
     };
@@ -377,6 +381,38 @@ unsafe fn kin_scalar<T: Real, const D: usize, G: Fn(usize) -> GeoEntry<T>>(
         return sse2::kin(rows, geo, flags, i);
     }
     kin_impl::<T, D, false, G>(SimdLevel::Scalar, rows, geo, flags, i)
+}
+
+/// [`kin_scalar`] in the VEX encoding (AVX, no FMA): the same operations, bitwise the same
+/// sums, without the register copies of the two-operand SSE2 encoding.
+///
+/// # Safety
+/// As [`kin_impl`]; the CPU has AVX.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+unsafe fn kin_scalar_vex<T: Real, const D: usize, G: Fn(usize) -> GeoEntry<T>>(
+    rows: &Rows<'_, T>,
+    geo: &G,
+    flags: &[AtomicBool],
+    i: usize,
+) -> KinAcc<T> {
+    kin_scalar::<T, D, G>(rows, geo, flags, i)
+}
+
+/// The scalar level's force gather in the VEX encoding (AVX, no FMA), bitwise the portable
+/// loop's sums.
+///
+/// # Safety
+/// As [`force_impl`]; the CPU has AVX.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+unsafe fn force_scalar_vex<T: Real, const D: usize, G: Fn(usize) -> GeoEntry<T>>(
+    rows: &Rows<'_, T>,
+    geo: &G,
+    broken: &[bool],
+    i: usize,
+) -> ([T; REC], [T; 3]) {
+    force_impl::<T, D, false, G>(SimdLevel::Scalar, rows, geo, broken, i)
 }
 
 #[cfg(all(feature = "simd", target_arch = "x86_64"))]

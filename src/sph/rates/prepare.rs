@@ -91,8 +91,25 @@ pub(super) unsafe fn prep_level<T: Real, const D: usize>(
         SimdLevel::Avx512 => prep_avx512(pr, corr, f_row, n_row),
         #[cfg(all(feature = "simd", target_arch = "x86_64"))]
         SimdLevel::Avx2 => prep_avx2(pr, corr, f_row, n_row),
+        #[cfg(target_arch = "x86_64")]
+        _ if crate::simd::has_avx() => prep_scalar_vex(pr, corr, f_row, n_row),
         _ => prep_scalar(pr, corr, f_row, n_row),
     }
+}
+
+/// [`prep_scalar`] in the VEX encoding (AVX, no FMA): bitwise the same results.
+///
+/// # Safety
+/// As [`prep_level`]; the CPU has AVX.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+unsafe fn prep_scalar_vex<T: Real, const D: usize>(
+    pr: &PrepRow<'_, T, D>,
+    corr: bool,
+    f_row: &mut [T],
+    n_row: &mut [u32],
+) -> (usize, Matrix<T, D>) {
+    prep_scalar(pr, corr, f_row, n_row)
 }
 
 /// The scalar loop of [`prep_level`].

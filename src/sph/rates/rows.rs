@@ -79,8 +79,24 @@ pub(super) unsafe fn row_level<T: Real, const D: usize>(
         SimdLevel::Avx512 => row_avx512(row, k),
         #[cfg(all(feature = "simd", target_arch = "x86_64"))]
         SimdLevel::Avx2 => row_avx2(row, k),
+        #[cfg(target_arch = "x86_64")]
+        _ if crate::simd::has_avx() => row_scalar_vex(row, k),
         _ => row_scalar(row, k),
     }
+}
+
+/// [`row_scalar`] in the VEX encoding (AVX, no FMA): the same operations, bitwise the same
+/// sums, without the register copies of the two-operand SSE2 encoding.
+///
+/// # Safety
+/// As [`row_level`]; the CPU has AVX.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+unsafe fn row_scalar_vex<T: Real, const D: usize>(
+    row: &Row<'_, T, D>,
+    k: &Consts<T>,
+) -> (Vector<T, D>, T, T, T) {
+    row_scalar(row, k)
 }
 
 #[cfg(all(feature = "simd", target_arch = "x86_64"))]
