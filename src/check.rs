@@ -85,7 +85,6 @@ fn check_generic<T: Real, const D: usize>(case: &Case, file: &str) -> Result<Che
             let f = &pd.families;
             let directed = f.neighbour.len() as u64;
             let per_bond = 4
-                + 4
                 + 1
                 + match f.geo {
                     crate::pd::family::GeoIds::None => (d + 1) * real,

@@ -10,11 +10,12 @@ use crate::error::{Error, Result};
 
 /// Bytes per particle of a material, in a case of dimension `d` and precision `precision`:
 /// (8D + 11) reals and 7 bytes of identity for every particle; a soil particle adds its
-/// directed bonds, 9 bytes and 3 reals each (the neighbour, the bond's record and flag, the
-/// packed kinematic record), ≈ the volume of the ball of radius `m` = δ/Δx of them, and its
+/// directed bonds, 5 bytes and 3 reals each (the neighbour and the broken flag; the bond's
+/// geometry and the packed kinematic record), ≈ the volume of the ball of radius `m` = δ/Δx of them, and its
 /// point state (14 f64 and 2D² + 2 reals); a gas particle adds its share of the SPH
 /// neighbour list (≈ 130 entries of 4 bytes). For the uniform TNT cube (29,448 soil and 343
-/// gas particles, f64) this gives 128.3 MB against a measured peak RSS of 128.6 MB.
+/// gas particles, f64) this gives 114.8 MB against a measured peak RSS of 92.4 MB (frames
+/// off; the frames' copy and encoding add to it).
 pub fn bytes_per_particle(d: usize, precision: Precision, soil: Option<f64>) -> f64 {
     let real = match precision {
         Precision::F32 => 4.0,
@@ -26,7 +27,7 @@ pub fn bytes_per_particle(d: usize, precision: Precision, soil: Option<f64>) -> 
         Some(m) => {
             let ball = [2.0, std::f64::consts::PI, 4.0 / 3.0 * std::f64::consts::PI][d - 1];
             let bonds = ball * m.powi(d as i32);
-            let per_bond = 9.0 + 3.0 * real;
+            let per_bond = 5.0 + 3.0 * real;
             base + bonds * per_bond + 14.0 * 8.0 + (2.0 * d_f * d_f + 2.0) * real
         }
         None => base + 130.0 * 4.0,

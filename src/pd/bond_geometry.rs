@@ -159,6 +159,9 @@ const GEO_BLOCK: usize = 1024;
 /// table in parallel; the block tables are then merged in block order (so the global order is
 /// the first appearance in bond order, as a serial pass would give), and the bond ids are
 /// remapped in parallel.
+///
+/// With [`BondTable::Lattice`] the ids are written as `u16` from the start (a table that
+/// outgrows them is given up), so the set-up never holds a 4-byte id per bond as well.
 #[allow(clippy::type_complexity)]
 pub(crate) fn geo_table<T: Real, const D: usize>(
     geom: &BondGeometry<'_, T, D>,
@@ -166,23 +169,77 @@ pub(crate) fn geo_table<T: Real, const D: usize>(
     neighbour: &[u32],
     choice: BondTable,
 ) -> Option<(Vec<(Vector<T, D>, T)>, GeoIds)> {
+    let nb = neighbour.len();
+    match choice {
+        BondTable::Lattice => geo_ids::<T, D, u16>(geom, offsets, neighbour, GEO_NARROW_MAX)
+            .map(|(table, geo)| (table, GeoIds::Narrow(geo))),
+        BondTable::Compact => {
+            let most = (nb / GEO_BONDS_PER_ENTRY).max(GEO_NARROW_MAX);
+            let (table, geo) = geo_ids::<T, D, u32>(geom, offsets, neighbour, most)?;
+            let ids = if table.len() <= GEO_NARROW_MAX {
+                let mut narrow = vec![0u16; nb];
+                crate::exec::for_each_mut(&mut narrow, |b, g| *g = geo[b] as u16);
+                GeoIds::Narrow(narrow)
+            } else {
+                GeoIds::Wide(geo)
+            };
+            Some((table, ids))
+        }
+    }
+}
+
+/// A bond's id in the geometry table as stored per bond (`u16` or `u32`).
+trait GeoId: Copy + Default + Send + Sync {
+    /// The id `id`, which the caller keeps below the type's range.
+    fn from_u32(id: u32) -> Self;
+    fn index(self) -> usize;
+}
+
+impl GeoId for u16 {
+    #[inline(always)]
+    fn from_u32(id: u32) -> Self {
+        debug_assert!(id <= u16::MAX as u32);
+        id as u16
+    }
+    #[inline(always)]
+    fn index(self) -> usize {
+        self as usize
+    }
+}
+
+impl GeoId for u32 {
+    #[inline(always)]
+    fn from_u32(id: u32) -> Self {
+        id
+    }
+    #[inline(always)]
+    fn index(self) -> usize {
+        self as usize
+    }
+}
+
+/// The table of at most `most` distinct (ξ, ω V_B) and the ids of the bonds in it, as
+/// [`geo_table`] describes; `most` must not exceed the range of `I`.
+#[allow(clippy::type_complexity)]
+fn geo_ids<T: Real, const D: usize, I: GeoId>(
+    geom: &BondGeometry<'_, T, D>,
+    offsets: &[usize],
+    neighbour: &[u32],
+    most: usize,
+) -> Option<(Vec<(Vector<T, D>, T)>, Vec<I>)> {
     let n = offsets.len() - 1;
     let nb = neighbour.len();
-    let most = match choice {
-        BondTable::Lattice => GEO_NARROW_MAX,
-        BondTable::Compact => (nb / GEO_BONDS_PER_ENTRY).max(GEO_NARROW_MAX),
-    };
     let nblk = n.div_ceil(GEO_BLOCK);
     let blk_off: Vec<usize> = (0..=nblk)
         .map(|c| offsets[(c * GEO_BLOCK).min(n)])
         .collect();
-    let mut geo = vec![0u32; nb];
-    struct Block<'a, T: Real, const D: usize> {
-        geo: &'a mut [u32],
+    let mut geo = vec![I::default(); nb];
+    struct Block<'a, T: Real, const D: usize, I> {
+        geo: &'a mut [I],
         ids: Option<KeyIds>,
         values: Vec<(Vector<T, D>, T)>,
     }
-    let mut blocks: Vec<Block<'_, T, D>> = split_rows(&mut geo, &blk_off)
+    let mut blocks: Vec<Block<'_, T, D, I>> = split_rows(&mut geo, &blk_off)
         .into_iter()
         .map(|geo| Block {
             geo,
@@ -217,7 +274,7 @@ pub(crate) fn geo_table<T: Real, const D: usize>(
                         }
                         blk.values.push((x, w));
                     }
-                    *g = id;
+                    *g = I::from_u32(id);
                 }
             }
             blk.ids = Some(ids);
@@ -247,7 +304,7 @@ pub(crate) fn geo_table<T: Real, const D: usize>(
     for_each_task_mut(&mut blocks, |c, blk| {
         let map = &maps[c];
         for g in blk.geo.iter_mut() {
-            *g = map[*g as usize];
+            *g = I::from_u32(map[g.index()]);
         }
     });
     drop(blocks);
@@ -256,12 +313,5 @@ pub(crate) fn geo_table<T: Real, const D: usize>(
         table.len(),
         nb
     );
-    let ids = if table.len() <= GEO_NARROW_MAX {
-        let mut narrow = vec![0u16; nb];
-        crate::exec::for_each_mut(&mut narrow, |b, g| *g = geo[b] as u16);
-        GeoIds::Narrow(narrow)
-    } else {
-        GeoIds::Wide(geo)
-    };
-    Some((table, ids))
+    Some((table, geo))
 }

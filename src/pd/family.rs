@@ -1,5 +1,5 @@
-//! The PD families (bond lists) in compressed-row (CSR) form, with a reverse-bond index, and
-//! their queries (bonds of a particle, bond geometry, damage, intact shape tensors).
+//! The PD families (bond lists) in compressed-row (CSR) form and their queries (bonds of a
+//! particle, the reverse bond, bond geometry, damage, intact shape tensors).
 //!
 //! The family H_A of a PD particle A (Fan & Li 2016, §2.1) holds the PD particles B with
 //! |ξ| ≤ δ_AB, ξ = X_B − X_A (Eq. (1)), in the reference configuration. The horizon of a
@@ -22,8 +22,6 @@ pub struct Families<T: Real, const D: usize> {
     pub offsets: Vec<usize>,
     /// For each bond A→B, the index of B.
     pub neighbour: Vec<u32>,
-    /// For each bond A→B, the slot of the bond B→A in B's row.
-    pub reverse: Vec<u32>,
     /// For each bond A→B, the reference bond ξ = X_B − X_A (Eq. (1)). Empty once the
     /// geometry table is built (see [`Self::geo_table`]): read bonds through [`Self::xw`].
     pub xi: Vec<Vector<T, D>>,
@@ -91,7 +89,6 @@ impl<T: Real, const D: usize> Families<T, D> {
     pub fn bond_bytes(&self) -> usize {
         use crate::sim::vec_bytes;
         vec_bytes(&self.neighbour)
-            + vec_bytes(&self.reverse)
             + vec_bytes(&self.xi)
             + vec_bytes(&self.weight)
             + vec_bytes(&self.broken)
@@ -191,10 +188,23 @@ impl<T: Real, const D: usize> Families<T, D> {
         T::lit((n0 - self.intact_count(i)) as f64) / T::lit(n0 as f64)
     }
 
+    /// The slot of the reverse bond B→A of bond `b` = A→B: A's position in B's row, found by
+    /// binary search since the rows are sorted (no per-bond index is stored: the bond loops
+    /// never need one, as A→B and B→A break together by the symmetric failure test).
+    ///
+    /// # Panics
+    /// When `b` is out of range.
+    pub fn reverse_slot(&self, b: usize) -> usize {
+        let a = self.offsets.partition_point(|&o| o <= b) - 1;
+        let j = self.neighbour[b] as usize;
+        let row = &self.neighbour[self.bonds(j)];
+        self.offsets[j] + row.partition_point(|&i| (i as usize) < a)
+    }
+
     /// Breaks bond `b` and its reverse (keeps the bond set symmetric).
     pub fn break_pair(&mut self, b: usize) {
         self.broken[b] = true;
-        let r = self.reverse[b] as usize;
+        let r = self.reverse_slot(b);
         self.broken[r] = true;
     }
 

@@ -1,11 +1,11 @@
 //! The build of the PD families (the paper's §2.1 and "Linklist"; docs/method.md §2.3): the
 //! horizon search ([`crate::neighbour::horizon`]), the bond geometry
-//! ([`super::bond_geometry`]) and the reverse-bond index.
+//! ([`super::bond_geometry`]), and the initial family sizes.
 
 use super::bond_geometry::{geo_table, BondGeometry, BondTable};
 use super::family::Families;
 use crate::bonds::Influence;
-use crate::exec::{for_each_mut, for_each_task_mut};
+use crate::exec::for_each_mut;
 use crate::linalg::Vector;
 use crate::neighbour::{horizon_rows, split_rows, FamilySearch, NeighbourList};
 use crate::real::Real;
@@ -39,8 +39,8 @@ pub fn build_families<T: Real, const D: usize>(
 ///
 /// The horizon search ([`horizon_rows`]: the cell grid or the R-tree) gives each member its
 /// row sorted by neighbour index, as one CSR list, the bond geometry goes straight into the table of distinct (ξ, ω V_B) (parallel per block
-/// of particles, merged in block order; see [`Families::geo_table`]), and the reverse index
-/// is a CSR transpose run in parallel over contiguous blocks of rows (`reverse_index`).
+/// of particles, merged in block order; see [`Families::geo_table`]). No reverse-bond index
+/// is stored ([`Families::reverse_slot`] finds a reverse bond by binary search).
 /// The result does not depend on the search, the binning or the thread count.
 /// `RUST_LOG=debug` prints the time of each phase.
 pub fn build_families_with<T: Real, const D: usize>(
@@ -104,23 +104,18 @@ pub fn build_families_with<T: Real, const D: usize>(
     };
     let t_geo = t0.elapsed();
 
-    // Pass 4: the reverse index.
-    let reverse = reverse_index(&offsets, &neighbour);
     let initial_count = offsets.windows(2).map(|w| (w[1] - w[0]) as u32).collect();
-    let t_rev = t0.elapsed();
     log::debug!(
-        "family build: {} bonds, search ({}) and rows {:.1} ms, geometry {:.1} ms ({} distinct (ξ, ωV)), reverse {:.1} ms",
+        "family build: {} bonds, search ({}) and rows {:.1} ms, geometry {:.1} ms ({} distinct (ξ, ωV))",
         nb,
         used,
         1e3 * t_rows.as_secs_f64(),
         1e3 * (t_geo - t_rows).as_secs_f64(),
         geo_table.len(),
-        1e3 * (t_rev - t_geo).as_secs_f64(),
     );
     Families {
         offsets,
         neighbour,
-        reverse,
         xi,
         weight,
         broken: vec![false; nb],
@@ -128,61 +123,4 @@ pub fn build_families_with<T: Real, const D: usize>(
         geo_table,
         geo,
     }
-}
-
-/// The reverse index of sorted, symmetric CSR rows: for each bond a→j, the slot of j→a in
-/// j's row, i.e. `offsets[j]` plus the number of j's neighbours below a.
-///
-/// A CSR transpose over contiguous blocks of rows, one task per block (one block per thread,
-/// bonds balanced): visiting the rows a of a block in increasing order meets each j's
-/// neighbours of that block in the order of j's row, so the bond j→a is at the block's cursor
-/// of j, which starts at `offsets[j]` plus the number of j's neighbours below the block's
-/// first row (a binary search in j's sorted row). The result is unique, so it does not depend
-/// on the blocking or the thread count.
-pub(crate) fn reverse_index(offsets: &[usize], neighbour: &[u32]) -> Vec<u32> {
-    let nblk = if crate::exec::serial() {
-        1
-    } else {
-        crate::exec::num_threads().clamp(1, 64)
-    };
-    reverse_index_blocks(offsets, neighbour, nblk)
-}
-
-/// [`reverse_index`] over `nblk` blocks of rows.
-pub(crate) fn reverse_index_blocks(offsets: &[usize], neighbour: &[u32], nblk: usize) -> Vec<u32> {
-    let n = offsets.len() - 1;
-    let nb = neighbour.len();
-    let mut reverse = vec![0u32; nb];
-    let nblk = nblk.max(1);
-    // block k holds the rows first[k]..first[k + 1], with about nb / nblk bonds each
-    let mut first: Vec<usize> = (0..nblk)
-        .map(|k| offsets.partition_point(|&o| o < k * nb / nblk).min(n))
-        .collect();
-    first[0] = 0;
-    first.push(n);
-    for k in 1..=nblk {
-        first[k] = first[k].max(first[k - 1]);
-    }
-    let blk_off: Vec<usize> = first.iter().map(|&a| offsets[a]).collect();
-    let mut blocks = split_rows(&mut reverse, &blk_off);
-    let first = &first;
-    for_each_task_mut(&mut blocks, |k, rev| {
-        let (a0, a1) = (first[k], first[k + 1]);
-        if a0 == a1 {
-            return;
-        }
-        let mut cursor: Vec<u32> = (0..n)
-            .map(|j| {
-                let row = &neighbour[offsets[j]..offsets[j + 1]];
-                (offsets[j] + row.partition_point(|&i| (i as usize) < a0)) as u32
-            })
-            .collect();
-        let base = offsets[a0];
-        for (b, &j) in neighbour[base..offsets[a1]].iter().enumerate() {
-            let c = &mut cursor[j as usize];
-            rev[b] = *c;
-            *c += 1;
-        }
-    });
-    reverse
 }

@@ -1,5 +1,5 @@
 //! Tests of the PD families: the horizon search against brute force, the bond geometry
-//! table against the per-bond geometry, the reverse index, the damage.
+//! table against the per-bond geometry, the reverse bond, the damage.
 
 #![allow(clippy::needless_range_loop)]
 
@@ -11,7 +11,6 @@ use crate::neighbour::distance::{distance_test, distance_test_best, sort_distinc
 use crate::neighbour::horizon::{
     dist2, horizon_cells, in_horizon, GRID_CELLS_PER_MEMBER, GRID_REACH,
 };
-use crate::pd::family_build::reverse_index_blocks;
 use crate::real::Real;
 
 /// Lattice points with |n| ≤ r, excluding the origin.
@@ -47,12 +46,12 @@ fn check_symmetry<T: Real, const D: usize>(f: &Families<T, D>) {
         let row = &f.neighbour[f.bonds(a)];
         assert!(row.windows(2).all(|w| w[0] < w[1]), "row {a} sorted");
         for b in f.bonds(a) {
-            let r = f.reverse[b] as usize;
+            let r = f.reverse_slot(b);
             let nb = f.neighbour[b] as usize;
             assert_ne!(nb, a);
             assert!(f.bonds(nb).contains(&r));
             assert_eq!(f.neighbour[r] as usize, a);
-            assert_eq!(f.reverse[r] as usize, b);
+            assert_eq!(f.reverse_slot(r), b);
             assert_eq!(f.xw(r).0, -f.xw(b).0);
             assert_eq!(f.xw(b).1.to_f64() / f.xw(r).1.to_f64(), 1.0);
         }
@@ -333,7 +332,6 @@ fn check_searches<const D: usize>(
             assert_eq!(&f.neighbour[f.bonds(a)], &want[a][..], "row {a}");
         }
         assert_eq!(f.offsets, fs[0].offsets);
-        assert_eq!(f.reverse, fs[0].reverse);
         assert_eq!(f.geo, fs[0].geo);
         for b in 0..f.n_bonds() {
             let (x, w) = f.xw(b);
@@ -407,18 +405,29 @@ fn sparse_cloud_uses_the_rtree_and_matches_the_grid() {
 }
 
 #[test]
-fn reverse_index_is_the_same_for_any_blocking() {
+fn reverse_slot_is_the_only_bond_back() {
+    // with empty rows (non-members) between the rows, which the row lookup must skip
     let lat = Lattice::<f64, 3>::new([12, 11, 10], 1.0, 3.015);
-    let f = lat.families(Influence::Constant);
-    for nblk in [1, 2, 3, 7, 64, 5000] {
-        let rev = reverse_index_blocks(&f.offsets, &f.neighbour, nblk);
-        assert_eq!(rev, f.reverse, "{nblk} blocks");
-    }
+    let member: Vec<bool> = (0..lat.len()).map(|i| i % 7 != 3).collect();
+    let f = build_families_with(
+        &lat.x0,
+        &lat.volume,
+        &lat.horizon,
+        &member,
+        Influence::Constant,
+        FamilySearch::Grid,
+        crate::bonds::BondTable::Lattice,
+    );
     for a in 0..f.len() {
+        assert_eq!(f.bonds(a).is_empty(), !member[a]);
         for b in f.bonds(a) {
-            let r = f.reverse[b] as usize;
-            assert_eq!(f.reverse[r] as usize, b);
-            assert_eq!(f.neighbour[r] as usize, a);
+            let j = f.neighbour[b] as usize;
+            let back: Vec<usize> = f
+                .bonds(j)
+                .filter(|&r| f.neighbour[r] as usize == a)
+                .collect();
+            assert_eq!(back, vec![f.reverse_slot(b)], "bond {b} = {a}→{j}");
+            assert_eq!(f.reverse_slot(f.reverse_slot(b)), b);
         }
     }
 }

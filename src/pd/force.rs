@@ -225,7 +225,7 @@ pub fn bond_overstretched<T: Real, const D: usize>(
 ///
 /// Each particle decides and writes only its own bond slots; since the stretch and the
 /// threshold are bitwise symmetric, A→B and B→A break together (checked against the reverse
-/// index in debug builds), so the result is deterministic and race-free for any thread count.
+/// bond in debug builds), so the result is deterministic and race-free for any thread count.
 pub fn break_bonds<T: Real, const D: usize>(
     fam: &mut Families<T, D>,
     u: &[Vector<T, D>],
@@ -237,14 +237,13 @@ pub fn break_bonds<T: Real, const D: usize>(
     let Families {
         offsets,
         neighbour,
-        reverse,
         xi,
         broken,
         geo_table,
         geo,
         ..
     } = fam;
-    let (offsets, neighbour, reverse, xi) = (&*offsets, &*neighbour, &*reverse, &*xi);
+    let (offsets, neighbour, xi) = (&*offsets, &*neighbour, &*xi);
     let (geo_table, geo) = (&*geo_table, &*geo);
     // ξ of a bond, as `Families::xw`
     let xb = |b: usize| {
@@ -266,7 +265,8 @@ pub fn break_bonds<T: Real, const D: usize>(
             let over = bond_overstretched(&xb(b), &(u[j] - u[a]), sc);
             debug_assert!({
                 // the reverse bond sees the same stretch and threshold
-                let r = reverse[b] as usize;
+                let row = &neighbour[offsets[j]..offsets[j + 1]];
+                let r = offsets[j] + row.partition_point(|&i| (i as usize) < a);
                 neighbour[r] as usize == a
                     && bond_overstretched(
                         &xb(r),
@@ -707,7 +707,7 @@ mod tests {
         assert_eq!(n1, n2);
         assert_eq!(f1.broken, f2.broken);
         for b in 0..f1.n_bonds() {
-            assert_eq!(f1.broken[b], f1.broken[f1.reverse[b] as usize]);
+            assert_eq!(f1.broken[b], f1.broken[f1.reverse_slot(b)]);
         }
     }
 }

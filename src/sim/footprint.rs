@@ -28,8 +28,8 @@ pub struct Footprint {
     pub soil: usize,
     /// Directed PD bonds (each bond A–B is two: A→B and B→A).
     pub bonds: usize,
-    /// Bytes of the arrays with one entry per directed bond (neighbour, reverse slot,
-    /// broken flag, geometry), the bulk of the `"PD bonds"` part.
+    /// Bytes of the arrays with one entry per directed bond (neighbour, broken flag,
+    /// geometry), the bulk of the `"PD bonds"` part.
     pub bond_bytes: usize,
 }
 

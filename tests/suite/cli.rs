@@ -594,9 +594,9 @@ fn bench_size_writes_a_row_per_lattice_and_the_plot() {
 
 /// `--memory` adds what the solver's structures hold: the directed bonds counted there are
 /// the lattice's (an independent count of the offsets within the horizon that stay inside
-/// the slab), each bond's arrays take at least the 11 bytes of its record (neighbour and
-/// reverse slot, 4 bytes each; broken flag; 2-byte geometry index on a lattice) and at most
-/// twice that (a vector's spare capacity), and the peak resident set is reported.
+/// the slab), each bond's arrays take at least the 7 bytes of its record (4-byte neighbour,
+/// broken flag, 2-byte geometry index on a lattice) and at most twice that (a vector's spare
+/// capacity), and the peak resident set is reported.
 #[test]
 fn memory_report_counts_the_lattice_bonds_and_the_peak_resident_set() {
     let c = case("pd_wave_bar_3d.toml", &[]);
@@ -622,11 +622,11 @@ fn memory_report_counts_the_lattice_bonds_and_the_peak_resident_set() {
     assert_eq!(fp.particles, p.len());
     assert_eq!(fp.soil, p.len());
     assert!(
-        (11.0..=22.0).contains(&fp.per_bond()),
+        (7.0..=14.0).contains(&fp.per_bond()),
         "{} B per bond",
         fp.per_bond()
     );
-    assert!(fp.total() > fp.bond_bytes && fp.bond_bytes >= 11 * bonds);
+    assert!(fp.total() > fp.bond_bytes && fp.bond_bytes >= 7 * bonds);
 
     let dir = scratch("cli-memory");
     let o = run_cli(

@@ -733,7 +733,7 @@ const GEOMETRIC_BOUND: [[f64; 2]; 2] = [[9.4e-3, 1.12e-2], [7.2e-4, 1.95e-3]];
 /// `[neighbour] bond_table = "compact"` on the paper's graded cube: the families keep the
 /// table of their 264,785 distinct (ξ, ω V_B) with a 4-byte id per bond instead of ξ and
 /// ω V_B per bond, the table is one entry per more than 4 bonds, each bond's arrays drop
-/// from 41 to 13 bytes, every bond reads back the (ξ, ω V_B) the default build stores, and
+/// from 37 to 9 bytes, every bond reads back the (ξ, ω V_B) the default build stores, and
 /// the run is bitwise the default one (bond failure included).
 #[test]
 fn compact_bond_table_on_the_graded_cube_is_bitwise_the_per_bond_geometry() {
@@ -771,7 +771,7 @@ fn compact_bond_table_on_the_graded_cube_is_bitwise_the_per_bond_geometry() {
     }
     let (f0, f1) = (sims[0].footprint(), sims[1].footprint());
     assert!(
-        f0.per_bond() >= 41.0 && f1.per_bond() < 14.0,
+        f0.per_bond() >= 37.0 && f1.per_bond() < 10.0,
         "{} {}",
         f0.per_bond(),
         f1.per_bond()
