@@ -17,7 +17,7 @@ use crate::timing::{Stopwatch, Timings};
 mod footprint;
 mod hook;
 mod summary;
-pub use footprint::{vec_bytes, Footprint};
+pub use footprint::{release_free_memory, vec_bytes, Footprint};
 pub use hook::{NoHook, StepHook, Then};
 pub use summary::Summary;
 

@@ -105,6 +105,9 @@ pub fn build_families_with<T: Real, const D: usize>(
     let t_geo = t0.elapsed();
 
     let initial_count = offsets.windows(2).map(|w| (w[1] - w[0]) as u32).collect();
+    // the search's per-block lists and the table's block tables are freed: give their pages
+    // back, or they stay resident for the whole run
+    crate::sim::release_free_memory();
     log::debug!(
         "family build: {} bonds, search ({}) and rows {:.1} ms, geometry {:.1} ms ({} distinct (ξ, ωV))",
         nb,

@@ -118,6 +118,25 @@ impl<T: Real, const D: usize> Simulation<T, D> {
     }
 }
 
+/// Hands the allocator's free pages back to the system (glibc `malloc_trim(0)`; a no-op
+/// elsewhere). The family build frees its search's per-block bond lists (about the size of
+/// the bonds' neighbour array) once the rows are copied out; glibc keeps such small freed
+/// blocks in its arenas, so without this the resident set of a large run stays that much
+/// above what its structures hold for the whole run.
+pub fn release_free_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        extern "C" {
+            fn malloc_trim(pad: usize) -> std::ffi::c_int;
+        }
+        // SAFETY: malloc_trim only returns whole free pages of the heap to the kernel; it
+        // takes the arenas' locks and touches no live allocation.
+        unsafe {
+            malloc_trim(0);
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
