@@ -98,11 +98,11 @@ mod tests {
     #[test]
     fn bytes_per_particle_by_hand() {
         // 3D f64 soil, m = 3.015: 35 reals + 7 B = 287 B; (4π/3) 3.015³ = 114.80 bonds of
-        // 33 B = 3788.5 B; point 112 + 20·8 = 272 B
+        // 29 B (5 B + 3 reals) = 3329.3 B; point 112 + 20·8 = 272 B
         let soil = bytes_per_particle(3, Precision::F64, Some(3.015));
         let bonds = 4.0 / 3.0 * std::f64::consts::PI * 3.015f64.powi(3);
-        assert!((soil - (287.0 + 33.0 * bonds + 272.0)).abs() < 1e-9);
-        assert!((4300.0..4400.0).contains(&soil), "{soil}");
+        assert!((soil - (287.0 + 29.0 * bonds + 272.0)).abs() < 1e-9);
+        assert!((3850.0..3950.0).contains(&soil), "{soil}");
         // 2D f32 gas: 27 reals of 4 B + 7 B + 520 B
         assert_eq!(
             bytes_per_particle(2, Precision::F32, None),
