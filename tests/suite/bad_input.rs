@@ -304,7 +304,7 @@ spacing = 0.001
 
 /// A case too large for the machine is refused before anything is allocated, with its
 /// estimate and the memory available (a 1 m cube of soil at 2.5 mm: 6.4·10⁷ particles,
-/// ≈ 280 GB; the 2·10⁸ particle limit alone would let it through).
+/// ≈ 250 GB; the 2·10⁸ particle limit alone would let it through).
 #[test]
 fn a_case_too_large_for_the_memory_is_refused_with_its_estimate() {
     if pdsph::case::memory::available_bytes().is_none_or(|a| a > 2e11) {
