@@ -15,6 +15,14 @@ use crate::linalg::{Matrix, Vector};
 use crate::real::Real;
 use std::ops::Range;
 
+/// Where A = `a` stands, or would stand, in the sorted CSR row of `j`: `offsets[j]` plus the
+/// number of j's neighbours below `a` (the slot of the bond j→a when the bond exists).
+#[inline]
+pub(crate) fn slot_in_row(offsets: &[usize], neighbour: &[u32], j: usize, a: usize) -> usize {
+    let row = &neighbour[offsets[j]..offsets[j + 1]];
+    offsets[j] + row.partition_point(|&i| (i as usize) < a)
+}
+
 /// All PD families, one CSR row per particle (non-members have empty rows).
 #[derive(Clone, Debug)]
 pub struct Families<T: Real, const D: usize> {
@@ -196,9 +204,12 @@ impl<T: Real, const D: usize> Families<T, D> {
     /// When `b` is out of range.
     pub fn reverse_slot(&self, b: usize) -> usize {
         let a = self.offsets.partition_point(|&o| o <= b) - 1;
-        let j = self.neighbour[b] as usize;
-        let row = &self.neighbour[self.bonds(j)];
-        self.offsets[j] + row.partition_point(|&i| (i as usize) < a)
+        slot_in_row(
+            &self.offsets,
+            &self.neighbour,
+            self.neighbour[b] as usize,
+            a,
+        )
     }
 
     /// Breaks bond `b` and its reverse (keeps the bond set symmetric).

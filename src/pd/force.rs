@@ -265,8 +265,7 @@ pub fn break_bonds<T: Real, const D: usize>(
             let over = bond_overstretched(&xb(b), &(u[j] - u[a]), sc);
             debug_assert!({
                 // the reverse bond sees the same stretch and threshold
-                let row = &neighbour[offsets[j]..offsets[j + 1]];
-                let r = offsets[j] + row.partition_point(|&i| (i as usize) < a);
+                let r = crate::pd::family::slot_in_row(offsets, neighbour, j, a);
                 neighbour[r] as usize == a
                     && bond_overstretched(
                         &xb(r),
