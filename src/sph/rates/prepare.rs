@@ -70,7 +70,7 @@ pub(super) struct PrepRow<'a, T: Real, const D: usize> {
 }
 
 /// The in-support entries of a row (F_AB ≠ 0; `f_row` holds the factors of [`kernel_row`] for
-/// the whole row) compacted in place to the front of (`f_row`, `n_row`), and (when `corr`)
+/// the whole row) compacted in place to the front of (`f_row`, `n_row`) without a branch, and (when `corr`)
 /// the upper triangle of M_A = −Σ_B F_AB V_B x_AB ⊗ x_AB (17); returns the number of entries
 /// kept and M. The scalar loop, or the lane loop of [`prep_lanes`] at the SIMD levels.
 ///
@@ -128,15 +128,21 @@ unsafe fn prep_scalar<T: Real, const D: usize>(
     let mut m = Matrix::<T, D>::zeros();
     let mut k = 0;
     for (t, &j) in pr.row.iter().enumerate() {
+        // branch-free compaction in place (whether a skin's entry is in the support follows
+        // no pattern a branch predictor learns): write at k ≤ t, advance past those kept
         let f = *f_row.get_unchecked(t);
-        if f == T::zero() {
-            continue;
-        }
-        // k ≤ t < the row length
         *f_row.get_unchecked_mut(k) = f;
         *n_row.get_unchecked_mut(k) = j;
-        k += 1;
-        if corr {
+        k += (f != T::zero()) as usize;
+    }
+    if corr {
+        // the kept entries in row order: term by term the sum of one pass that skipped
+        // the others
+        for (&f, &j) in f_row
+            .get_unchecked(..k)
+            .iter()
+            .zip(n_row.get_unchecked(..k))
+        {
             let (xj, _) = *xh.get_unchecked(j as usize);
             let xij = xi - xj;
             let w = f * part.get_unchecked(j as usize).vol;
