@@ -107,8 +107,11 @@ pub struct SphView<'a, T: Real, const D: usize> {
 }
 
 /// The fields of one particle that a neighbour's row reads, packed so that a gather touches
-/// one or two cache lines (V = m/ρ and p/ρ² are formed once per particle, not once per pair).
+/// two cache lines (one in f32; aligned to a line), and V = m/ρ and p/ρ² are formed once per
+/// particle, not once per pair. What only the artificial conductivity reads is apart, in
+/// [`SphWork`]'s `pe`.
 #[derive(Clone, Copy, Debug)]
+#[repr(C, align(64))]
 struct Packed<T: Real, const D: usize> {
     x: Vector<T, D>,
     v: Vector<T, D>,
@@ -120,13 +123,8 @@ struct Packed<T: Real, const D: usize> {
     pr2: T,
     /// p V², the pressure weight of a gas–soil pair (volume form).
     pv2: T,
-    /// 1/m.
-    inv_m: T,
     c: T,
     rho: T,
-    /// p and e (the artificial conductivity).
-    p: T,
-    e: T,
     /// The particle's viscosity α and β = β_case α/α_case (the viscosity switch; the case's
     /// α and β exactly without it).
     alpha: T,
@@ -144,11 +142,8 @@ impl<T: Real, const D: usize> Packed<T, D> {
             vol: T::zero(),
             pr2: T::zero(),
             pv2: T::zero(),
-            inv_m: T::zero(),
             c: T::zero(),
             rho: T::zero(),
-            p: T::zero(),
-            e: T::zero(),
             alpha: T::zero(),
             beta: T::zero(),
             gas: false,
@@ -182,6 +177,8 @@ pub struct SphWork<T: Real, const D: usize> {
     /// Position and smoothing length (the support test reads only these).
     xh: Vec<(Vector<T, D>, T)>,
     part: Vec<Packed<T, D>>,
+    /// Pressure and specific internal energy (the artificial conductivity; empty without it).
+    pe: Vec<(T, T)>,
 }
 
 impl<T: Real, const D: usize> Default for SphWork<T, D> {
@@ -194,6 +191,7 @@ impl<T: Real, const D: usize> Default for SphWork<T, D> {
             guarded: Vec::new(),
             xh: Vec::new(),
             part: Vec::new(),
+            pe: Vec::new(),
         }
     }
 }
@@ -209,6 +207,7 @@ impl<T: Real, const D: usize> SphWork<T, D> {
             + vec_bytes(&self.guarded)
             + vec_bytes(&self.xh)
             + vec_bytes(&self.part)
+            + vec_bytes(&self.pe)
     }
 
     /// The number of directed entries inside the support after the last [`Self::prepare`]
@@ -275,16 +274,18 @@ impl<T: Real, const D: usize> SphWork<T, D> {
                 vol,
                 pr2: s.p[i] / (rho * rho),
                 pv2: s.p[i] * vol * vol,
-                inv_m: T::one() / s.mass[i],
                 c: s.c[i],
                 rho,
-                p: s.p[i],
-                e: s.e[i],
                 alpha: s.alpha[i],
                 beta: beta_i,
                 gas: s.kind[i] == Kind::Gas,
             };
         });
+        self.pe.clear();
+        if params.conductivity > T::zero() {
+            self.pe.resize(n, (T::zero(), T::zero()));
+            crate::exec::for_each_mut(&mut self.pe, |i, o| *o = (s.p[i], s.e[i]));
+        }
         self.xh.resize(n, (Vector::<T, D>::zeros(), T::zero()));
         crate::exec::for_each_mut(&mut self.xh, |i, o| *o = (s.x[i], s.h[i]));
         self.minv_t.resize(n, Matrix::<T, D>::identity());
@@ -428,7 +429,8 @@ impl<T: Real, const D: usize> SphWork<T, D> {
         );
         // share of a gas–soil pair's work the gas takes (docs/method.md §5.3)
         let soil_share = coupling.gas_work_share::<T>();
-        let (part, minv) = (&self.part, &self.minv_t);
+        let (part, minv, pe) = (&self.part, &self.minv_t, &self.pe);
+        assert!(params.conductivity <= T::zero() || pe.len() == n);
         let (fac, nbr, live) = (&self.fac, &self.nbr, &self.live);
         let k = Consts {
             eps: params.epsilon,
@@ -446,6 +448,7 @@ impl<T: Real, const D: usize> SphWork<T, D> {
             let row = Row {
                 part,
                 minv,
+                pe,
                 f: &fac[a..b],
                 j: &nbr[a..b],
                 i,

@@ -54,6 +54,8 @@ fn conduction<T: Real>(
 /// gathered fields.
 pub(super) struct Row<'a, T: Real, const D: usize> {
     pub(super) part: &'a [Packed<T, D>],
+    /// (p, e) of every particle, read by the artificial conductivity only.
+    pub(super) pe: &'a [(T, T)],
     pub(super) minv: &'a [Matrix<T, D>],
     pub(super) f: &'a [T],
     pub(super) j: &'a [u32],
@@ -155,6 +157,8 @@ unsafe fn row_scalar<T: Real, const D: usize>(
     let (eps, soil_share) = (k.eps, k.soil_share);
     let (part, minv) = (row.part, row.minv);
     let pi = *part.get_unchecked(row.i);
+    // 1/m_A, the weight of a gas–soil pair's volume-form pressures
+    let inv_mi = T::one() / pi.m;
     let mi = *minv.get_unchecked(row.i);
     let mut acc = Vector::<T, D>::zeros();
     let mut drho = T::zero();
@@ -195,7 +199,7 @@ unsafe fn row_scalar<T: Real, const D: usize>(
         // (p_A V_A² + p_B V_B²)/m_A: at equal pressures the same pair weight as a gas–gas
         // pair whatever the density jump
         let ms = if cross {
-            (pi.pv2 + pj.pv2) * pi.inv_m + pj.m * visc
+            (pi.pv2 + pj.pv2) * inv_mi + pj.m * visc
         } else {
             pj.m * (pi.pr2 + pj.pr2 + visc)
         };
@@ -208,8 +212,11 @@ unsafe fn row_scalar<T: Real, const D: usize>(
                 if k.cond > T::zero() {
                     let rhobar = half * (pi.rho + pj.rho);
                     let r2 = xij.norm_squared();
-                    let (term, coefficient) =
-                        conduction(k, pj.m, pi.e - pj.e, rhobar, vdotx, r2, f, pi.p - pj.p);
+                    let (term, coefficient) = {
+                        let ((p_i, e_i), (p_j, e_j)) =
+                            (*row.pe.get_unchecked(row.i), *row.pe.get_unchecked(j));
+                        conduction(k, pj.m, e_i - e_j, rhobar, vdotx, r2, f, p_i - p_j)
+                    };
                     de += term;
                     diag += coefficient;
                 }
@@ -308,6 +315,8 @@ unsafe fn lane_chunk<T: Real, const D: usize, const W: usize, const GAS: bool>(
     let zero = T::zero();
     let half = T::lit(0.5);
     let (part, minv) = (row.part, row.minv);
+    // 1/m_A, the weight of a gas–soil pair's volume-form pressures
+    let inv_mi = T::one() / pi.m;
     for l in 0..W {
         let f = fl[l];
         let j = jl[l] as usize;
@@ -345,7 +354,7 @@ unsafe fn lane_chunk<T: Real, const D: usize, const W: usize, const GAS: bool>(
         let cross = GAS != pj.gas;
         // m_B S_AB, in volume form for a gas–soil pair (as `row_scalar`)
         let ms_gas = pj.m * (pi.pr2 + pj.pr2 + visc);
-        let ms_cross = (pi.pv2 + pj.pv2).mul_add(pi.inv_m, pj.m * visc);
+        let ms_cross = (pi.pv2 + pj.pv2).mul_add(inv_mi, pj.m * visc);
         let ms = if cross { ms_cross } else { ms_gas };
         // Ĝ_AB = ½ F (M_A⁻ᵀ + M_B⁻ᵀ) x_AB for a gas–gas pair, F M_gas⁻ᵀ x_AB for a gas–soil
         // one; a_A −= m_B S_AB Ĝ_AB
@@ -373,8 +382,11 @@ unsafe fn lane_chunk<T: Real, const D: usize, const W: usize, const GAS: bool>(
             };
             s.de[l] = ew.mul_add(w, s.de[l]);
             if k.cond > zero && pj.gas {
-                let (term, coefficient) =
-                    conduction(k, pj.m, pi.e - pj.e, rhobar, vdotx, r2, f, pi.p - pj.p);
+                let (term, coefficient) = {
+                    let ((p_i, e_i), (p_j, e_j)) =
+                        (*row.pe.get_unchecked(row.i), *row.pe.get_unchecked(j));
+                    conduction(k, pj.m, e_i - e_j, rhobar, vdotx, r2, f, p_i - p_j)
+                };
                 s.de[l] += term;
                 s.diag[l] += coefficient;
             }
