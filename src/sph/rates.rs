@@ -162,13 +162,21 @@ unsafe impl<T: Send> Send for RowsPtr<T> {}
 /// factor F_AB = (∂W/∂r)/r of every list entry (so that ∇_A W_AB = F_AB x_AB), and the
 /// correction matrices M_A⁻ᵀ (17). Kept between steps, so an evaluation allocates nothing
 /// once the sizes have settled.
+///
+/// The per-particle arrays but M⁻ᵀ cover only the *active range*: the particles from the
+/// lowest to the highest index that has a row or is listed in one (in a blast the charge
+/// and the soil around it, not the whole half-space); within them the local index is the
+/// particle's index less the range's start.
 pub struct SphWork<T: Real, const D: usize> {
-    /// M_A⁻ᵀ of every particle (identity where not corrected), after [`Self::prepare`].
+    /// M_A⁻ᵀ of every particle (identity where not corrected and outside the active
+    /// range), after [`Self::prepare`].
     pub minv_t: Vec<Matrix<T, D>>,
+    /// The active range's first particle and its end, after [`Self::prepare`].
+    range: (usize, usize),
     /// Kernel factors of the entries inside the support, compacted to the front of each
     /// row's range of the list.
     fac: Vec<T>,
-    /// The neighbour index of each `fac` entry.
+    /// The neighbour of each `fac` entry (local index).
     nbr: Vec<u32>,
     /// Number of entries of each row inside the support (a Verlet skin lists more).
     live: Vec<u32>,
@@ -185,6 +193,7 @@ impl<T: Real, const D: usize> Default for SphWork<T, D> {
     fn default() -> Self {
         Self {
             minv_t: Vec::new(),
+            range: (0, 0),
             fac: Vec::new(),
             nbr: Vec::new(),
             live: Vec::new(),
@@ -255,9 +264,21 @@ impl<T: Real, const D: usize> SphWork<T, D> {
         assert!(s.p.len() == n && s.c.len() == n && s.h.len() == n && s.kind.len() == n);
         assert_eq!(s.e.len(), n);
         assert_eq!(s.alpha.len(), n);
-        self.part.resize(n, Packed::zero());
+        let (lo, hi) = active_range(list);
+        // M⁻ᵀ is the identity outside the range: reset what the last range held and this
+        // one does not
+        self.minv_t.resize(n, Matrix::<T, D>::identity());
+        let (old_lo, old_hi) = self.range;
+        let old_hi = old_hi.min(n);
+        for m in (old_lo..old_hi.min(lo)).chain(hi.max(old_lo)..old_hi) {
+            self.minv_t[m] = Matrix::<T, D>::identity();
+        }
+        self.range = (lo, hi);
+        let m = hi - lo;
+        self.part.resize(m, Packed::zero());
         let (alpha, beta) = (params.alpha, params.beta);
-        crate::exec::for_each_mut(&mut self.part, |i, o| {
+        crate::exec::for_each_mut(&mut self.part, |k, o| {
+            let i = lo + k;
             let rho = s.rho[i];
             let vol = s.mass[i] / rho;
             // β_A = β α_A/α: exactly β where α_A = α (α_A/α is then exactly 1)
@@ -283,14 +304,13 @@ impl<T: Real, const D: usize> SphWork<T, D> {
         });
         self.pe.clear();
         if params.conductivity > T::zero() {
-            self.pe.resize(n, (T::zero(), T::zero()));
-            crate::exec::for_each_mut(&mut self.pe, |i, o| *o = (s.p[i], s.e[i]));
+            self.pe.resize(m, (T::zero(), T::zero()));
+            crate::exec::for_each_mut(&mut self.pe, |k, o| *o = (s.p[lo + k], s.e[lo + k]));
         }
-        self.xh.resize(n, (Vector::<T, D>::zeros(), T::zero()));
-        crate::exec::for_each_mut(&mut self.xh, |i, o| *o = (s.x[i], s.h[i]));
-        self.minv_t.resize(n, Matrix::<T, D>::identity());
-        self.live.resize(n, 0);
-        self.guarded.resize(n, false);
+        self.xh.resize(m, (Vector::<T, D>::zeros(), T::zero()));
+        crate::exec::for_each_mut(&mut self.xh, |k, o| *o = (s.x[lo + k], s.h[lo + k]));
+        self.live.resize(m, 0);
+        self.guarded.resize(m, false);
         self.fac.resize(list.len(), T::zero());
         self.nbr.resize(list.len(), 0);
         let (part, xh) = (&self.part, &self.xh);
@@ -299,24 +319,27 @@ impl<T: Real, const D: usize> SphWork<T, D> {
         let (fac, nbr) = (&fac, &nbr);
         // the kernel factor of every entry, each pair's once (its mirror is the reverse entry)
         let mirror = list.mirror();
-        crate::exec::for_each_mut(&mut self.live, |i, _| {
-            // SAFETY: fac has the list's length, every index was checked < n above, and by
-            // kernel_row's rule no two rows write the same entry
+        crate::exec::for_each_mut(&mut self.live, |k, _| {
+            let i = lo + k;
+            // SAFETY: fac has the list's length, every index was checked < n above and lies
+            // in lo..hi (active_range), and by kernel_row's rule no two rows write the same
+            // entry
             unsafe {
                 kernel_row(
                     xh,
                     &list.index,
                     mirror,
-                    (i, list.offsets[i], list.offsets[i + 1]),
+                    (k, lo, list.offsets[i], list.offsets[i + 1]),
                     fac.0,
                 )
             };
         });
-        let lists = (&mut self.minv_t, &mut self.live, &mut self.guarded);
-        crate::exec::for_each_mut3(lists.0, lists.1, lists.2, |i, m_out, live, guarded| {
+        let lists = (&mut self.minv_t[lo..hi], &mut self.live, &mut self.guarded);
+        crate::exec::for_each_mut3(lists.0, lists.1, lists.2, |k, m_out, live, guarded| {
             *m_out = Matrix::<T, D>::identity();
             *live = 0;
             *guarded = false;
+            let i = lo + k;
             let (a, b) = (list.offsets[i], list.offsets[i + 1]);
             if a == b {
                 return;
@@ -330,8 +353,14 @@ impl<T: Real, const D: usize> SphWork<T, D> {
                     std::slice::from_raw_parts_mut(nbr.0.add(a), b - a),
                 )
             };
-            let corr = params.corrected_gradient && part[i].gas;
-            let pr = PrepRow { xh, part, row, i };
+            let corr = params.corrected_gradient && part[k].gas;
+            let pr = PrepRow {
+                xh,
+                part,
+                row,
+                i: k,
+                base: lo,
+            };
             // SAFETY: every index was checked < n above, f_row and n_row have the row's
             // length; the SIMD paths run only at a level ≤ detected()
             let (k, mut m) = unsafe { prep_level(level, &pr, corr, f_row, n_row) };
@@ -420,19 +449,22 @@ impl<T: Real, const D: usize> SphWork<T, D> {
         out: &mut [SphRate<T, D>],
     ) {
         let level = level.min(crate::simd::detected());
-        let n = self.part.len();
-        assert!(out.len() == n && self.minv_t.len() == n && list.rows() == n);
-        assert!(self.live.len() == n && self.fac.len() == list.len());
+        let n = self.minv_t.len();
+        let (lo, hi) = self.range;
+        let m = hi - lo;
+        assert!(out.len() == n && list.rows() == n && hi <= n);
+        assert!(self.part.len() == m && self.live.len() == m && self.fac.len() == list.len());
         assert!(
-            (0..n).all(|i| list.offsets[i] + self.live[i] as usize <= list.offsets[i + 1]),
+            (0..m)
+                .all(|k| list.offsets[lo + k] + self.live[k] as usize <= list.offsets[lo + k + 1]),
             "prepare() was given another list"
         );
         // share of a gas–soil pair's work the gas takes (docs/method.md §5.3)
         let soil_share = coupling.gas_work_share::<T>();
-        let (part, minv, pe) = (&self.part, &self.minv_t, &self.pe);
-        assert!(params.conductivity <= T::zero() || pe.len() == n);
+        let (part, minv, pe) = (&self.part, &self.minv_t[lo..hi], &self.pe);
+        assert!(params.conductivity <= T::zero() || pe.len() == m);
         let (fac, nbr, live) = (&self.fac, &self.nbr, &self.live);
-        let k = Consts {
+        let consts = Consts {
             eps: params.epsilon,
             soil_share,
             cond: params.conductivity,
@@ -440,8 +472,12 @@ impl<T: Real, const D: usize> SphWork<T, D> {
         };
         crate::exec::for_each_mut(out, |i, o| {
             *o = SphRate::default();
+            if i < lo || i >= hi {
+                return;
+            }
+            let k = i - lo;
             let a = list.offsets[i];
-            let b = a + live[i] as usize;
+            let b = a + live[k] as usize;
             if a == b {
                 return;
             }
@@ -451,18 +487,36 @@ impl<T: Real, const D: usize> SphWork<T, D> {
                 pe,
                 f: &fac[a..b],
                 j: &nbr[a..b],
-                i,
+                i: k,
             };
-            // SAFETY: prepare() checked every neighbour index < n = part.len() = minv.len();
-            // the SIMD paths run only at a level ≤ detected() (lowered above)
-            let (acc, drho, de, conduction) = unsafe { row_level(level, &row, &k) };
+            // SAFETY: prepare() stored every neighbour as a local index < m = part.len() =
+            // minv.len(); the SIMD paths run only at a level ≤ detected() (lowered above)
+            let (acc, drho, de, conduction) = unsafe { row_level(level, &row, &consts) };
             o.acc = acc;
-            if part[i].gas {
-                o.drho = part[i].rho * drho;
+            if part[k].gas {
+                o.drho = part[k].rho * drho;
                 o.de = de;
                 o.conduction = conduction;
             }
         });
+    }
+}
+
+/// The index range lo..hi of the particles a list's sums touch: every particle with a
+/// non-empty row and every particle listed (rows are sorted, so a row's first and last
+/// entries bound it); (0, 0) for a list without entries.
+fn active_range(list: &NeighbourList) -> (usize, usize) {
+    let (mut lo, mut hi) = (usize::MAX, 0);
+    for (i, w) in list.offsets.windows(2).enumerate() {
+        if w[0] < w[1] {
+            lo = lo.min(i).min(list.index[w[0]] as usize);
+            hi = hi.max(i + 1).max(list.index[w[1] - 1] as usize + 1);
+        }
+    }
+    if hi == 0 {
+        (0, 0)
+    } else {
+        (lo, hi)
     }
 }
 

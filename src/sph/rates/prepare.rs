@@ -19,8 +19,12 @@ use crate::sph::kernel;
 /// is computed by its own row. Since `mirror[m] = e` for every listed mirror, the owner
 /// writes exactly the entries the other row leaves.
 ///
+/// `i` is the row's particle and `base` the active range's start ([`super::SphWork`]): `xh` is
+/// indexed by the local index, a listed particle's index less `base`.
+///
 /// # Safety
-/// `fac` points to a buffer of the list's length; every index of the row indexes `xh`;
+/// `fac` points to a buffer of the list's length; every index of the row less `base` indexes
+/// `xh`;
 /// `mirror` is [`crate::neighbour::NeighbourList::mirror`] of the list (its entries are in
 /// range and consistent), so that no two rows write the same entry when they run
 /// concurrently.
@@ -29,13 +33,13 @@ pub(super) unsafe fn kernel_row<T: Real, const D: usize>(
     xh: &[(Vector<T, D>, T)],
     index: &[u32],
     mirror: Option<&[u32]>,
-    (i, a, b): (usize, usize, usize),
+    (i, base, a, b): (usize, usize, usize, usize),
     fac: *mut T,
 ) {
     let two = T::lit(2.0);
     let (xi, hi) = *xh.get_unchecked(i);
     for e in a..b {
-        let j = *index.get_unchecked(e) as usize;
+        let j = *index.get_unchecked(e) as usize - base;
         // the mirror (B, A), if listed: [`NeighbourList::mirror`] guarantees mirror[m] = e
         let m = match mirror {
             Some(mr) => *mr.get_unchecked(e) as usize,
@@ -62,21 +66,25 @@ pub(super) unsafe fn kernel_row<T: Real, const D: usize>(
 }
 
 /// One row of the kernel-factor and correction-matrix pass of [`super::SphWork::prepare`].
+/// `xh` and `part` are indexed by the local index (a particle's index less `base`); `row`
+/// holds particle indices, `i` is the row's local index.
 pub(super) struct PrepRow<'a, T: Real, const D: usize> {
     pub(super) xh: &'a [(Vector<T, D>, T)],
     pub(super) part: &'a [Packed<T, D>],
     pub(super) row: &'a [u32],
     pub(super) i: usize,
+    pub(super) base: usize,
 }
 
 /// The in-support entries of a row (F_AB ≠ 0; `f_row` holds the factors of [`kernel_row`] for
-/// the whole row) compacted in place to the front of (`f_row`, `n_row`) without a branch, and (when `corr`)
-/// the upper triangle of M_A = −Σ_B F_AB V_B x_AB ⊗ x_AB (17); returns the number of entries
-/// kept and M. The scalar loop, or the lane loop of [`prep_lanes`] at the SIMD levels.
+/// the whole row) compacted in place to the front of (`f_row`, `n_row`) without a branch,
+/// with the neighbours' local indices, and (when `corr`) the upper triangle of
+/// M_A = −Σ_B F_AB V_B x_AB ⊗ x_AB (17); returns the number of entries kept and M. The
+/// scalar loop, or the lane loop of [`prep_lanes`] at the SIMD levels.
 ///
 /// # Safety
-/// Every index of the row and `pr.i` index `pr.xh` and `pr.part`; `f_row` and `n_row` have
-/// the row's length; `level` does not exceed [`crate::simd::detected`].
+/// Every index of the row less `pr.base`, and `pr.i`, index `pr.xh` and `pr.part`; `f_row`
+/// and `n_row` have the row's length; `level` does not exceed [`crate::simd::detected`].
 #[inline(always)]
 pub(super) unsafe fn prep_level<T: Real, const D: usize>(
     level: SimdLevel,
@@ -132,7 +140,7 @@ unsafe fn prep_scalar<T: Real, const D: usize>(
         // no pattern a branch predictor learns): write at k ≤ t, advance past those kept
         let f = *f_row.get_unchecked(t);
         *f_row.get_unchecked_mut(k) = f;
-        *n_row.get_unchecked_mut(k) = j;
+        *n_row.get_unchecked_mut(k) = j - pr.base as u32;
         k += (f != T::zero()) as usize;
     }
     if corr {
@@ -225,7 +233,7 @@ unsafe fn prep_lanes<T: Real, const D: usize, const W: usize, const CORR: bool>(
         // branch-free compaction in place: write at k ≤ t, advance past the entries kept
         let f = *f_row.get_unchecked(t);
         *f_row.get_unchecked_mut(k) = f;
-        *n_row.get_unchecked_mut(k) = *pr.row.get_unchecked(t);
+        *n_row.get_unchecked_mut(k) = *pr.row.get_unchecked(t) - pr.base as u32;
         k += (f != zero) as usize;
     }
     if CORR {

@@ -142,10 +142,12 @@ fn eval<T: Real, const D: usize>(
         w.rates_at(level, &s.list, &params, coupling, &mut out);
         g
     });
-    let kept = (0..s.x.len())
-        .flat_map(|i| {
-            let a = s.list.offsets[i];
-            (a..a + w.live[i] as usize).map(|e| (w.fac[e], w.nbr[e]))
+    // the kept (F, B) with B as a particle index (the work stores it local to the range)
+    let lo = w.range.0;
+    let kept = (0..w.live.len())
+        .flat_map(|k| {
+            let a = s.list.offsets[lo + k];
+            (a..a + w.live[k] as usize).map(|e| (w.fac[e], w.nbr[e] + lo as u32))
         })
         .collect();
     (g, w.minv_t.clone(), out, w.live.clone(), kept)
@@ -378,4 +380,125 @@ fn pair_once_kernel_factors_are_bitwise_the_per_row_ones() {
     check::<f32, 3>(7);
     check::<f64, 2>(16);
     check::<f64, 1>(40);
+}
+
+/// The set with `pad` particles before it and `pad` after it that have no neighbour (far
+/// away, empty rows): the active range is then pad..pad + n.
+fn padded<T: Real, const D: usize>(s: &Set<T, D>, pad: usize) -> Set<T, D> {
+    let far = |k: usize| Vector::<T, D>::from_element(T::lit(1.0 + k as f64));
+    let ext = |v: &[T]| -> Vec<T> {
+        let mut o = vec![v[0]; pad];
+        o.extend_from_slice(v);
+        o.extend(std::iter::repeat_n(v[0], pad));
+        o
+    };
+    let mut x: Vec<Vector<T, D>> = (0..pad).map(far).collect();
+    x.extend_from_slice(&s.x);
+    x.extend((pad..2 * pad).map(far));
+    let mut v = vec![Vector::<T, D>::zeros(); pad];
+    v.extend_from_slice(&s.v);
+    v.extend(std::iter::repeat_n(Vector::<T, D>::zeros(), pad));
+    let mut kind = vec![Kind::Gas; pad];
+    kind.extend_from_slice(&s.kind);
+    kind.extend(std::iter::repeat_n(Kind::Gas, pad));
+    let mut offsets = vec![0; pad];
+    offsets.extend(s.list.offsets.iter().copied());
+    let end = *offsets.last().unwrap();
+    offsets.extend(std::iter::repeat_n(end, pad));
+    let index = s.list.index.iter().map(|&j| j + pad as u32).collect();
+    Set {
+        x,
+        v,
+        mass: ext(&s.mass),
+        rho: ext(&s.rho),
+        p: ext(&s.p),
+        c: ext(&s.c),
+        h: ext(&s.h),
+        e: ext(&s.e),
+        alpha: ext(&s.alpha),
+        kind,
+        list: NeighbourList::new(offsets, index),
+    }
+}
+
+/// The work arrays cover only the particles the list touches: padding the set with
+/// particles that have no neighbour leaves every rate, M⁻ᵀ and kept entry of the set
+/// bitwise as they were and the work's gathered records as many as before, the padding
+/// gets zero rates and the identity M⁻ᵀ; a later list that touches nothing resets M⁻ᵀ
+/// everywhere.
+#[test]
+fn work_covers_the_active_range_only() {
+    fn check<T: Real, const D: usize>(n: usize) {
+        let s = set::<T, D>(n, 1.15);
+        let pad = 5;
+        let p = padded(&s, pad);
+        let total = s.x.len();
+        for cond in [None, Some(ConductivitySignal::Velocity)] {
+            for level in levels() {
+                let a = eval(&s, level, 2, false, cond);
+                let b = eval(&p, level, 2, false, cond);
+                assert_eq!(a.0, b.0, "guarded");
+                assert_eq!(a.3, b.3, "live entries per row");
+                let shifted: Vec<(T, u32)> =
+                    a.4.iter().map(|&(f, j)| (f, j + pad as u32)).collect();
+                assert_eq!(shifted, b.4, "kept entries");
+                for i in 0..total {
+                    assert_eq!(a.1[i], b.1[pad + i], "M⁻ᵀ of {i}");
+                    let (ra, rb) = (&a.2[i], &b.2[pad + i]);
+                    assert!(ra.acc == rb.acc && ra.drho == rb.drho && ra.de == rb.de);
+                    assert_eq!(ra.conduction, rb.conduction);
+                }
+                for i in (0..pad).chain(pad + total..total + 2 * pad) {
+                    assert_eq!(b.1[i], Matrix::<T, D>::identity());
+                    assert_eq!(b.2[i].acc, Vector::<T, D>::zeros());
+                    assert_eq!(b.2[i].drho, T::zero());
+                }
+            }
+        }
+        // the records: as many as the set's particles, not the padded count
+        fn view<T: Real, const D: usize>(q: &Set<T, D>) -> SphView<'_, T, D> {
+            SphView {
+                x: &q.x,
+                v: &q.v,
+                mass: &q.mass,
+                rho: &q.rho,
+                p: &q.p,
+                c: &q.c,
+                h: &q.h,
+                kind: &q.kind,
+                e: &q.e,
+                alpha: &q.alpha,
+            }
+        }
+        let params = SphParams {
+            alpha: T::lit(1.0),
+            beta: T::lit(2.0),
+            epsilon: T::lit(0.01),
+            corrected_gradient: true,
+            guard: T::lit(0.3),
+            eta: T::lit(1.3),
+            conductivity: T::zero(),
+            conductivity_signal: ConductivitySignal::default(),
+            switch: None,
+            shepard_steps: 0,
+        };
+        let mut w = SphWork::<T, D>::default();
+        w.prepare(&view(&p), &p.list, &params);
+        assert_eq!(w.range, (pad, pad + total));
+        assert_eq!(w.part.len(), total);
+        assert!(w.minv_t[pad..pad + total]
+            .iter()
+            .any(|m| *m != Matrix::<T, D>::identity()));
+        // a list without entries: nothing active, M⁻ᵀ the identity everywhere again
+        let empty = NeighbourList::new(vec![0; p.x.len() + 1], Vec::new());
+        w.prepare(&view(&p), &empty, &params);
+        assert_eq!(w.range, (0, 0));
+        assert!(w.minv_t.iter().all(|m| *m == Matrix::<T, D>::identity()));
+        let mut out = vec![SphRate::default(); p.x.len()];
+        w.rates(&empty, &params, crate::coupling::Coupling::Pair, &mut out);
+        assert!(out.iter().all(|r| r.acc == Vector::<T, D>::zeros()));
+    }
+    check::<f64, 2>(7);
+    check::<f64, 3>(4);
+    check::<f32, 3>(4);
 }
