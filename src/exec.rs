@@ -542,7 +542,7 @@ mod tests {
             _: &mut [crate::pd::solver::PdPoint<f64, D>],
         ) {
         }
-        fn after_prepare(&mut self, _: &mut [crate::linalg::Matrix<f64, D>]) {
+        fn after_prepare(&mut self, _: &mut crate::sph::rates::Correction<'_, f64, D>) {
             self.0.push(ExecSettings::current());
         }
     }

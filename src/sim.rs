@@ -474,7 +474,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             .sph_work
             .prepare(&view, &self.neighbours.list, &self.settings.sph);
         self.neighbour_stats.inside += self.sph_work.inside_entries() as u64;
-        hook.after_prepare(&mut self.sph_work.minv_t);
+        hook.after_prepare(&mut self.sph_work.correction());
         self.sph_work.rates(
             &self.neighbours.list,
             &self.settings.sph,

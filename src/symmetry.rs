@@ -20,6 +20,7 @@ use crate::particles::{Kind, Particles};
 use crate::pd::solver::{PdPoint, PdState};
 use crate::real::Real;
 use crate::sim::StepHook;
+use crate::sph::rates::Correction;
 
 /// A symmetry plane `x[axis] = at` with the model on its `side` (+1: x ≥ at, −1: x ≤ at).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -443,8 +444,8 @@ impl<T: Real, const D: usize> StepHook<T, D> for Mirror {
         });
     }
 
-    fn after_prepare(&mut self, minv_t: &mut [Matrix<T, D>]) {
-        self.each(|i, s, m| minv_t[i] = reflect_tensor(m, &minv_t[s]));
+    fn after_prepare(&mut self, minv_t: &mut Correction<'_, T, D>) {
+        self.each(|i, s, m| minv_t.set(i, reflect_tensor(m, &minv_t.get(s))));
     }
 
     fn after_rates(&mut self, acc: &mut [Vector<T, D>]) {

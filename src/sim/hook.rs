@@ -1,10 +1,11 @@
 //! The points inside a step where the ghosts of a distributed run and the mirror images of
 //! symmetry planes are refreshed ([`StepHook`]), and the hooks' composition.
 
-use crate::linalg::{Matrix, Vector};
+use crate::linalg::Vector;
 use crate::particles::Particles;
 use crate::pd::solver::PdPoint;
 use crate::real::Real;
+use crate::sph::rates::Correction;
 
 /// Points inside a step where a distributed run with thin ghost layers replaces the ghosts'
 /// values by their owners' ([`crate::dist`]); the single-process step uses [`NoHook`].
@@ -20,7 +21,7 @@ pub trait StepHook<T: Real, const D: usize> {
     /// After the PD kinematics: P K⁻¹ and F, and the SPH view of the soil (ρ, h, p, c).
     fn after_kinematics(&mut self, p: &mut Particles<T, D>, point: &mut [PdPoint<T, D>]);
     /// After the SPH correction matrices: M⁻ᵀ.
-    fn after_prepare(&mut self, minv_t: &mut [Matrix<T, D>]);
+    fn after_prepare(&mut self, minv_t: &mut Correction<'_, T, D>);
     /// After the accelerations at the new level (symmetry planes hold the normal components
     /// of their particles at zero); nothing by default.
     fn after_rates(&mut self, _acc: &mut [Vector<T, D>]) {}
@@ -42,7 +43,7 @@ impl<T: Real, const D: usize> StepHook<T, D> for NoHook {
     ) {
     }
     fn after_kinematics(&mut self, _: &mut Particles<T, D>, _: &mut [PdPoint<T, D>]) {}
-    fn after_prepare(&mut self, _: &mut [Matrix<T, D>]) {}
+    fn after_prepare(&mut self, _: &mut Correction<'_, T, D>) {}
 }
 
 /// Two hooks in turn at each point: `.0` (a distributed run's ghost exchange), then `.1`
@@ -67,7 +68,7 @@ impl<T: Real, const D: usize> StepHook<T, D> for Then<'_, T, D> {
         self.0.after_kinematics(p, point);
         self.1.after_kinematics(p, point);
     }
-    fn after_prepare(&mut self, minv_t: &mut [Matrix<T, D>]) {
+    fn after_prepare(&mut self, minv_t: &mut Correction<'_, T, D>) {
         self.0.after_prepare(minv_t);
         self.1.after_prepare(minv_t);
     }

@@ -163,16 +163,18 @@ unsafe impl<T: Send> Send for RowsPtr<T> {}
 /// correction matrices M_A⁻ᵀ (17). Kept between steps, so an evaluation allocates nothing
 /// once the sizes have settled.
 ///
-/// The per-particle arrays but M⁻ᵀ cover only the *active range*: the particles from the
-/// lowest to the highest index that has a row or is listed in one (in a blast the charge
-/// and the soil around it, not the whole half-space); within them the local index is the
-/// particle's index less the range's start.
+/// The per-particle arrays cover only the *active range*: the particles from the lowest to
+/// the highest index that has a row or is listed in one (in a blast the charge and the soil
+/// around it, not the whole half-space); within them the local index is the particle's
+/// index less the range's start.
 pub struct SphWork<T: Real, const D: usize> {
-    /// M_A⁻ᵀ of every particle (identity where not corrected and outside the active
-    /// range), after [`Self::prepare`].
-    pub minv_t: Vec<Matrix<T, D>>,
+    /// M_A⁻ᵀ of the active range (identity where not corrected), after [`Self::prepare`];
+    /// [`Self::correction`] reads it by particle index.
+    minv_t: Vec<Matrix<T, D>>,
     /// The active range's first particle and its end, after [`Self::prepare`].
     range: (usize, usize),
+    /// The number of particles (rows of the list) at the last [`Self::prepare`].
+    rows: usize,
     /// Kernel factors of the entries inside the support, compacted to the front of each
     /// row's range of the list.
     fac: Vec<T>,
@@ -194,6 +196,7 @@ impl<T: Real, const D: usize> Default for SphWork<T, D> {
         Self {
             minv_t: Vec::new(),
             range: (0, 0),
+            rows: 0,
             fac: Vec::new(),
             nbr: Vec::new(),
             live: Vec::new(),
@@ -217,6 +220,14 @@ impl<T: Real, const D: usize> SphWork<T, D> {
             + vec_bytes(&self.xh)
             + vec_bytes(&self.part)
             + vec_bytes(&self.pe)
+    }
+
+    /// M⁻ᵀ by particle index after [`Self::prepare`], to read or replace (the step's hooks).
+    pub fn correction(&mut self) -> Correction<'_, T, D> {
+        Correction {
+            base: self.range.0,
+            minv_t: &mut self.minv_t,
+        }
     }
 
     /// The number of directed entries inside the support after the last [`Self::prepare`]
@@ -265,16 +276,10 @@ impl<T: Real, const D: usize> SphWork<T, D> {
         assert_eq!(s.e.len(), n);
         assert_eq!(s.alpha.len(), n);
         let (lo, hi) = active_range(list);
-        // M⁻ᵀ is the identity outside the range: reset what the last range held and this
-        // one does not
-        self.minv_t.resize(n, Matrix::<T, D>::identity());
-        let (old_lo, old_hi) = self.range;
-        let old_hi = old_hi.min(n);
-        for m in (old_lo..old_hi.min(lo)).chain(hi.max(old_lo)..old_hi) {
-            self.minv_t[m] = Matrix::<T, D>::identity();
-        }
         self.range = (lo, hi);
+        self.rows = n;
         let m = hi - lo;
+        self.minv_t.resize(m, Matrix::<T, D>::identity());
         self.part.resize(m, Packed::zero());
         let (alpha, beta) = (params.alpha, params.beta);
         crate::exec::for_each_mut(&mut self.part, |k, o| {
@@ -334,7 +339,7 @@ impl<T: Real, const D: usize> SphWork<T, D> {
                 )
             };
         });
-        let lists = (&mut self.minv_t[lo..hi], &mut self.live, &mut self.guarded);
+        let lists = (&mut self.minv_t, &mut self.live, &mut self.guarded);
         crate::exec::for_each_mut3(lists.0, lists.1, lists.2, |k, m_out, live, guarded| {
             *m_out = Matrix::<T, D>::identity();
             *live = 0;
@@ -449,11 +454,12 @@ impl<T: Real, const D: usize> SphWork<T, D> {
         out: &mut [SphRate<T, D>],
     ) {
         let level = level.min(crate::simd::detected());
-        let n = self.minv_t.len();
+        let n = self.rows;
         let (lo, hi) = self.range;
         let m = hi - lo;
         assert!(out.len() == n && list.rows() == n && hi <= n);
-        assert!(self.part.len() == m && self.live.len() == m && self.fac.len() == list.len());
+        assert!(self.part.len() == m && self.minv_t.len() == m && self.live.len() == m);
+        assert_eq!(self.fac.len(), list.len());
         assert!(
             (0..m)
                 .all(|k| list.offsets[lo + k] + self.live[k] as usize <= list.offsets[lo + k + 1]),
@@ -461,7 +467,7 @@ impl<T: Real, const D: usize> SphWork<T, D> {
         );
         // share of a gas–soil pair's work the gas takes (docs/method.md §5.3)
         let soil_share = coupling.gas_work_share::<T>();
-        let (part, minv, pe) = (&self.part, &self.minv_t[lo..hi], &self.pe);
+        let (part, minv, pe) = (&self.part, &self.minv_t, &self.pe);
         assert!(params.conductivity <= T::zero() || pe.len() == m);
         let (fac, nbr, live) = (&self.fac, &self.nbr, &self.live);
         let consts = Consts {
@@ -543,7 +549,9 @@ pub fn correction_matrices<T: Real, const D: usize>(
 ) -> usize {
     let mut w = SphWork::default();
     let g = w.prepare(s, list, params);
-    out.copy_from_slice(&w.minv_t);
+    for (i, o) in out.iter_mut().enumerate() {
+        *o = w.correction().get(i);
+    }
     g
 }
 
@@ -560,6 +568,38 @@ pub fn rates<T: Real, const D: usize>(
 ) {
     let mut w = SphWork::default();
     w.prepare(s, list, params);
-    w.minv_t.copy_from_slice(minv_t);
+    let mut c = w.correction();
+    for (i, m) in minv_t.iter().enumerate() {
+        c.set(i, *m);
+    }
     w.rates(list, params, coupling, out);
+}
+
+/// The correction matrices M⁻ᵀ of a [`SphWork`] by particle index, for the step's hooks (a
+/// distributed run's ghost exchange, the images of symmetry planes). Outside the active
+/// range M⁻ᵀ reads as the identity and a write is dropped: a particle there has no row and
+/// is in none, so no rate reads its M⁻ᵀ.
+pub struct Correction<'a, T: Real, const D: usize> {
+    base: usize,
+    minv_t: &'a mut [Matrix<T, D>],
+}
+
+impl<T: Real, const D: usize> Correction<'_, T, D> {
+    /// M⁻ᵀ of particle `i`.
+    pub fn get(&self, i: usize) -> Matrix<T, D> {
+        i.checked_sub(self.base)
+            .and_then(|k| self.minv_t.get(k))
+            .copied()
+            .unwrap_or_else(Matrix::<T, D>::identity)
+    }
+
+    /// Sets M⁻ᵀ of particle `i` (dropped outside the active range).
+    pub fn set(&mut self, i: usize, m: Matrix<T, D>) {
+        if let Some(slot) = i
+            .checked_sub(self.base)
+            .and_then(|k| self.minv_t.get_mut(k))
+        {
+            *slot = m;
+        }
+    }
 }

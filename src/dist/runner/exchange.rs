@@ -9,6 +9,7 @@ use crate::io::codec::{Reader, Writer};
 use crate::linalg::{Matrix, Vector};
 use crate::particles::Particles;
 use crate::real::Real;
+use crate::sph::rates::Correction;
 
 impl<T: Real, const D: usize> DistSim<'_, T, D> {
     /// Overwrites every ghost's state with its owner's (the per-step exchange).
@@ -183,17 +184,19 @@ impl<T: Real, const D: usize> crate::sim::StepHook<T, D> for Exchanger<'_> {
         self.stats.exchange_seconds += t.elapsed().as_secs_f64();
     }
 
-    fn after_prepare(&mut self, minv_t: &mut [Matrix<T, D>]) {
+    fn after_prepare(&mut self, minv_t: &mut Correction<'_, T, D>) {
         let t = std::time::Instant::now();
         let per = D * D;
         let bufs = pack(self.send, per, |i, b| {
-            b.extend(minv_t[i].iter().map(|x| x.to_f64()));
+            b.extend(minv_t.get(i).iter().map(|x| x.to_f64()));
         });
         let got = self.all_to_all(bufs);
         self.stats.exchange_bytes += unpack(&got, self.recv, per, |i, it| {
-            for x in minv_t[i].iter_mut() {
+            let mut m = Matrix::<T, D>::zeros();
+            for x in m.iter_mut() {
                 *x = next(it);
             }
+            minv_t.set(i, m);
         });
         self.stats.exchange_seconds += t.elapsed().as_secs_f64();
     }

@@ -150,7 +150,8 @@ fn eval<T: Real, const D: usize>(
             (a..a + w.live[k] as usize).map(|e| (w.fac[e], w.nbr[e] + lo as u32))
         })
         .collect();
-    (g, w.minv_t.clone(), out, w.live.clone(), kept)
+    let minv_t = (0..s.x.len()).map(|i| w.correction().get(i)).collect();
+    (g, minv_t, out, w.live.clone(), kept)
 }
 
 fn bits<T: Real, const D: usize>(o: &Out<T, D>) -> Vec<u64> {
@@ -424,8 +425,8 @@ fn padded<T: Real, const D: usize>(s: &Set<T, D>, pad: usize) -> Set<T, D> {
 /// The work arrays cover only the particles the list touches: padding the set with
 /// particles that have no neighbour leaves every rate, M⁻ᵀ and kept entry of the set
 /// bitwise as they were and the work's gathered records as many as before, the padding
-/// gets zero rates and the identity M⁻ᵀ; a later list that touches nothing resets M⁻ᵀ
-/// everywhere.
+/// gets zero rates and the identity M⁻ᵀ; a later list that touches nothing leaves M⁻ᵀ the
+/// identity everywhere.
 #[test]
 fn work_covers_the_active_range_only() {
     fn check<T: Real, const D: usize>(n: usize) {
@@ -486,14 +487,19 @@ fn work_covers_the_active_range_only() {
         w.prepare(&view(&p), &p.list, &params);
         assert_eq!(w.range, (pad, pad + total));
         assert_eq!(w.part.len(), total);
-        assert!(w.minv_t[pad..pad + total]
-            .iter()
-            .any(|m| *m != Matrix::<T, D>::identity()));
+        assert_eq!(w.minv_t.len(), total);
+        assert!(w.minv_t.iter().any(|m| *m != Matrix::<T, D>::identity()));
+        // outside the range M⁻ᵀ reads as the identity and a write is dropped
+        let mut c = w.correction();
+        c.set(0, Matrix::<T, D>::zeros());
+        assert_eq!(c.get(0), Matrix::<T, D>::identity());
+        c.set(pad, Matrix::<T, D>::zeros());
+        assert_eq!(c.get(pad), Matrix::<T, D>::zeros());
         // a list without entries: nothing active, M⁻ᵀ the identity everywhere again
         let empty = NeighbourList::new(vec![0; p.x.len() + 1], Vec::new());
         w.prepare(&view(&p), &empty, &params);
         assert_eq!(w.range, (0, 0));
-        assert!(w.minv_t.iter().all(|m| *m == Matrix::<T, D>::identity()));
+        assert!((0..p.x.len()).all(|i| w.correction().get(i) == Matrix::<T, D>::identity()));
         let mut out = vec![SphRate::default(); p.x.len()];
         w.rates(&empty, &params, crate::coupling::Coupling::Pair, &mut out);
         assert!(out.iter().all(|r| r.acc == Vector::<T, D>::zeros()));
