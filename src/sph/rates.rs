@@ -267,15 +267,12 @@ impl<T: Real, const D: usize> SphWork<T, D> {
         let level = level.min(crate::simd::detected());
         let n = s.x.len();
         assert_eq!(list.rows(), n, "one neighbour row per particle");
-        assert!(
-            list.index.iter().all(|&j| (j as usize) < n),
-            "neighbour index out of range"
-        );
         assert!(s.v.len() == n && s.mass.len() == n && s.rho.len() == n);
         assert!(s.p.len() == n && s.c.len() == n && s.h.len() == n && s.kind.len() == n);
         assert_eq!(s.e.len(), n);
         assert_eq!(s.alpha.len(), n);
         let (lo, hi) = active_range(list);
+        assert!(hi <= n, "neighbour index out of range");
         self.range = (lo, hi);
         self.rows = n;
         let m = hi - lo;
@@ -326,9 +323,9 @@ impl<T: Real, const D: usize> SphWork<T, D> {
         let mirror = list.mirror();
         crate::exec::for_each_mut(&mut self.live, |k, _| {
             let i = lo + k;
-            // SAFETY: fac has the list's length, every index was checked < n above and lies
-            // in lo..hi (active_range), and by kernel_row's rule no two rows write the same
-            // entry
+            // SAFETY: fac has the list's length, every index lies in lo..hi (active_range)
+            // and hi ≤ n was checked above, and by kernel_row's rule no two rows write the
+            // same entry
             unsafe {
                 kernel_row(
                     xh,
@@ -366,8 +363,8 @@ impl<T: Real, const D: usize> SphWork<T, D> {
                 i: k,
                 base: lo,
             };
-            // SAFETY: every index was checked < n above, f_row and n_row have the row's
-            // length; the SIMD paths run only at a level ≤ detected()
+            // SAFETY: every index lies in lo..hi (active_range), f_row and n_row have the
+            // row's length; the SIMD paths run only at a level ≤ detected()
             let (k, mut m) = unsafe { prep_level(level, &pr, corr, f_row, n_row) };
             *live = k as u32;
             if !corr {
@@ -509,21 +506,25 @@ impl<T: Real, const D: usize> SphWork<T, D> {
 }
 
 /// The index range lo..hi of the particles a list's sums touch: every particle with a
-/// non-empty row and every particle listed (rows are sorted, so a row's first and last
-/// entries bound it); (0, 0) for a list without entries.
+/// non-empty row and every particle listed (the smallest and largest entry of the whole
+/// list, so that the unchecked gathers need no sorted rows); (0, 0) for a list without
+/// entries.
 fn active_range(list: &NeighbourList) -> (usize, usize) {
     let (mut lo, mut hi) = (usize::MAX, 0);
     for (i, w) in list.offsets.windows(2).enumerate() {
         if w[0] < w[1] {
-            lo = lo.min(i).min(list.index[w[0]] as usize);
-            hi = hi.max(i + 1).max(list.index[w[1] - 1] as usize + 1);
+            lo = lo.min(i);
+            hi = hi.max(i + 1);
         }
     }
     if hi == 0 {
-        (0, 0)
-    } else {
-        (lo, hi)
+        return (0, 0);
     }
+    let (jmin, jmax) = list
+        .index
+        .iter()
+        .fold((u32::MAX, 0), |(a, b), &j| (a.min(j), b.max(j)));
+    (lo.min(jmin as usize), hi.max(jmax as usize + 1))
 }
 
 mod prepare;
