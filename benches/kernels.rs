@@ -169,7 +169,7 @@ fn sph_rates_on<T: Real>(bencher: Bencher, sim: &Simulation<T, 3>, level: pdsph:
         alpha: &p.alpha,
     };
     let mut work = SphWork::<T, 3>::default();
-    let mut out = vec![SphRate::<T, 3>::default(); p.len()];
+    let mut out: Vec<SphRate<T, 3>> = Vec::new();
     let params = sim.settings.sph;
     bencher
         .counter(ItemsCount::new(v.list.len()))

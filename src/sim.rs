@@ -10,7 +10,7 @@ use crate::neighbour::{make_search, SearchMethod, VerletList};
 use crate::particles::{Kind, Particles};
 use crate::real::Real;
 use crate::sph::eos::GasEos;
-use crate::sph::rates::{SphView, SphWork};
+use crate::sph::rates::{rate_of, SphView, SphWork};
 use crate::sph::{kernel, SphParams, SphRate};
 use crate::timing::{Stopwatch, Timings};
 
@@ -108,6 +108,8 @@ pub struct Simulation<T: Real, const D: usize> {
     v_pred: Vec<Vector<T, D>>,
     rho_pred: Vec<T>,
     e_pred: Vec<T>,
+    /// The SPH rates of the SPH work's active range (`sph::rates::rate_of` reads them by
+    /// particle index).
     rate: Vec<SphRate<T, D>>,
     /// Gathered fields, kernel factors and M⁻ᵀ of the SPH rates (reused every step).
     sph_work: SphWork<T, D>,
@@ -280,7 +282,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             v_pred: particles.v.clone(),
             rho_pred: particles.rho.clone(),
             e_pred: particles.e.clone(),
-            rate: vec![SphRate::default(); n],
+            rate: Vec::new(),
             sph_work: SphWork::default(),
             reach: vec![T::zero(); n],
             query,
@@ -481,12 +483,12 @@ impl<T: Real, const D: usize> Simulation<T, D> {
             self.settings.coupling,
             &mut self.rate,
         );
-        let rate = &self.rate;
+        let (rate, lo) = (&self.rate, self.sph_work.range().0);
         coupling::merge_accelerations(
             self.settings.coupling,
             &self.particles.kind,
             self.pd.as_ref().map(|pd| &pd.acc[..]),
-            |i| rate[i].acc,
+            |i| rate_of(rate, lo, i).acc,
             &mut self.acc,
         );
         if let (Some(c), Some(pd)) = (self.contact.as_mut(), self.pd.as_ref()) {
@@ -496,8 +498,9 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         }
         self.settings.boundaries.add_gravity(&mut self.acc);
         exec::for_each_mut2(&mut self.drho, &mut self.de, |i, dr, de| {
-            *dr = rate[i].drho;
-            *de = rate[i].de;
+            let r = rate_of(rate, lo, i);
+            *dr = r.drho;
+            *de = r.de;
         });
         hook.after_rates(&mut self.acc);
         sw.lap(&mut self.timings.sph_rates);
@@ -652,11 +655,17 @@ impl<T: Real, const D: usize> Simulation<T, D> {
         Ok(())
     }
 
+    /// The SPH rates of particle `i` from the last rates pass (zero outside the SPH work's
+    /// active range, and before the first pass).
+    fn sph_rate(&self, i: usize) -> SphRate<T, D> {
+        rate_of(&self.rate, self.sph_work.range().0, i)
+    }
+
     /// Which bound sets the CFL limit `limit` at particle `i`: C h/(c + |v|), or the
     /// artificial conductivity's 2C/D_A (docs/method.md §6.3).
     fn cfl_bound(&self, limit: f64, i: usize) -> String {
         let p = &self.particles;
-        let conduction = self.rate.get(i).map_or(0.0, |r| r.conduction.to_f64());
+        let conduction = self.sph_rate(i).conduction.to_f64();
         if 0.5 * conduction * p.h[i].to_f64() > p.c[i].to_f64() + p.v[i].norm().to_f64() {
             format!(
                 "the artificial conductivity's 2C/D_A = {limit:.3e} s (D_A = {conduction:.3e} /s)"
@@ -756,10 +765,7 @@ impl<T: Real, const D: usize> Simulation<T, D> {
                 p.spacing[i]
             };
             // the artificial conductivity's D_A/2: dt ≤ 2C/D_A (docs/method.md §4.7a)
-            let conduction = self
-                .rate
-                .get(i)
-                .map_or(0.0, |r| 0.5 * r.conduction.to_f64());
+            let conduction = 0.5 * self.sph_rate(i).conduction.to_f64();
             (s / h.to_f64()).max(conduction)
         };
         let n = self.n_real();

@@ -397,7 +397,9 @@ impl<T: Real, const D: usize> SphWork<T, D> {
     }
 
     /// The SPH rates of every particle with a row in `list` (the list and fields given to
-    /// the last [`Self::prepare`]):
+    /// the last [`Self::prepare`]), into `out` resized to the active range ([`Self::range`]):
+    /// `out[k]` holds particle `range().0 + k`, and a particle outside it has zero rates
+    /// ([`SphRate::default`]; [`rate_of`] reads by particle index):
     /// - continuity ρ̇_A = ρ_A Σ_B V_B (v_A − v_B)·∇̃_A W_AB, V_B = m_B/ρ_B (docs/method.md §4.4);
     /// - momentum a_A = −Σ_B m_B (p_A/ρ_A² + p_B/ρ_B² + Π_AB) Ĝ_AB (19), with the
     ///   pair-antisymmetric Ĝ_AB = ½(M_A⁻ᵀ + M_B⁻ᵀ) ∇_A W_AB, so Σ m a = 0 to round-off;
@@ -432,9 +434,14 @@ impl<T: Real, const D: usize> SphWork<T, D> {
         list: &NeighbourList,
         params: &SphParams<T>,
         coupling: Coupling,
-        out: &mut [SphRate<T, D>],
+        out: &mut Vec<SphRate<T, D>>,
     ) {
         self.rates_at(crate::simd::active(), list, params, coupling, out);
+    }
+
+    /// The active range lo..hi of the last [`Self::prepare`] (see [`SphWork`]).
+    pub fn range(&self) -> (usize, usize) {
+        self.range
     }
 
     /// [`Self::rates`] at a given SIMD level (lowered to [`crate::simd::detected`]; scalar
@@ -448,13 +455,14 @@ impl<T: Real, const D: usize> SphWork<T, D> {
         list: &NeighbourList,
         params: &SphParams<T>,
         coupling: Coupling,
-        out: &mut [SphRate<T, D>],
+        out: &mut Vec<SphRate<T, D>>,
     ) {
         let level = level.min(crate::simd::detected());
         let n = self.rows;
         let (lo, hi) = self.range;
         let m = hi - lo;
-        assert!(out.len() == n && list.rows() == n && hi <= n);
+        assert!(list.rows() == n && hi <= n);
+        out.resize(m, SphRate::default());
         assert!(self.part.len() == m && self.minv_t.len() == m && self.live.len() == m);
         assert_eq!(self.fac.len(), list.len());
         assert!(
@@ -473,12 +481,9 @@ impl<T: Real, const D: usize> SphWork<T, D> {
             cond: params.conductivity,
             cond_velocity: params.conductivity_signal == ConductivitySignal::Velocity,
         };
-        crate::exec::for_each_mut(out, |i, o| {
+        crate::exec::for_each_mut(out, |k, o| {
             *o = SphRate::default();
-            if i < lo || i >= hi {
-                return;
-            }
-            let k = i - lo;
+            let i = lo + k;
             let a = list.offsets[i];
             let b = a + live[k] as usize;
             if a == b {
@@ -573,7 +578,26 @@ pub fn rates<T: Real, const D: usize>(
     for (i, m) in minv_t.iter().enumerate() {
         c.set(i, *m);
     }
-    w.rates(list, params, coupling, out);
+    let mut local = Vec::new();
+    w.rates(list, params, coupling, &mut local);
+    let lo = w.range().0;
+    for (i, o) in out.iter_mut().enumerate() {
+        *o = rate_of(&local, lo, i);
+    }
+}
+
+/// The rates of particle `i` in the output of [`SphWork::rates`] for the active range
+/// starting at `lo` (zero outside it).
+#[inline]
+pub fn rate_of<T: Real, const D: usize>(
+    out: &[SphRate<T, D>],
+    lo: usize,
+    i: usize,
+) -> SphRate<T, D> {
+    i.checked_sub(lo)
+        .and_then(|k| out.get(k))
+        .copied()
+        .unwrap_or_default()
 }
 
 /// The correction matrices M⁻ᵀ of a [`SphWork`] by particle index, for the step's hooks (a

@@ -131,7 +131,7 @@ fn eval<T: Real, const D: usize>(
         shepard_steps: 0,
     };
     let mut w = SphWork::<T, D>::default();
-    let mut out = vec![SphRate::default(); s.x.len()];
+    let mut local = Vec::new();
     let g = with_threads(Some(threads), || {
         let g = w.prepare_at(level, &view, &s.list, &params);
         let coupling = if paper {
@@ -139,9 +139,12 @@ fn eval<T: Real, const D: usize>(
         } else {
             crate::coupling::Coupling::Pair
         };
-        w.rates_at(level, &s.list, &params, coupling, &mut out);
+        w.rates_at(level, &s.list, &params, coupling, &mut local);
         g
     });
+    let out = (0..s.x.len())
+        .map(|i| rate_of(&local, w.range().0, i))
+        .collect();
     // the kept (F, B) with B as a particle index (the work stores it local to the range)
     let lo = w.range.0;
     let kept = (0..w.live.len())
@@ -502,7 +505,7 @@ fn work_covers_the_active_range_only() {
         assert!((0..p.x.len()).all(|i| w.correction().get(i) == Matrix::<T, D>::identity()));
         let mut out = vec![SphRate::default(); p.x.len()];
         w.rates(&empty, &params, crate::coupling::Coupling::Pair, &mut out);
-        assert!(out.iter().all(|r| r.acc == Vector::<T, D>::zeros()));
+        assert!(out.is_empty(), "the output covers the active range");
     }
     check::<f64, 2>(7);
     check::<f64, 3>(4);
