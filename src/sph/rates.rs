@@ -173,8 +173,6 @@ pub struct SphWork<T: Real, const D: usize> {
     minv_t: Vec<Matrix<T, D>>,
     /// The active range's first particle and its end, after [`Self::prepare`].
     range: (usize, usize),
-    /// The number of particles (rows of the list) at the last [`Self::prepare`].
-    rows: usize,
     /// Kernel factors of the entries inside the support, compacted to the front of each
     /// row's range of the list.
     fac: Vec<T>,
@@ -196,7 +194,6 @@ impl<T: Real, const D: usize> Default for SphWork<T, D> {
         Self {
             minv_t: Vec::new(),
             range: (0, 0),
-            rows: 0,
             fac: Vec::new(),
             nbr: Vec::new(),
             live: Vec::new(),
@@ -274,7 +271,6 @@ impl<T: Real, const D: usize> SphWork<T, D> {
         let (lo, hi) = active_range(list);
         assert!(hi <= n, "neighbour index out of range");
         self.range = (lo, hi);
-        self.rows = n;
         let m = hi - lo;
         self.minv_t.resize(m, Matrix::<T, D>::identity());
         self.part.resize(m, Packed::zero());
@@ -458,10 +454,10 @@ impl<T: Real, const D: usize> SphWork<T, D> {
         out: &mut Vec<SphRate<T, D>>,
     ) {
         let level = level.min(crate::simd::detected());
-        let n = self.rows;
+        let n = list.rows();
         let (lo, hi) = self.range;
         let m = hi - lo;
-        assert!(list.rows() == n && hi <= n);
+        assert!(hi <= n, "prepare() was given another list");
         out.resize(m, SphRate::default());
         assert!(self.part.len() == m && self.minv_t.len() == m && self.live.len() == m);
         assert_eq!(self.fac.len(), list.len());

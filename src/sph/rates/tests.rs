@@ -99,14 +99,9 @@ type Out<T, const D: usize> = (
     Vec<(T, u32)>,
 );
 
-fn eval<T: Real, const D: usize>(
-    s: &Set<T, D>,
-    level: SimdLevel,
-    threads: usize,
-    paper: bool,
-    cond: Option<ConductivitySignal>,
-) -> Out<T, D> {
-    let view = SphView {
+/// The fields of a set as the rates read them.
+fn view<T: Real, const D: usize>(s: &Set<T, D>) -> SphView<'_, T, D> {
+    SphView {
         x: &s.x,
         v: &s.v,
         mass: &s.mass,
@@ -117,8 +112,13 @@ fn eval<T: Real, const D: usize>(
         kind: &s.kind,
         e: &s.e,
         alpha: &s.alpha,
-    };
-    let params = SphParams {
+    }
+}
+
+/// The tests' SPH parameters, with the artificial conductivity of signal `cond` (α_u = 1) or
+/// without it.
+fn params<T: Real>(cond: Option<ConductivitySignal>) -> SphParams<T> {
+    SphParams {
         alpha: T::lit(1.0),
         beta: T::lit(2.0),
         epsilon: T::lit(0.01),
@@ -129,7 +129,18 @@ fn eval<T: Real, const D: usize>(
         conductivity_signal: cond.unwrap_or_default(),
         switch: None,
         shepard_steps: 0,
-    };
+    }
+}
+
+fn eval<T: Real, const D: usize>(
+    s: &Set<T, D>,
+    level: SimdLevel,
+    threads: usize,
+    paper: bool,
+    cond: Option<ConductivitySignal>,
+) -> Out<T, D> {
+    let view = view(s);
+    let params = params::<T>(cond);
     let mut w = SphWork::<T, D>::default();
     let mut local = Vec::new();
     let g = with_threads(Some(threads), || {
@@ -460,32 +471,7 @@ fn work_covers_the_active_range_only() {
             }
         }
         // the records: as many as the set's particles, not the padded count
-        fn view<T: Real, const D: usize>(q: &Set<T, D>) -> SphView<'_, T, D> {
-            SphView {
-                x: &q.x,
-                v: &q.v,
-                mass: &q.mass,
-                rho: &q.rho,
-                p: &q.p,
-                c: &q.c,
-                h: &q.h,
-                kind: &q.kind,
-                e: &q.e,
-                alpha: &q.alpha,
-            }
-        }
-        let params = SphParams {
-            alpha: T::lit(1.0),
-            beta: T::lit(2.0),
-            epsilon: T::lit(0.01),
-            corrected_gradient: true,
-            guard: T::lit(0.3),
-            eta: T::lit(1.3),
-            conductivity: T::zero(),
-            conductivity_signal: ConductivitySignal::default(),
-            switch: None,
-            shepard_steps: 0,
-        };
+        let params = params::<T>(None);
         let mut w = SphWork::<T, D>::default();
         w.prepare(&view(&p), &p.list, &params);
         assert_eq!(w.range, (pad, pad + total));
